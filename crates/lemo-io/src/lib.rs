@@ -1,0 +1,500 @@
+//! NumPy `.npy` / `.npz` reading and writing with errors that name the file, the key and what was
+//! expected, plus atomic file writes.
+//!
+//! Arrays are read eagerly into [`Array`]: a shape and typed data in C order (Fortran-ordered
+//! arrays are transposed on read). Object arrays (pickles, e.g. SMPL-X's `joint2num`) are skipped
+//! and listed in [`Npz::skipped`].
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::fs;
+use std::io::{self, Read, Seek, Write};
+use std::path::{Path, PathBuf};
+
+use npyz::{DType, TypeChar, WriterBuilder};
+
+mod atomic;
+pub mod reference;
+pub use atomic::{write_atomic, write_atomic_bytes};
+
+/// Errors of this crate. Every variant names the file and, where there is one, the key.
+#[derive(Debug, thiserror::Error)]
+pub enum IoError {
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: io::Error },
+    #[error("{path}: not a valid .npy/.npz file: {message}")]
+    Format { path: PathBuf, message: String },
+    #[error("{path}: missing key `{key}` (keys found: {found})")]
+    MissingKey { path: PathBuf, key: String, found: String },
+    #[error("{path}: key `{key}` has shape {found:?}, expected {expected}")]
+    ShapeMismatch { path: PathBuf, key: String, expected: String, found: Vec<usize> },
+    #[error("{path}: key `{key}` has dtype {found}, expected {expected}")]
+    DType { path: PathBuf, key: String, expected: String, found: String },
+    #[error("{path}: key `{key}` holds a non-finite value ({value}) at flat index {index}")]
+    NonFinite { path: PathBuf, key: String, index: usize, value: f64 },
+    #[error("{path}: key `{key}`: {message}")]
+    Invalid { path: PathBuf, key: String, message: String },
+}
+
+pub type Result<T, E = IoError> = std::result::Result<T, E>;
+
+/// Typed array storage, C order.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Data {
+    F64(Vec<f64>),
+    F32(Vec<f32>),
+    I64(Vec<i64>),
+    U64(Vec<u64>),
+    Bool(Vec<bool>),
+    /// Unicode (`<U…`) or byte (`|S…`) strings, decoded (bytes as UTF-8, lossily).
+    Str(Vec<String>),
+}
+
+impl Data {
+    fn len(&self) -> usize {
+        match self {
+            Data::F64(v) => v.len(),
+            Data::F32(v) => v.len(),
+            Data::I64(v) => v.len(),
+            Data::U64(v) => v.len(),
+            Data::Bool(v) => v.len(),
+            Data::Str(v) => v.len(),
+        }
+    }
+
+    fn dtype_name(&self) -> &'static str {
+        match self {
+            Data::F64(_) => "float64",
+            Data::F32(_) => "float32",
+            Data::I64(_) => "int64",
+            Data::U64(_) => "uint64",
+            Data::Bool(_) => "bool",
+            Data::Str(_) => "str",
+        }
+    }
+
+    fn permute(&self, perm: &[usize]) -> Data {
+        fn p<T: Clone>(v: &[T], perm: &[usize]) -> Vec<T> {
+            perm.iter().map(|&i| v[i].clone()).collect()
+        }
+        match self {
+            Data::F64(v) => Data::F64(p(v, perm)),
+            Data::F32(v) => Data::F32(p(v, perm)),
+            Data::I64(v) => Data::I64(p(v, perm)),
+            Data::U64(v) => Data::U64(p(v, perm)),
+            Data::Bool(v) => Data::Bool(p(v, perm)),
+            Data::Str(v) => Data::Str(p(v, perm)),
+        }
+    }
+}
+
+/// One array: shape plus data.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Array {
+    pub shape: Vec<usize>,
+    pub data: Data,
+}
+
+impl Array {
+    pub fn f32(shape: &[usize], data: Vec<f32>) -> Array {
+        debug_assert_eq!(shape.iter().product::<usize>(), data.len());
+        Array { shape: shape.to_vec(), data: Data::F32(data) }
+    }
+    pub fn f64(shape: &[usize], data: Vec<f64>) -> Array {
+        debug_assert_eq!(shape.iter().product::<usize>(), data.len());
+        Array { shape: shape.to_vec(), data: Data::F64(data) }
+    }
+    pub fn i64(shape: &[usize], data: Vec<i64>) -> Array {
+        debug_assert_eq!(shape.iter().product::<usize>(), data.len());
+        Array { shape: shape.to_vec(), data: Data::I64(data) }
+    }
+    pub fn bool(shape: &[usize], data: Vec<bool>) -> Array {
+        debug_assert_eq!(shape.iter().product::<usize>(), data.len());
+        Array { shape: shape.to_vec(), data: Data::Bool(data) }
+    }
+    /// A 0-d string array (as numpy writes `np.array("male")`).
+    pub fn string(s: &str) -> Array {
+        Array { shape: vec![], data: Data::Str(vec![s.to_string()]) }
+    }
+    /// A 0-d float64 scalar.
+    pub fn scalar(x: f64) -> Array {
+        Array { shape: vec![], data: Data::F64(vec![x]) }
+    }
+
+    pub fn len(&self) -> usize {
+        self.data.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.data.len() == 0
+    }
+    pub fn dtype_name(&self) -> &'static str {
+        self.data.dtype_name()
+    }
+
+    /// Numeric values as f64 (bools as 0/1); `None` for strings.
+    pub fn to_f64(&self) -> Option<Vec<f64>> {
+        Some(match &self.data {
+            Data::F64(v) => v.clone(),
+            Data::F32(v) => v.iter().map(|&x| f64::from(x)).collect(),
+            Data::I64(v) => v.iter().map(|&x| x as f64).collect(),
+            Data::U64(v) => v.iter().map(|&x| x as f64).collect(),
+            Data::Bool(v) => v.iter().map(|&x| if x { 1.0 } else { 0.0 }).collect(),
+            Data::Str(_) => return None,
+        })
+    }
+
+    /// Integer values as i64 (floats only when integral); `None` otherwise.
+    pub fn to_i64(&self) -> Option<Vec<i64>> {
+        Some(match &self.data {
+            Data::I64(v) => v.clone(),
+            Data::U64(v) => v.iter().map(|&x| i64::try_from(x).ok()).collect::<Option<_>>()?,
+            Data::Bool(v) => v.iter().map(|&x| i64::from(x)).collect(),
+            Data::F64(v) => v.iter().map(|&x| (x.fract() == 0.0).then_some(x as i64)).collect::<Option<_>>()?,
+            Data::F32(v) => v.iter().map(|&x| (x.fract() == 0.0).then_some(x as i64)).collect::<Option<_>>()?,
+            Data::Str(_) => return None,
+        })
+    }
+}
+
+/// An expected dimension: a fixed size or any size.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Dim {
+    Any,
+    Is(usize),
+}
+
+/// Formats an expected shape like `[N, 3]`, with names for free dimensions.
+pub fn describe_shape(dims: &[Dim]) -> String {
+    let parts: Vec<String> = dims
+        .iter()
+        .enumerate()
+        .map(|(i, d)| match d {
+            Dim::Is(n) => n.to_string(),
+            Dim::Any => ["N", "M", "K", "L"].get(i).map_or("_".to_string(), |s| s.to_string()),
+        })
+        .collect();
+    format!("[{}]", parts.join(", "))
+}
+
+fn shape_matches(shape: &[usize], dims: &[Dim]) -> bool {
+    shape.len() == dims.len()
+        && shape.iter().zip(dims).all(|(&s, d)| match d {
+            Dim::Any => true,
+            Dim::Is(n) => s == *n,
+        })
+}
+
+/// The arrays of one `.npz` file (or one `.npy` file, under the key `arr_0`).
+#[derive(Clone, Debug)]
+pub struct Npz {
+    pub path: PathBuf,
+    pub arrays: BTreeMap<String, Array>,
+    /// Keys of object (pickled) arrays that were not read.
+    pub skipped: Vec<String>,
+}
+
+impl Npz {
+    /// Reads every non-object array of an `.npz` file.
+    pub fn open(path: impl AsRef<Path>) -> Result<Npz> {
+        let path = path.as_ref().to_path_buf();
+        let file = fs::File::open(&path).map_err(|source| IoError::Io { path: path.clone(), source })?;
+        Self::from_reader(io::BufReader::new(file), &path)
+    }
+
+    /// Reads an `.npz` archive from any seekable reader; `path` is used in messages.
+    pub fn from_reader<R: Read + Seek>(reader: R, path: &Path) -> Result<Npz> {
+        let fmt = |message: String| IoError::Format { path: path.to_path_buf(), message };
+        let mut archive = npyz::npz::NpzArchive::new(reader).map_err(|e| fmt(format!("not a zip archive ({e})")))?;
+        let names: Vec<String> = archive.array_names().map(str::to_string).collect();
+        let mut arrays = BTreeMap::new();
+        let mut skipped = Vec::new();
+        for name in names {
+            let npy = archive
+                .by_name(&name)
+                .map_err(|e| fmt(format!("entry `{name}`: {e}")))?
+                .ok_or_else(|| fmt(format!("entry `{name}` vanished")))?;
+            match read_npy_file(npy, path, &name)? {
+                Some(a) => {
+                    arrays.insert(name, a);
+                }
+                None => skipped.push(name),
+            }
+        }
+        Ok(Npz { path: path.to_path_buf(), arrays, skipped })
+    }
+
+    pub fn keys(&self) -> impl Iterator<Item = &str> {
+        self.arrays.keys().map(String::as_str)
+    }
+
+    pub fn contains(&self, key: &str) -> bool {
+        self.arrays.contains_key(key)
+    }
+
+    fn keys_list(&self) -> String {
+        let mut all: Vec<&str> = self.keys().collect();
+        all.extend(self.skipped.iter().map(String::as_str));
+        if all.is_empty() { "none".to_string() } else { all.join(", ") }
+    }
+
+    /// The array under `key`, or an error listing the keys present.
+    pub fn get(&self, key: &str) -> Result<&Array> {
+        self.arrays.get(key).ok_or_else(|| IoError::MissingKey {
+            path: self.path.clone(),
+            key: key.to_string(),
+            found: self.keys_list(),
+        })
+    }
+
+    /// Checks `key`'s shape against `dims`.
+    pub fn check_shape(&self, key: &str, dims: &[Dim]) -> Result<&Array> {
+        let a = self.get(key)?;
+        if !shape_matches(&a.shape, dims) {
+            return Err(IoError::ShapeMismatch {
+                path: self.path.clone(),
+                key: key.to_string(),
+                expected: describe_shape(dims),
+                found: a.shape.clone(),
+            });
+        }
+        Ok(a)
+    }
+
+    /// Numeric data of `key` as f64, shape-checked and checked to be finite.
+    pub fn f64(&self, key: &str, dims: &[Dim]) -> Result<(Vec<usize>, Vec<f64>)> {
+        let a = self.check_shape(key, dims)?;
+        let v = a.to_f64().ok_or_else(|| self.dtype_err(key, "a numeric dtype", a))?;
+        self.check_finite(key, &v)?;
+        Ok((a.shape.clone(), v))
+    }
+
+    /// Integer data of `key`, shape-checked.
+    pub fn i64(&self, key: &str, dims: &[Dim]) -> Result<(Vec<usize>, Vec<i64>)> {
+        let a = self.check_shape(key, dims)?;
+        let v = a.to_i64().ok_or_else(|| self.dtype_err(key, "an integer dtype", a))?;
+        Ok((a.shape.clone(), v))
+    }
+
+    /// A scalar number (0-d, or any array of exactly one element).
+    pub fn scalar(&self, key: &str) -> Result<f64> {
+        let a = self.get(key)?;
+        if a.len() != 1 {
+            return Err(IoError::ShapeMismatch {
+                path: self.path.clone(),
+                key: key.to_string(),
+                expected: "a scalar".to_string(),
+                found: a.shape.clone(),
+            });
+        }
+        let v = a.to_f64().ok_or_else(|| self.dtype_err(key, "a number", a))?;
+        self.check_finite(key, &v)?;
+        Ok(v[0])
+    }
+
+    /// A string scalar: a `<U`/`|S` array of one element.
+    pub fn string(&self, key: &str) -> Result<String> {
+        let a = self.get(key)?;
+        match &a.data {
+            Data::Str(v) if v.len() == 1 => Ok(v[0].clone()),
+            _ => Err(self.dtype_err(key, "a string scalar", a)),
+        }
+    }
+
+    fn dtype_err(&self, key: &str, expected: &str, a: &Array) -> IoError {
+        IoError::DType {
+            path: self.path.clone(),
+            key: key.to_string(),
+            expected: expected.to_string(),
+            found: format!("{} {:?}", a.dtype_name(), a.shape),
+        }
+    }
+
+    /// Errors on the first NaN or infinity in `values`.
+    pub fn check_finite(&self, key: &str, values: &[f64]) -> Result<()> {
+        check_finite(&self.path, key, values)
+    }
+}
+
+/// Errors on the first NaN or infinity in `values`, naming `path` and `key`.
+pub fn check_finite(path: &Path, key: &str, values: &[f64]) -> Result<()> {
+    match values.iter().position(|x| !x.is_finite()) {
+        Some(index) => Err(IoError::NonFinite { path: path.to_path_buf(), key: key.to_string(), index, value: values[index] }),
+        None => Ok(()),
+    }
+}
+
+/// Reads one `.npy` file.
+pub fn read_npy(path: impl AsRef<Path>) -> Result<Array> {
+    let path = path.as_ref();
+    let file = fs::File::open(path).map_err(|source| IoError::Io { path: path.to_path_buf(), source })?;
+    let npy = npyz::NpyFile::new(io::BufReader::new(file))
+        .map_err(|e| IoError::Format { path: path.to_path_buf(), message: e.to_string() })?;
+    read_npy_file(npy, path, "array")?.ok_or_else(|| IoError::DType {
+        path: path.to_path_buf(),
+        key: "array".to_string(),
+        expected: "a numeric, bool or string dtype".to_string(),
+        found: "object (pickled)".to_string(),
+    })
+}
+
+fn read_npy_file<R: Read>(npy: npyz::NpyFile<R>, path: &Path, key: &str) -> Result<Option<Array>> {
+    if npy.uses_pickled_array() {
+        return Ok(None);
+    }
+    let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
+    let fortran = npy.order() == npyz::Order::Fortran;
+    let dtype = npy.dtype();
+    let bad = |message: String| IoError::Format { path: path.to_path_buf(), message: format!("entry `{key}`: {message}") };
+    let unsupported = || IoError::DType {
+        path: path.to_path_buf(),
+        key: key.to_string(),
+        expected: "bool, int, uint, float32/64 or string".to_string(),
+        found: dtype.descr(),
+    };
+    let DType::Plain(ts) = &dtype else { return Err(unsupported()) };
+    let size = ts.size_field();
+    let data = match (ts.type_char(), size) {
+        (TypeChar::Float, 8) => Data::F64(npy.into_vec::<f64>().map_err(|e| bad(e.to_string()))?),
+        (TypeChar::Float, 4) => Data::F32(npy.into_vec::<f32>().map_err(|e| bad(e.to_string()))?),
+        (TypeChar::Float, 2) => return Err(unsupported()),
+        (TypeChar::Int, 8) => Data::I64(npy.into_vec::<i64>().map_err(|e| bad(e.to_string()))?),
+        (TypeChar::Int, 4) => Data::I64(to_i64(npy.into_vec::<i32>().map_err(|e| bad(e.to_string()))?)),
+        (TypeChar::Int, 2) => Data::I64(to_i64(npy.into_vec::<i16>().map_err(|e| bad(e.to_string()))?)),
+        (TypeChar::Int, 1) => Data::I64(to_i64(npy.into_vec::<i8>().map_err(|e| bad(e.to_string()))?)),
+        (TypeChar::Uint, 8) => Data::U64(npy.into_vec::<u64>().map_err(|e| bad(e.to_string()))?),
+        (TypeChar::Uint, 4) => Data::I64(to_i64(npy.into_vec::<u32>().map_err(|e| bad(e.to_string()))?)),
+        (TypeChar::Uint, 2) => Data::I64(to_i64(npy.into_vec::<u16>().map_err(|e| bad(e.to_string()))?)),
+        (TypeChar::Uint, 1) => Data::I64(to_i64(npy.into_vec::<u8>().map_err(|e| bad(e.to_string()))?)),
+        (TypeChar::Bool, 1) => Data::Bool(npy.into_vec::<bool>().map_err(|e| bad(e.to_string()))?),
+        (TypeChar::UnicodeStr, _) => {
+            let v: Vec<Vec<char>> = npy.into_vec().map_err(|e| bad(e.to_string()))?;
+            Data::Str(v.into_iter().map(|c| c.into_iter().collect::<String>().trim_end_matches('\0').to_string()).collect())
+        }
+        (TypeChar::ByteStr, _) => {
+            let v: Vec<Vec<u8>> = npy.into_vec().map_err(|e| bad(e.to_string()))?;
+            Data::Str(v.into_iter().map(|b| String::from_utf8_lossy(&b).trim_end_matches('\0').to_string()).collect())
+        }
+        _ => return Err(unsupported()),
+    };
+    let expected: usize = shape.iter().product();
+    if data.len() != expected {
+        return Err(bad(format!("holds {} values for shape {shape:?}", data.len())));
+    }
+    let data = if fortran && shape.len() > 1 { data.permute(&fortran_to_c(&shape)) } else { data };
+    Ok(Some(Array { shape, data }))
+}
+
+fn to_i64<T: Copy + Into<i64>>(v: Vec<T>) -> Vec<i64> {
+    v.into_iter().map(Into::into).collect()
+}
+
+/// For each C-order flat index, the Fortran-order flat index of the same element.
+fn fortran_to_c(shape: &[usize]) -> Vec<usize> {
+    let n: usize = shape.iter().product();
+    let mut f_strides = vec![1usize; shape.len()];
+    for i in 1..shape.len() {
+        f_strides[i] = f_strides[i - 1] * shape[i - 1];
+    }
+    let mut out = Vec::with_capacity(n);
+    let mut idx = vec![0usize; shape.len()];
+    for _ in 0..n {
+        out.push(idx.iter().zip(&f_strides).map(|(i, s)| i * s).sum());
+        for d in (0..shape.len()).rev() {
+            idx[d] += 1;
+            if idx[d] < shape[d] {
+                break;
+            }
+            idx[d] = 0;
+        }
+    }
+    out
+}
+
+/// Builds an `.npz` file in memory, then writes it atomically.
+#[derive(Default, Debug)]
+pub struct NpzWriter {
+    arrays: Vec<(String, Array)>,
+}
+
+impl NpzWriter {
+    pub fn new() -> NpzWriter {
+        NpzWriter::default()
+    }
+
+    pub fn add(&mut self, name: &str, array: Array) -> &mut Self {
+        self.arrays.push((name.to_string(), array));
+        self
+    }
+
+    /// Serialises to zip bytes (stored, no compression, as `np.savez`).
+    pub fn to_bytes(&self) -> io::Result<Vec<u8>> {
+        let mut cursor = io::Cursor::new(Vec::new());
+        {
+            let mut zip = zip::ZipWriter::new(&mut cursor);
+            let opts = zip::write::FileOptions::default().compression_method(zip::CompressionMethod::Stored).large_file(true);
+            for (name, a) in &self.arrays {
+                zip.start_file(format!("{name}.npy"), opts).map_err(io::Error::other)?;
+                let mut buf = Vec::new();
+                write_npy_to(&mut buf, a)?;
+                zip.write_all(&buf)?;
+            }
+            zip.finish().map_err(io::Error::other)?;
+        }
+        Ok(cursor.into_inner())
+    }
+
+    /// Writes the archive atomically (temporary file in the same folder, then rename).
+    pub fn write(&self, path: impl AsRef<Path>) -> Result<()> {
+        let path = path.as_ref();
+        let bytes = self.to_bytes().map_err(|source| IoError::Io { path: path.to_path_buf(), source })?;
+        write_atomic_bytes(path, &bytes)
+    }
+}
+
+/// Writes one array as `.npy`, atomically.
+pub fn write_npy(path: impl AsRef<Path>, array: &Array) -> Result<()> {
+    let path = path.as_ref();
+    let mut buf = Vec::new();
+    write_npy_to(&mut buf, array).map_err(|source| IoError::Io { path: path.to_path_buf(), source })?;
+    write_atomic_bytes(path, &buf)
+}
+
+fn write_npy_to<W: Write>(w: &mut W, a: &Array) -> io::Result<()> {
+    let shape: Vec<u64> = a.shape.iter().map(|&d| d as u64).collect();
+    macro_rules! plain {
+        ($t:ty, $v:expr) => {{
+            let mut wr = npyz::WriteOptions::<$t>::new().default_dtype().shape(&shape).writer(&mut *w).begin_nd()?;
+            wr.extend($v.iter().copied())?;
+            wr.finish()?;
+        }};
+    }
+    match &a.data {
+        Data::F64(v) => plain!(f64, v),
+        Data::F32(v) => plain!(f32, v),
+        Data::I64(v) => plain!(i64, v),
+        Data::U64(v) => plain!(u64, v),
+        Data::Bool(v) => plain!(bool, v),
+        Data::Str(v) => {
+            let width = v.iter().map(|s| s.chars().count()).max().unwrap_or(0).max(1);
+            let dtype = DType::Plain(format!("<U{width}").parse().map_err(io::Error::other)?);
+            let mut wr = npyz::WriteOptions::<Vec<char>>::new().dtype(dtype).shape(&shape).writer(&mut *w).begin_nd()?;
+            for s in v {
+                wr.push(&s.chars().collect::<Vec<char>>())?;
+            }
+            wr.finish()?;
+        }
+    }
+    Ok(())
+}
+
+impl fmt::Display for Dim {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Dim::Any => write!(f, "_"),
+            Dim::Is(n) => write!(f, "{n}"),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,256 @@
+//! Project automation (`cargo xtask …`).
+//!
+//! xtask never links libtorch. It prepares the environment (a Python venv holding the PyPI torch
+//! wheel, whose bundled libtorch the Rust crates link against, plus numpy and `smplx` for the
+//! reference tests) and then runs `cargo` or the `lemo` binary with that environment.
+
+use std::env;
+use std::ffi::OsString;
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, ExitCode};
+
+/// Wheels installed `--no-deps` into the venv. tch 0.26 needs libtorch 2.13.0; PyPI's torch wheel
+/// is the only source reachable here, and `--no-deps` keeps pip from pulling the rest of the CUDA
+/// stack. The nvidia-* wheels are what `import torch` needs to load.
+const REQUIREMENTS: &[&str] = &[
+    "torch==2.13.0",
+    "nvidia-cuda-runtime==13.0.96",
+    "nvidia-cuda-cupti==13.0.85",
+    "nvidia-cudnn-cu13==9.20.0.48",
+    "nvidia-cublas==13.1.1.3",
+    "nvidia-nccl-cu13==2.29.7",
+    "nvidia-cufft==12.0.0.61",
+    "nvidia-cusparse==12.6.3.3",
+    "nvidia-nvjitlink==13.5.79",
+    "nvidia-cusparselt-cu13==0.8.1",
+    "nvidia-curand==10.4.0.35",
+    "nvidia-cuda-nvrtc==13.0.88",
+    "nvidia-nvshmem-cu13==3.4.5",
+    "nvidia-cufile==1.15.1.6",
+    "numpy==2.4.6",
+    "filelock",
+    "typing-extensions",
+    "sympy",
+    "mpmath",
+    "networkx",
+    "jinja2",
+    "MarkupSafe",
+    "fsspec",
+    "smplx==0.1.28",
+];
+
+const USAGE: &str = "\
+usage: cargo xtask <command> [args]
+
+commands:
+  setup                         create or check the libtorch/Python venv (idempotent)
+  test [CARGO TEST ARGS]        every test, PyTorch/smplx reference checks included
+  lemo -- ARGS                  build (release) and run the `lemo` binary
+  bench body                    body-model forward+backward benchmark against smplx
+  convert-model IN.pkl OUT.npz  convert an SMPL-X .pkl model file to .npz (no chumpy needed)
+  env                           print the environment variables the other commands set
+";
+
+fn main() -> ExitCode {
+    let args: Vec<String> = env::args().skip(1).collect();
+    match run(&args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(msg) => {
+            eprintln!("xtask: {msg}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: &[String]) -> Result<(), String> {
+    let Some(cmd) = args.first() else {
+        eprint!("{USAGE}");
+        return Err("no command given".into());
+    };
+    let rest = &args[1..];
+    match cmd.as_str() {
+        "setup" => setup().map(|_| ()),
+        "env" => {
+            let venv = setup()?;
+            for (k, v) in venv.env_vars() {
+                println!("export {}={}", k, v.to_string_lossy());
+            }
+            Ok(())
+        }
+        "test" => {
+            let venv = setup()?;
+            let mut c = venv.cargo();
+            c.args(["test", "--workspace", "--release"]).args(rest);
+            status(c, "cargo test")
+        }
+        "lemo" => {
+            let venv = setup()?;
+            let rest: Vec<&String> = rest.iter().skip_while(|a| a.as_str() == "--").collect();
+            run_lemo(&venv, &rest)
+        }
+        "bench" => {
+            let venv = setup()?;
+            match rest.first().map(String::as_str) {
+                Some("body") => bench_body(&venv, &rest[1..]),
+                other => Err(format!("unknown benchmark {other:?}; available: body")),
+            }
+        }
+        "convert-model" => {
+            let [input, output] = rest else {
+                return Err("usage: cargo xtask convert-model IN.pkl OUT.npz".into());
+            };
+            let venv = setup()?;
+            let script = repo_root().join("xtask/py/convert_model.py");
+            let mut c = Command::new(venv.python());
+            c.arg(script).arg(input).arg(output);
+            status(c, "convert_model.py")
+        }
+        "help" | "--help" | "-h" => {
+            print!("{USAGE}");
+            Ok(())
+        }
+        other => {
+            eprint!("{USAGE}");
+            Err(format!("unknown command `{other}`"))
+        }
+    }
+}
+
+/// The set-up venv and the environment derived from it.
+struct Venv {
+    dir: PathBuf,
+}
+
+impl Venv {
+    fn python(&self) -> PathBuf {
+        self.dir.join("bin/python")
+    }
+
+    fn site_packages(&self) -> Result<PathBuf, String> {
+        let lib = self.dir.join("lib");
+        let entries = fs::read_dir(&lib).map_err(|e| format!("reading {}: {e}", lib.display()))?;
+        for entry in entries.flatten() {
+            let p = entry.path().join("site-packages");
+            if entry.file_name().to_string_lossy().starts_with("python") && p.is_dir() {
+                return Ok(p);
+            }
+        }
+        Err(format!("no python*/site-packages under {}", lib.display()))
+    }
+
+    fn libtorch(&self) -> PathBuf {
+        // `site_packages` has been checked by `setup` before any Venv is handed out.
+        self.site_packages().unwrap_or_default().join("torch")
+    }
+
+    /// Variables for building and running the Rust crates. They are kept byte-for-byte stable,
+    /// because a change rebuilds torch-sys.
+    fn env_vars(&self) -> Vec<(&'static str, OsString)> {
+        vec![
+            ("LIBTORCH", self.libtorch().into_os_string()),
+            ("LEMO_PYTHON", self.python().into_os_string()),
+        ]
+    }
+
+    fn cargo(&self) -> Command {
+        let mut c = Command::new(env::var_os("CARGO").unwrap_or_else(|| "cargo".into()));
+        c.current_dir(repo_root());
+        for (k, v) in self.env_vars() {
+            c.env(k, v);
+        }
+        // torch-sys would otherwise try to find a Python torch on its own.
+        c.env_remove("LIBTORCH_USE_PYTORCH");
+        c
+    }
+}
+
+fn repo_root() -> PathBuf {
+    let manifest = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    manifest.parent().map(Path::to_path_buf).unwrap_or(manifest)
+}
+
+/// `$LEMO_CACHE_DIR`, else `$XDG_CACHE_HOME/lemo`, else `~/.cache/lemo`: one per user, shared by
+/// every clone and CI run.
+fn cache_dir() -> Result<PathBuf, String> {
+    if let Some(d) = env::var_os("LEMO_CACHE_DIR") {
+        return Ok(PathBuf::from(d));
+    }
+    if let Some(d) = env::var_os("XDG_CACHE_HOME").filter(|d| !d.is_empty()) {
+        return Ok(PathBuf::from(d).join("lemo"));
+    }
+    let home = env::var_os("HOME").ok_or("neither LEMO_CACHE_DIR, XDG_CACHE_HOME nor HOME is set")?;
+    Ok(PathBuf::from(home).join(".cache/lemo"))
+}
+
+fn setup() -> Result<Venv, String> {
+    let dir = cache_dir()?.join("venv");
+    let venv = Venv { dir };
+    let stamp = venv.dir.join("lemo-setup.txt");
+    let wanted = REQUIREMENTS.join("\n") + "\n";
+    if fs::read_to_string(&stamp).ok().as_deref() == Some(wanted.as_str()) && venv.python().exists() {
+        venv.site_packages()?;
+        return Ok(venv);
+    }
+    eprintln!("xtask: setting up the libtorch/Python venv at {} (one time, ~1 GB download)", venv.dir.display());
+    if !venv.python().exists() {
+        fs::create_dir_all(&venv.dir).map_err(|e| format!("creating {}: {e}", venv.dir.display()))?;
+        let python = find_system_python()?;
+        let mut c = Command::new(&python);
+        c.args(["-m", "venv"]).arg(&venv.dir);
+        status(c, "python -m venv")?;
+    }
+    let mut c = Command::new(venv.python());
+    c.args(["-m", "pip", "install", "--no-deps", "--disable-pip-version-check", "-q"]);
+    c.args(REQUIREMENTS);
+    status(c, "pip install")?;
+    let mut c = Command::new(venv.python());
+    c.args(["-c", "import torch, numpy, smplx; assert torch.__version__.startswith('2.13.0'), torch.__version__"]);
+    status(c, "checking the venv (import torch, numpy, smplx)")?;
+    venv.site_packages()?;
+    let tmp = stamp.with_extension("tmp");
+    fs::write(&tmp, &wanted).map_err(|e| format!("writing {}: {e}", tmp.display()))?;
+    fs::rename(&tmp, &stamp).map_err(|e| format!("writing {}: {e}", stamp.display()))?;
+    Ok(venv)
+}
+
+fn find_system_python() -> Result<PathBuf, String> {
+    for name in ["python3.11", "python3", "python"] {
+        let ok = Command::new(name)
+            .args(["-c", "import sys, venv; assert sys.version_info >= (3, 10)"])
+            .status()
+            .map(|s| s.success())
+            .unwrap_or(false);
+        if ok {
+            return Ok(PathBuf::from(name));
+        }
+    }
+    Err("no Python >= 3.10 with the venv module found on PATH".into())
+}
+
+fn status(mut c: Command, what: &str) -> Result<(), String> {
+    let st = c.status().map_err(|e| format!("{what}: could not start: {e}"))?;
+    if st.success() { Ok(()) } else { Err(format!("{what} failed ({st})")) }
+}
+
+fn build_lemo(venv: &Venv) -> Result<PathBuf, String> {
+    let mut c = venv.cargo();
+    c.args(["build", "--release", "-p", "lemo", "--bin", "lemo"]);
+    status(c, "cargo build -p lemo")?;
+    Ok(repo_root().join("target/release/lemo"))
+}
+
+fn run_lemo(venv: &Venv, args: &[&String]) -> Result<(), String> {
+    let bin = build_lemo(venv)?;
+    let mut c = Command::new(bin);
+    c.args(args);
+    status(c, "lemo")
+}
+
+fn bench_body(venv: &Venv, args: &[String]) -> Result<(), String> {
+    let bin = build_lemo(venv)?;
+    let script = repo_root().join("crates/lemo-body/bench/bench_body.py");
+    let mut c = Command::new(venv.python());
+    c.arg(script).arg("--lemo").arg(bin).args(args);
+    status(c, "bench_body.py")
+}
