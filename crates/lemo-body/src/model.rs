@@ -49,8 +49,8 @@ pub struct LoadOptions {
     /// `Kind::Float` (default) or `Kind::Double`.
     pub kind: Kind,
     pub device: Device,
-    /// Shape coefficients used (`None`: `smplx`'s rule — up to 300 for v1.1 files, 10 otherwise,
-    /// capped by the file).
+    /// Shape coefficients used (`None`: 10, `smplx`'s default). At most 300 for v1.1 files
+    /// (400 shapedirs columns), 10 for v1.0 layouts.
     pub num_betas: Option<usize>,
     /// Expression coefficients used (`None`: 10, capped by the file).
     pub num_expression: Option<usize>,
@@ -113,8 +113,11 @@ impl Shaped {
 /// matrix product per group instead of one `[V, J]` product.
 #[derive(Debug)]
 struct SkinGroup {
-    joints: Tensor,  // [Jg] int64
-    weights: Tensor, // [Vg, Jg]
+    /// `[Jg, J]` one-hot rows selecting the group's joints (a matrix product, whose backward is
+    /// another small product, instead of an index gather with a scatter in its backward).
+    select: Tensor,
+    /// `[Vg, Jg]` the group's weights.
+    weights: Tensor,
 }
 
 /// A loaded SMPL-X body model on a device.
@@ -220,12 +223,13 @@ impl BodyModel {
 
         // smplx's shape/expression column rules
         let (max_betas, expr_start, max_expr) = if s_total >= 400 { (300, 300, 100) } else { (s_total.min(10), 10, s_total.saturating_sub(10).min(10)) };
-        let num_betas = opts.num_betas.unwrap_or(max_betas).min(max_betas);
+        let num_betas = opts.num_betas.unwrap_or(10).min(max_betas);
         let num_expression = opts.num_expression.unwrap_or(10).min(max_expr);
-        if let Some(n) = opts.num_betas {
-            if n > max_betas {
-                return Err(invalid("shapedirs", format!("{n} betas requested, the file provides {max_betas}")));
-            }
+        if let Some(n) = opts.num_betas.filter(|&n| n > max_betas) {
+            return Err(invalid("shapedirs", format!("{n} betas requested, the file provides {max_betas}")));
+        }
+        if let Some(n) = opts.num_expression.filter(|&n| n > max_expr) {
+            return Err(invalid("shapedirs", format!("{n} expression coefficients requested, the file provides {max_expr}")));
         }
 
         // hands
@@ -335,7 +339,14 @@ impl BodyModel {
                     w.push(b.weights[vi * j + k as usize]);
                 }
             }
-            skin.push(SkinGroup { joints: ti(&joints, &[joints.len() as i64]), weights: t64(&w, &[members.len() as i64, joints.len() as i64]) });
+            let mut select = vec![0.0; joints.len() * j];
+            for (row, &k) in joints.iter().enumerate() {
+                select[row * j + k as usize] = 1.0;
+            }
+            skin.push(SkinGroup {
+                select: t64(&select, &[joints.len() as i64, j as i64]),
+                weights: t64(&w, &[members.len() as i64, joints.len() as i64]),
+            });
             order.extend(members.iter().map(|&x| x as i64));
         }
         let mut inverse = vec![0i64; v];
@@ -610,16 +621,18 @@ impl BodyModel {
         let a = Tensor::cat(&[r_world.reshape([b, j, 9]), a_t], 2); // [B,J,12]
         let a_jm = a.permute([1, 0, 2]).reshape([j, b * 12]); // [J, B*12]
 
-        // skinning: T_v = Σ_j w_vj A_j, by groups of vertices with few joints
+        // skinning: T_v = Σ_j w_vj A_j, by groups of vertices with few joints, in a vertex-major
+        // [V, B, ·] layout so that restoring the file's vertex order is a gather along dim 0
         let mut blocks = Vec::with_capacity(self.skin.len());
         for g in &self.skin {
-            blocks.push(g.weights.matmul(&a_jm.index_select(0, &g.joints)));
+            blocks.push(g.weights.matmul(&g.select.matmul(&a_jm)));
         }
-        let t = Tensor::cat(&blocks, 0).view([v, b, 12]).permute([1, 0, 2]); // [B,V,12]
-        let tr = t.narrow(2, 0, 9).view([b, v, 3, 3]);
+        let t = Tensor::cat(&blocks, 0).view([v, b, 12]);
+        let tr = t.narrow(2, 0, 9).view([v, b, 3, 3]);
         let tt = t.narrow(2, 9, 3);
+        let v_posed = v_posed.permute([1, 0, 2]); // [V,B,3]
         let verts_internal = (tr * v_posed.unsqueeze(2)).sum_dim_intlist([-1].as_slice(), false, None::<Kind>) + tt;
-        let vertices = verts_internal.index_select(1, &self.inverse); // file vertex order
+        let vertices = verts_internal.index_select(0, &self.inverse).permute([1, 0, 2]); // [B,V,3] file order
 
         let mut joints = vec![t_world];
         if let Some(ids) = &self.extra_vertex_ids {
@@ -632,7 +645,7 @@ impl BodyModel {
         }
         let joints = Tensor::cat(&joints, 1);
         let tr = transl.unsqueeze(1);
-        Ok(BodyOutput { vertices: vertices + &tr, joints: joints + tr })
+        Ok(BodyOutput { vertices: (vertices + &tr).contiguous(), joints: joints + tr })
     }
 }
 

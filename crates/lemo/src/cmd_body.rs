@@ -12,6 +12,8 @@ use tch::{Device, Kind, Tensor};
 pub enum BodyCmd {
     /// Evaluate the model for a batch of parameters: writes `vertices` [B,V,3] and `joints` [B,J,3].
     Eval(EvalArgs),
+    /// Time forward + backward passes (vertices and joints, gradients for pose and shape); prints JSON.
+    Bench(BenchArgs),
     /// Print a summary of a model file as JSON.
     Info {
         /// SMPL-X model file (.npz).
@@ -52,6 +54,31 @@ pub struct EvalArgs {
     device: String,
 }
 
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// SMPL-X model file (.npz).
+    #[arg(long)]
+    model: PathBuf,
+    /// Frames per batch.
+    #[arg(long, default_value_t = 100)]
+    batch: i64,
+    /// Timed iterations (after 2 warm-up iterations).
+    #[arg(long, default_value_t = 10)]
+    iters: usize,
+    /// Shape coefficients (betas).
+    #[arg(long, default_value_t = 10)]
+    num_betas: usize,
+    /// Keep betas fixed and reuse the cached shape terms (gradients for pose only).
+    #[arg(long)]
+    fixed_shape: bool,
+    /// Arithmetic precision.
+    #[arg(long, value_enum, default_value = "f32")]
+    precision: Precision,
+    /// libtorch intra-op threads (default: libtorch's choice).
+    #[arg(long)]
+    threads: Option<i32>,
+}
+
 pub const PARAM_NAMES: [&str; 10] = [
     "betas", "expression", "global_orient", "body_pose", "jaw_pose", "leye_pose", "reye_pose", "left_hand_pose", "right_hand_pose", "transl",
 ];
@@ -80,6 +107,7 @@ pub fn parse_device(s: &str) -> anyhow::Result<Device> {
 pub fn run(cmd: BodyCmd) -> anyhow::Result<()> {
     match cmd {
         BodyCmd::Eval(a) => eval(a),
+        BodyCmd::Bench(a) => bench(a),
         BodyCmd::Info { model } => {
             let m = BodyModel::load(&model, &LoadOptions::default())?;
             let info = serde_json::json!({
@@ -103,12 +131,21 @@ fn eval(a: EvalArgs) -> anyhow::Result<()> {
         Precision::F64 => Kind::Double,
     };
     let device = parse_device(&a.device)?;
-    let opts = LoadOptions { kind, device, hand_pca: a.num_pca_comps, flat_hand_mean: a.flat_hand_mean, ..LoadOptions::default() };
-    let model = BodyModel::load(&a.model, &opts)?;
     let npz = Npz::open(&a.params)?;
     if let Some(unknown) = npz.keys().chain(npz.skipped.iter().map(String::as_str)).find(|k| !PARAM_NAMES.contains(k)) {
         bail!("{}: unknown parameter `{unknown}` (expected any of {})", a.params.display(), PARAM_NAMES.join(", "));
     }
+    // as many shape / expression coefficients as given (the model checks them against the file)
+    let width = |key: &str| npz.get(key).ok().and_then(|t| t.shape.get(1).copied());
+    let opts = LoadOptions {
+        kind,
+        device,
+        num_betas: width("betas").filter(|&w| w > 10),
+        num_expression: width("expression").filter(|&w| w > 10),
+        hand_pca: a.num_pca_comps,
+        flat_hand_mean: a.flat_hand_mean,
+    };
+    let model = BodyModel::load(&a.model, &opts)?;
     let get = |name: &str| -> anyhow::Result<Option<Tensor>> {
         if !npz.contains(name) {
             return Ok(None);
@@ -139,5 +176,66 @@ fn eval(a: EvalArgs) -> anyhow::Result<()> {
     w.add("vertices", to_array(&out.vertices)?).add("joints", to_array(&out.joints)?);
     w.write(&a.out)?;
     tracing::info!(vertices = ?out.vertices.size(), joints = ?out.joints.size(), out = %a.out.display(), "wrote");
+    Ok(())
+}
+
+fn bench(a: BenchArgs) -> anyhow::Result<()> {
+    if let Some(t) = a.threads {
+        tch::set_num_threads(t);
+    }
+    let kind = match a.precision {
+        Precision::F32 => Kind::Float,
+        Precision::F64 => Kind::Double,
+    };
+    let opts = LoadOptions { kind, num_betas: Some(a.num_betas), flat_hand_mean: true, ..LoadOptions::default() };
+    let model = BodyModel::load(&a.model, &opts)?;
+    tch::manual_seed(0);
+    let o = (kind, Device::Cpu);
+    let b = a.batch;
+    let betas = (Tensor::randn([b, a.num_betas as i64], o) * 0.5).set_requires_grad(!a.fixed_shape);
+    let pose = |n: i64, s: f64| (Tensor::randn([b, n], o) * s).set_requires_grad(true);
+    let (go, bp, lh, rh, tr) = (pose(3, 0.5), pose(63, 0.3), pose(45, 0.2), pose(45, 0.2), pose(3, 1.0));
+    let cached = if a.fixed_shape { Some(tch::no_grad(|| model.shape(Some(&betas), None))?) } else { None };
+    let step = || -> anyhow::Result<()> {
+        let params = BodyParams {
+            betas: Some(betas.shallow_clone()),
+            global_orient: Some(go.shallow_clone()),
+            body_pose: Some(bp.shallow_clone()),
+            left_hand_pose: Some(lh.shallow_clone()),
+            right_hand_pose: Some(rh.shallow_clone()),
+            transl: Some(tr.shallow_clone()),
+            ..BodyParams::default()
+        };
+        let out = match &cached {
+            Some(s) => model.forward_shaped(s, &params)?,
+            None => model.forward(&params)?,
+        };
+        let loss = out.vertices.square().sum(kind) + out.joints.square().sum(kind);
+        loss.backward();
+        for t in [&betas, &go, &bp, &lh, &rh, &tr] {
+            let mut g = t.grad();
+            if g.defined() {
+                let _ = g.zero_();
+            }
+        }
+        Ok(())
+    };
+    for _ in 0..2 {
+        step()?;
+    }
+    let t0 = std::time::Instant::now();
+    for _ in 0..a.iters {
+        step()?;
+    }
+    let ms = t0.elapsed().as_secs_f64() * 1e3 / a.iters as f64;
+    let info = serde_json::json!({
+        "model": a.model.display().to_string(),
+        "batch": b,
+        "iters": a.iters,
+        "fixed_shape": a.fixed_shape,
+        "threads": tch::get_num_threads(),
+        "ms_per_iter": ms,
+    });
+    println!("{info}");
     Ok(())
 }
