@@ -1,0 +1,102 @@
+//! The optimisers against torch.optim (reference script tests/reference/optim_ref.py).
+
+use std::path::PathBuf;
+
+use lemo_fit::optim::{Adam, Lbfgs, LbfgsConfig};
+use lemo_io::Npz;
+use tch::{Kind, Tensor};
+
+fn t(npz: &Npz, key: &str) -> Tensor {
+    let a = npz.get(key).unwrap();
+    let shape: Vec<i64> = a.shape.iter().map(|&d| d as i64).collect();
+    Tensor::from_slice(&a.to_f64().unwrap()).reshape(shape)
+}
+
+fn reference() -> (tempfile::TempDir, Npz) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("optim.npz");
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/reference/optim_ref.py");
+    lemo_io::reference::run_script(&script, &[out.as_os_str()]).expect("reference script");
+    let npz = Npz::open(&out).unwrap();
+    (dir, npz)
+}
+
+#[test]
+fn adam_follows_torch_step_for_step() {
+    let (_dir, r) = reference();
+    let a = t(&r, "adam_a0").set_requires_grad(true);
+    let b = t(&r, "adam_b0").set_requires_grad(true);
+    let target = t(&r, "adam_target");
+    let traj = t(&r, "adam_traj");
+    let params = [a.shallow_clone(), b.shallow_clone()];
+    let mut opt = Adam::new(&params, 0.05);
+    for i in 0..30 {
+        for p in &params {
+            let mut g = p.grad();
+            if g.defined() {
+                let _ = g.zero_();
+            }
+        }
+        let loss = (&a - &target).pow_tensor_scalar(4).sum(Kind::Double) + b.square().sum(Kind::Double) * a.sum(Kind::Double).square();
+        loss.backward();
+        opt.step(&params);
+        let now = Tensor::cat(&[a.detach().reshape([-1]), b.detach().reshape([-1])], 0);
+        let err = (now - traj.get(i)).abs().max().double_value(&[]);
+        assert!(err < 1e-12, "step {i}: {err:e}");
+    }
+}
+
+#[test]
+fn lbfgs_reaches_torchs_solutions() {
+    let (_dir, r) = reference();
+    // Rosenbrock from (−1.2, 1)
+    let x = Tensor::from_slice(&[-1.2f64, 1.0]).set_requires_grad(true);
+    let params = [x.shallow_clone()];
+    let mut opt = Lbfgs::new(LbfgsConfig { max_iter: 200, ..LbfgsConfig::default() });
+    let mut closure = || {
+        let mut g = x.grad();
+        if g.defined() {
+            let _ = g.zero_();
+        }
+        let (x0, x1) = (x.get(0), x.get(1));
+        let loss = (-&x0 + 1.0).square() + (x1 - x0.square()).square() * 100.0;
+        loss.backward();
+        Ok(loss.double_value(&[]))
+    };
+    opt.step(&params, &mut closure).unwrap();
+    let want = t(&r, "rosen_x");
+    let err = (x.detach() - &want).abs().max().double_value(&[]);
+    assert!(err < 1e-6, "rosenbrock: {:?} vs {:?}", Vec::<f64>::try_from(x.detach()).unwrap(), Vec::<f64>::try_from(&want).unwrap());
+    // both stop on the loss-change tolerance (1e-9), i.e. within ~1e-4 of the optimum (1, 1)
+    assert!((x.double_value(&[0]) - 1.0).abs() < 1e-4 && (x.double_value(&[1]) - 1.0).abs() < 1e-4);
+    assert!(opt.evals < 250, "{} evaluations", opt.evals);
+
+    // least squares: the normal-equation solution
+    let a = t(&r, "ls_A");
+    let y = t(&r, "ls_y");
+    let w = Tensor::zeros([8], (Kind::Double, tch::Device::Cpu)).set_requires_grad(true);
+    let params = [w.shallow_clone()];
+    let mut opt = Lbfgs::new(LbfgsConfig { max_iter: 100, ..LbfgsConfig::default() });
+    let mut closure = || {
+        let mut g = w.grad();
+        if g.defined() {
+            let _ = g.zero_();
+        }
+        let loss = (a.matmul(&w) - &y).square().sum(Kind::Double);
+        loss.backward();
+        Ok(loss.double_value(&[]))
+    };
+    opt.step(&params, &mut closure).unwrap();
+    let err = (w.detach() - t(&r, "ls_w")).abs().max().double_value(&[]);
+    assert!(err < 1e-8, "least squares: {err:e}");
+}
+
+#[test]
+fn lbfgs_reports_a_non_finite_objective() {
+    let x = Tensor::from_slice(&[1.0f64]).set_requires_grad(true);
+    let params = [x.shallow_clone()];
+    let mut opt = Lbfgs::new(LbfgsConfig::default());
+    let mut closure = || Ok(f64::NAN);
+    let e = opt.step(&params, &mut closure).unwrap_err().to_string();
+    assert!(e.contains("not finite"), "{e}");
+}
