@@ -1,0 +1,468 @@
+//! Stage configurations: one validated struct per optimisation stage, read from TOML or JSON,
+//! with presets that reproduce LEMO's settings (`presets/*.toml`).
+//!
+//! Unknown keys are errors (a typo never silently falls back to a default), and [`FitConfig::load`]
+//! validates every value, naming the offending field (`stage2.window.stride`).
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{FitError, Result};
+
+/// The optimiser of a stage.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum OptimizerConfig {
+    /// Adam with a piecewise-constant learning rate: `lr` until the first entry of `lr_steps`, …
+    Adam {
+        lr: f64,
+        iterations: usize,
+        /// `[iteration, lr]` pairs: from `iteration` on (strictly after, as LEMO's `step > k`), use `lr`.
+        #[serde(default)]
+        lr_steps: Vec<LrStep>,
+    },
+    /// L-BFGS with strong-Wolfe line search; `steps` calls of up to `max_iter` iterations each.
+    Lbfgs {
+        #[serde(default = "one")]
+        lr: f64,
+        max_iter: usize,
+        steps: usize,
+        #[serde(default = "lbfgs_tolerance_grad")]
+        tolerance_grad: f64,
+        #[serde(default = "lbfgs_tolerance_change")]
+        tolerance_change: f64,
+        #[serde(default = "lbfgs_history")]
+        history_size: usize,
+    },
+}
+
+/// A learning-rate change: after iteration `after` (exclusive), use `lr`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LrStep {
+    pub after: usize,
+    pub lr: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+fn lbfgs_tolerance_grad() -> f64 {
+    1e-5
+}
+fn lbfgs_tolerance_change() -> f64 {
+    1e-9
+}
+fn lbfgs_history() -> usize {
+    100
+}
+
+impl OptimizerConfig {
+    /// The Adam learning rate at iteration `it` (0-based).
+    pub fn lr_at(&self, it: usize) -> f64 {
+        match self {
+            OptimizerConfig::Adam { lr, lr_steps, .. } => lr_steps.iter().filter(|s| it > s.after).map(|s| s.lr).last().unwrap_or(*lr),
+            OptimizerConfig::Lbfgs { lr, .. } => *lr,
+        }
+    }
+
+    fn validate(&self, field: &str) -> Result<()> {
+        match self {
+            OptimizerConfig::Adam { lr, iterations, lr_steps } => {
+                positive(&format!("{field}.lr"), *lr)?;
+                at_least_one(&format!("{field}.iterations"), *iterations)?;
+                for (i, s) in lr_steps.iter().enumerate() {
+                    positive(&format!("{field}.lr_steps[{i}].lr"), s.lr)?;
+                    if i > 0 && s.after <= lr_steps[i - 1].after {
+                        return Err(config_err(&format!("{field}.lr_steps[{i}].after"), "must increase"));
+                    }
+                }
+            }
+            OptimizerConfig::Lbfgs { lr, max_iter, steps, tolerance_grad, tolerance_change, history_size } => {
+                positive(&format!("{field}.lr"), *lr)?;
+                at_least_one(&format!("{field}.max_iter"), *max_iter)?;
+                at_least_one(&format!("{field}.steps"), *steps)?;
+                non_negative(&format!("{field}.tolerance_grad"), *tolerance_grad)?;
+                non_negative(&format!("{field}.tolerance_change"), *tolerance_change)?;
+                at_least_one(&format!("{field}.history_size"), *history_size)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// OpenPose keypoint weighting (shared by the stages that use 2D keypoints).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KeypointConfig {
+    /// Weight of the 42 hand keypoints.
+    pub hand_weight: f64,
+    /// Weight of the 51 face keypoints.
+    pub face_weight: f64,
+    /// BODY_25 keypoints given weight 0 (LEMO: neck 1, right hip 9, left hip 12).
+    pub ignore_body: Vec<usize>,
+}
+
+/// One phase of Stage 1's weight schedule (PROX-D runs 7).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stage1Phase {
+    pub data: f64,
+    pub pose: f64,
+    pub shape: f64,
+    pub expression: f64,
+    pub hand: f64,
+    /// Per-component jaw prior weights.
+    pub jaw: [f64; 3],
+    /// Bending prior weight (PROX: 3.17 × pose).
+    pub bend: f64,
+    pub hand_keypoints: f64,
+    pub face_keypoints: f64,
+    pub penetration: f64,
+    pub contact: f64,
+    /// Whether the translation is free in this phase.
+    pub optimize_translation: bool,
+}
+
+/// Where Stage 1's per-frame fits come from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage1Source {
+    /// Fit every frame to the 2D keypoints (PROX-D-like), warm-started from the previous frame.
+    Fit,
+    /// Use the recording's per-frame fits (e.g. PROX-D's) as they are.
+    Import,
+}
+
+/// Stage 1: per-frame fitting.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stage1Config {
+    pub source: Stage1Source,
+    pub optimizer: OptimizerConfig,
+    /// GMoF robustness scale of the 2D term, pixels.
+    pub rho_px: f64,
+    /// Scene contact: robust scale (metres) and the normal-angle test (degrees).
+    pub contact_rho_m: f64,
+    pub contact_angle_deg: f64,
+    /// BODY_25 keypoints given weight 0 (the hand and face weights are per phase).
+    pub ignore_body_keypoints: Vec<usize>,
+    pub phases: Vec<Stage1Phase>,
+}
+
+/// Sliding windows of the temporal stages.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WindowConfig {
+    pub frames: usize,
+    pub stride: usize,
+    /// Leading frames of every window but the first, frozen at the previous window's result.
+    pub frozen: usize,
+}
+
+/// Term weights of the temporal stages (Stage 2; Stage 3 adds [`InfillConfig`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TemporalWeights {
+    pub data: f64,
+    pub pose: f64,
+    pub hand: f64,
+    pub expression: f64,
+    pub jaw: f64,
+    pub bend: f64,
+    pub penetration: f64,
+    pub friction_normal: f64,
+    pub friction_tangent: f64,
+    pub smooth: f64,
+}
+
+/// LEMO's friction term.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrictionConfig {
+    /// Vertices with scene SDF below this are in contact, metres.
+    pub contact_distance_m: f64,
+    /// Tangential speeds at or below this are ignored, metres per frame.
+    pub min_tangent_speed_m_per_frame: f64,
+}
+
+/// Stage 2: temporal fitting with the smoothness prior and friction.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stage2Config {
+    pub window: WindowConfig,
+    pub optimizer: OptimizerConfig,
+    pub weights: TemporalWeights,
+    pub friction: FrictionConfig,
+    pub keypoints: KeypointConfig,
+}
+
+/// Where Stage 3 starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage3Init {
+    /// From Stage 2's result (the intended S1 → S2 → S3 chain).
+    Stage2,
+    /// From Stage 1's per-frame fits (what LEMO's released code does, by an option-name typo).
+    Stage1,
+}
+
+/// The contact-aware motion infilling prior in Stage 3.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InfillConfig {
+    /// L1 pull of occluded markers toward the infilled ones.
+    pub rec_weight: f64,
+    /// Contact-aware foot term.
+    pub contact_weight: f64,
+    /// Per-window test-time fine-tuning: Adam steps and learning rate.
+    pub finetune_steps: usize,
+    pub finetune_lr: f64,
+    /// Foot-vertex speeds above this count on predicted-contact frames, m/s.
+    pub foot_speed_threshold_m_per_s: f64,
+}
+
+/// Stage 3: Stage 2's terms plus the infilling prior.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Stage3Config {
+    pub init: Stage3Init,
+    pub window: WindowConfig,
+    pub optimizer: OptimizerConfig,
+    pub weights: TemporalWeights,
+    pub friction: FrictionConfig,
+    pub keypoints: KeypointConfig,
+    pub infill: InfillConfig,
+}
+
+/// LEMO's AMASS per-frame fitting to (infilled) markers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AmassPerFrameConfig {
+    /// Adam for frame 0 (LEMO: lr 0.1) and for later frames (0.01), each with its own schedule.
+    pub first_frame: OptimizerConfig,
+    pub later_frames: OptimizerConfig,
+    pub marker: f64,
+    pub pose: f64,
+    pub shape: f64,
+    pub hand: f64,
+    /// Initial translation and axis-angle orientation of frame 0 (floor-shifted canonical frame).
+    pub init_transl: [f64; 3],
+    pub init_orient: [f64; 3],
+}
+
+/// LEMO's AMASS temporal fitting.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AmassTemporalConfig {
+    pub optimizer: OptimizerConfig,
+    pub marker: f64,
+    pub pose: f64,
+    pub shape: f64,
+    pub hand: f64,
+    pub foot: f64,
+    pub smooth: f64,
+    pub foot_speed_threshold_m_per_s: f64,
+}
+
+/// A whole fitting configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FitConfig {
+    pub stage1: Stage1Config,
+    pub stage2: Stage2Config,
+    pub stage3: Stage3Config,
+    pub amass_perframe: AmassPerFrameConfig,
+    pub amass_temporal: AmassTemporalConfig,
+}
+
+/// Shipped presets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Preset {
+    /// LEMO's PROX Stage 2/3 (`PROXD_temp_S2.yaml`, `S3.yaml`), PROX-D's Stage 1 schedule, and
+    /// LEMO's AMASS per-frame and temporal fitting.
+    Lemo,
+    /// Few iterations for the demo and the tests.
+    Demo,
+}
+
+impl Preset {
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Lemo => "lemo",
+            Preset::Demo => "demo",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Preset> {
+        match name {
+            "lemo" => Some(Preset::Lemo),
+            "demo" => Some(Preset::Demo),
+            _ => None,
+        }
+    }
+
+    /// The preset's TOML text.
+    pub fn toml(self) -> &'static str {
+        match self {
+            Preset::Lemo => include_str!("../presets/lemo.toml"),
+            Preset::Demo => include_str!("../presets/demo.toml"),
+        }
+    }
+
+    pub fn config(self) -> Result<FitConfig> {
+        FitConfig::from_toml(self.toml(), Path::new(self.name()))
+    }
+}
+
+impl FitConfig {
+    /// Reads a `.toml` or `.json` file, then validates it.
+    pub fn load(path: &Path) -> Result<FitConfig> {
+        let text = std::fs::read_to_string(path).map_err(|e| FitError::ConfigFile { path: path.to_path_buf(), message: e.to_string() })?;
+        match path.extension().and_then(|e| e.to_str()) {
+            Some("toml") => Self::from_toml(&text, path),
+            Some("json") => {
+                let cfg: FitConfig = serde_json::from_str(&text).map_err(|e| FitError::ConfigFile { path: path.to_path_buf(), message: e.to_string() })?;
+                cfg.validate().map_err(|e| e.in_file(path))?;
+                Ok(cfg)
+            }
+            _ => Err(FitError::ConfigFile { path: path.to_path_buf(), message: "expected a .toml or .json file".into() }),
+        }
+    }
+
+    pub fn from_toml(text: &str, path: &Path) -> Result<FitConfig> {
+        let cfg: FitConfig = toml::from_str(text).map_err(|e| FitError::ConfigFile { path: path.to_path_buf(), message: e.to_string() })?;
+        cfg.validate().map_err(|e| e.in_file(path))?;
+        Ok(cfg)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// Checks every value; errors name the field.
+    pub fn validate(&self) -> Result<()> {
+        let s1 = &self.stage1;
+        s1.optimizer.validate("stage1.optimizer")?;
+        positive("stage1.rho_px", s1.rho_px)?;
+        positive("stage1.contact_rho_m", s1.contact_rho_m)?;
+        in_range("stage1.contact_angle_deg", s1.contact_angle_deg, 0.0, 180.0)?;
+        if let Some(bad) = s1.ignore_body_keypoints.iter().find(|&&k| k >= 25) {
+            return Err(config_err("stage1.ignore_body_keypoints", &format!("{bad} is not a BODY_25 keypoint (0..=24)")));
+        }
+        if s1.phases.is_empty() && s1.source == Stage1Source::Fit {
+            return Err(config_err("stage1.phases", "at least one phase is needed to fit"));
+        }
+        for (i, p) in s1.phases.iter().enumerate() {
+            let f = format!("stage1.phases[{i}]");
+            for (name, v) in [
+                ("data", p.data),
+                ("pose", p.pose),
+                ("shape", p.shape),
+                ("expression", p.expression),
+                ("hand", p.hand),
+                ("bend", p.bend),
+                ("hand_keypoints", p.hand_keypoints),
+                ("face_keypoints", p.face_keypoints),
+                ("penetration", p.penetration),
+                ("contact", p.contact),
+                ("jaw[0]", p.jaw[0]),
+                ("jaw[1]", p.jaw[1]),
+                ("jaw[2]", p.jaw[2]),
+            ] {
+                non_negative(&format!("{f}.{name}"), v)?;
+            }
+        }
+        validate_temporal("stage2", &self.stage2.window, &self.stage2.optimizer, &self.stage2.weights, &self.stage2.friction, &self.stage2.keypoints)?;
+        let s3 = &self.stage3;
+        validate_temporal("stage3", &s3.window, &s3.optimizer, &s3.weights, &s3.friction, &s3.keypoints)?;
+        non_negative("stage3.infill.rec_weight", s3.infill.rec_weight)?;
+        non_negative("stage3.infill.contact_weight", s3.infill.contact_weight)?;
+        positive("stage3.infill.finetune_lr", s3.infill.finetune_lr)?;
+        non_negative("stage3.infill.foot_speed_threshold_m_per_s", s3.infill.foot_speed_threshold_m_per_s)?;
+        let a = &self.amass_perframe;
+        a.first_frame.validate("amass_perframe.first_frame")?;
+        a.later_frames.validate("amass_perframe.later_frames")?;
+        for (name, v) in [("marker", a.marker), ("pose", a.pose), ("shape", a.shape), ("hand", a.hand)] {
+            non_negative(&format!("amass_perframe.{name}"), v)?;
+        }
+        for (i, v) in a.init_transl.iter().chain(&a.init_orient).enumerate() {
+            if !v.is_finite() {
+                return Err(config_err(if i < 3 { "amass_perframe.init_transl" } else { "amass_perframe.init_orient" }, "must be finite"));
+            }
+        }
+        let t = &self.amass_temporal;
+        t.optimizer.validate("amass_temporal.optimizer")?;
+        for (name, v) in [("marker", t.marker), ("pose", t.pose), ("shape", t.shape), ("hand", t.hand), ("foot", t.foot), ("smooth", t.smooth)] {
+            non_negative(&format!("amass_temporal.{name}"), v)?;
+        }
+        non_negative("amass_temporal.foot_speed_threshold_m_per_s", t.foot_speed_threshold_m_per_s)?;
+        Ok(())
+    }
+}
+
+impl KeypointConfig {
+    fn validate(&self, field: &str) -> Result<()> {
+        non_negative(&format!("{field}.hand_weight"), self.hand_weight)?;
+        non_negative(&format!("{field}.face_weight"), self.face_weight)?;
+        if let Some(bad) = self.ignore_body.iter().find(|&&k| k >= 25) {
+            return Err(config_err(&format!("{field}.ignore_body"), &format!("{bad} is not a BODY_25 keypoint (0..=24)")));
+        }
+        Ok(())
+    }
+}
+
+fn validate_temporal(stage: &str, w: &WindowConfig, o: &OptimizerConfig, tw: &TemporalWeights, f: &FrictionConfig, k: &KeypointConfig) -> Result<()> {
+    if w.frames < 3 {
+        return Err(config_err(&format!("{stage}.window.frames"), "must be at least 3 (temporal terms need frame differences)"));
+    }
+    at_least_one(&format!("{stage}.window.stride"), w.stride)?;
+    if w.stride > w.frames {
+        return Err(config_err(&format!("{stage}.window.stride"), &format!("{} exceeds the window length {}", w.stride, w.frames)));
+    }
+    if w.frozen + w.stride > w.frames {
+        return Err(config_err(
+            &format!("{stage}.window.frozen"),
+            &format!("{} frozen frames + stride {} exceed the window length {}: frozen frames must lie in the previous window", w.frozen, w.stride, w.frames),
+        ));
+    }
+    o.validate(&format!("{stage}.optimizer"))?;
+    for (name, v) in [
+        ("data", tw.data),
+        ("pose", tw.pose),
+        ("hand", tw.hand),
+        ("expression", tw.expression),
+        ("jaw", tw.jaw),
+        ("bend", tw.bend),
+        ("penetration", tw.penetration),
+        ("friction_normal", tw.friction_normal),
+        ("friction_tangent", tw.friction_tangent),
+        ("smooth", tw.smooth),
+    ] {
+        non_negative(&format!("{stage}.weights.{name}"), v)?;
+    }
+    non_negative(&format!("{stage}.friction.contact_distance_m"), f.contact_distance_m)?;
+    non_negative(&format!("{stage}.friction.min_tangent_speed_m_per_frame"), f.min_tangent_speed_m_per_frame)?;
+    k.validate(&format!("{stage}.keypoints"))
+}
+
+fn config_err(field: &str, message: &str) -> FitError {
+    FitError::Config { field: field.to_string(), message: message.to_string() }
+}
+
+fn positive(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(config_err(field, &format!("{v}: must be a positive number"))) }
+}
+
+fn non_negative(field: &str, v: f64) -> Result<()> {
+    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(config_err(field, &format!("{v}: must be a finite number ≥ 0"))) }
+}
+
+fn in_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
+    if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(config_err(field, &format!("{v}: must be in [{lo}, {hi}]"))) }
+}
+
+fn at_least_one(field: &str, v: usize) -> Result<()> {
+    if v >= 1 { Ok(()) } else { Err(config_err(field, "must be at least 1")) }
+}

@@ -1,0 +1,132 @@
+//! Stage configurations: presets parse, the `lemo` preset reproduces LEMO's PROX Stage 2/3 YAML
+//! files, and bad files are reported with the file and the field.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use lemo_fit::config::{OptimizerConfig, Stage3Init};
+use lemo_fit::{FitConfig, Preset};
+
+/// The `key: value` and `key:\n    - value` entries of LEMO's flat YAML files.
+fn read_yaml(path: &Path) -> BTreeMap<String, String> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut out = BTreeMap::new();
+    let mut last_key: Option<String> = None;
+    for line in text.lines() {
+        let l = line.split('#').next().unwrap_or("");
+        if l.trim().is_empty() {
+            continue;
+        }
+        if let Some(v) = l.trim().strip_prefix("- ") {
+            if let Some(k) = &last_key {
+                out.entry(k.clone()).or_insert_with(|| v.trim().to_string());
+            }
+            continue;
+        }
+        if let Some((k, v)) = l.split_once(':') {
+            let k = k.trim().to_string();
+            if !v.trim().is_empty() {
+                out.insert(k.clone(), v.trim().trim_matches('\'').trim_matches('"').to_string());
+            }
+            last_key = Some(k);
+        }
+    }
+    out
+}
+
+fn num(m: &BTreeMap<String, String>, k: &str) -> f64 {
+    m.get(k).unwrap_or_else(|| panic!("yaml key {k}")).parse().unwrap_or_else(|_| panic!("yaml {k}"))
+}
+
+#[test]
+fn presets_parse_and_lemo_matches_the_reference_yaml() {
+    let demo = Preset::Demo.config().unwrap();
+    assert!(demo.stage2.optimizer != Preset::Lemo.config().unwrap().stage2.optimizer);
+    let cfg = Preset::Lemo.config().unwrap();
+    let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lemo");
+    let s2 = read_yaml(&shared.join("PROXD_temp_S2.yaml"));
+    let s3 = read_yaml(&shared.join("PROXD_temp_S3.yaml"));
+    for (stage, y) in [(&cfg.stage2.weights, &s2), (&cfg.stage3.weights, &s3)] {
+        assert_eq!(stage.data, num(y, "data_weights"));
+        assert_eq!(stage.pose, num(y, "body_pose_prior_weights"));
+        assert_eq!(stage.hand, num(y, "hand_pose_prior_weights"));
+        assert_eq!(stage.expression, num(y, "expr_weights"));
+        assert_eq!(stage.jaw, num(y, "jaw_pose_prior_weights"));
+        assert_eq!(stage.penetration, num(y, "sdf_penetration_weights"));
+        assert_eq!(stage.friction_normal, num(y, "friction_normal_weights"));
+        assert_eq!(stage.friction_tangent, num(y, "friction_tangent_weights"));
+        assert_eq!(stage.smooth, num(y, "motion_prior_smooth_weights"));
+        assert!((stage.bend - 3.17 * stage.pose).abs() < 1e-9);
+    }
+    for (opt, kp, win, y) in [
+        (&cfg.stage2.optimizer, &cfg.stage2.keypoints, &cfg.stage2.window, &s2),
+        (&cfg.stage3.optimizer, &cfg.stage3.keypoints, &cfg.stage3.window, &s3),
+    ] {
+        assert_eq!(*opt, OptimizerConfig::Adam { lr: num(y, "lr"), iterations: num(y, "maxiters") as usize, lr_steps: vec![] });
+        assert_eq!(kp.hand_weight, num(y, "hand_joints_weights"));
+        assert_eq!(kp.face_weight, num(y, "face_joints_weights"));
+        assert_eq!(kp.ignore_body, vec![1, 9, 12]);
+        assert_eq!(win.frames, num(y, "batch_size") as usize);
+        assert_eq!((win.stride, win.frozen), (70, 15));
+    }
+    assert_eq!(cfg.stage3.infill.rec_weight, num(&s3, "motion_infill_rec_weights"));
+    assert_eq!(cfg.stage3.infill.contact_weight, num(&s3, "motion_infill_contact_weights"));
+    assert_eq!(cfg.stage3.init, Stage3Init::Stage2);
+    assert_eq!(cfg.stage1.rho_px, num(&s2, "rho"));
+    // PROX-D's 7-phase schedule; AMASS schedules of lemo-priors.md §4.4–4.5
+    assert_eq!(cfg.stage1.phases.len(), 7);
+    assert_eq!(cfg.stage1.phases[6].contact, 1e4);
+    assert_eq!(cfg.amass_perframe.first_frame.lr_at(0), 0.1);
+    assert_eq!(cfg.amass_perframe.first_frame.lr_at(60), 0.1);
+    assert_eq!(cfg.amass_perframe.first_frame.lr_at(61), 0.01);
+    assert_eq!(cfg.amass_perframe.later_frames.lr_at(99), 0.003);
+    assert_eq!(cfg.amass_temporal.optimizer.lr_at(61), 0.005);
+    assert_eq!((cfg.amass_temporal.foot, cfg.amass_temporal.smooth), (0.03, 1e6));
+}
+
+#[test]
+fn json_round_trip() {
+    let cfg = Preset::Lemo.config().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("c.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&cfg).unwrap()).unwrap();
+    assert_eq!(FitConfig::load(&p).unwrap(), cfg);
+    let p = dir.path().join("c.toml");
+    std::fs::write(&p, cfg.to_toml()).unwrap();
+    assert_eq!(FitConfig::load(&p).unwrap(), cfg);
+}
+
+#[test]
+fn bad_configurations_name_the_file_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = Preset::Lemo.toml();
+    let write = |name: &str, text: String| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    // unknown key
+    let p = write("typo.toml", base.replacen("friction_normal = 10", "friction_normall = 10", 1));
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("typo.toml") && e.contains("friction_normall"), "{e}");
+    // negative weight
+    let p = write("neg.toml", base.replacen("penetration = 0.003", "penetration = -0.003", 1));
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("neg.toml") && e.contains("stage2.weights.penetration"), "{e}");
+    // frozen frames outside the previous window
+    let p = write("win.toml", base.replacen("frozen = 15", "frozen = 40", 1));
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("stage2.window.frozen") && e.contains("40"), "{e}");
+    // learning-rate schedule must increase
+    let p = write("lr.toml", base.replacen("{ after = 80, lr = 0.003 }", "{ after = 10, lr = 0.003 }", 1));
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("amass_perframe.first_frame.lr_steps[1].after"), "{e}");
+    // wrong type, missing section, unknown extension
+    let p = write("type.toml", base.replacen("iterations = 900", "iterations = \"many\"", 1));
+    assert!(FitConfig::load(&p).unwrap_err().to_string().contains("type.toml"));
+    let p = write("json.json", "{\"stage1\": {}}".into());
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("json.json") && e.contains("missing field"), "{e}");
+    let p = write("c.yaml", "x: 1".into());
+    assert!(FitConfig::load(&p).unwrap_err().to_string().contains("expected a .toml or .json"));
+}
