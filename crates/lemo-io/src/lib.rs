@@ -204,15 +204,13 @@ impl Npz {
     /// Reads an `.npz` archive from any seekable reader; `path` is used in messages.
     pub fn from_reader<R: Read + Seek>(reader: R, path: &Path) -> Result<Npz> {
         let fmt = |message: String| IoError::Format { path: path.to_path_buf(), message };
-        let mut archive = npyz::npz::NpzArchive::new(reader).map_err(|e| fmt(format!("not a zip archive ({e})")))?;
-        let names: Vec<String> = archive.array_names().map(str::to_string).collect();
+        let mut archive = zip::ZipArchive::new(reader).map_err(|e| fmt(format!("not a zip archive ({e})")))?;
         let mut arrays = BTreeMap::new();
         let mut skipped = Vec::new();
-        for name in names {
-            let npy = archive
-                .by_name(&name)
-                .map_err(|e| fmt(format!("entry `{name}`: {e}")))?
-                .ok_or_else(|| fmt(format!("entry `{name}` vanished")))?;
+        for i in 0..archive.len() {
+            let entry = archive.by_index(i).map_err(|e| fmt(format!("zip entry {i}: {e}")))?;
+            let Some(name) = entry.name().strip_suffix(".npy").map(str::to_string) else { continue };
+            let npy = npyz::NpyFile::new(entry).map_err(|e| fmt(format!("entry `{name}`: {e}")))?;
             match read_npy_file(npy, path, &name)? {
                 Some(a) => {
                     arrays.insert(name, a);

@@ -85,6 +85,7 @@ assert z['f'].dtype == np.float32 and z['f'].tolist() == [[1, 2], [3, 4]], z['f'
 assert str(z['g']) == 'male' and z['b'].tolist() == [False, True]
 np.savez(sys.argv[2], fo=np.asfortranarray(np.arange(6.0).reshape(2, 3)), u=np.array([1, 2], np.uint32),
          s=np.array(b'female'), o=np.array({'a': 1}, dtype=object), h=np.arange(4, dtype=np.int16))
+np.savez_compressed(sys.argv[2][:-4] + '_deflate.npz', x=np.arange(1000.0))
 "#;
     let st = std::process::Command::new(py).arg("-c").arg(script).arg(&ours).arg(&theirs).status().unwrap();
     assert!(st.success());
@@ -94,4 +95,6 @@ np.savez(sys.argv[2], fo=np.asfortranarray(np.arange(6.0).reshape(2, 3)), u=np.a
     assert_eq!(z.i64("h", &[Dim::Is(4)]).unwrap().1, vec![0, 1, 2, 3]);
     assert_eq!(z.string("s").unwrap(), "female");
     assert_eq!(z.skipped, vec!["o".to_string()]);
+    let c = Npz::open(dir.path().join("theirs_deflate.npz")).unwrap();
+    assert_eq!(c.f64("x", &[Dim::Is(1000)]).unwrap().1[999], 999.0);
 }
