@@ -47,8 +47,14 @@ commands:
   setup                         create or check the libtorch/Python venv (idempotent)
   test [CARGO TEST ARGS]        every test, PyTorch/smplx reference checks included
   lemo -- ARGS                  build (release) and run the `lemo` binary
-  bench body                    body-model forward+backward benchmark against smplx
+  bench body|metrics|scene|motion|prior
+                                benchmarks against the Python reference (docs/performance.md)
+  train smooth|infill|pose --data D.npz --out runs/NAME [ARGS]
+                                train a prior (`lemo prior train`; see `lemo prior train --help`)
   convert-model IN.pkl OUT.npz  convert an SMPL-X .pkl model file to .npz (no chumpy needed)
+  convert-weights IN.pkl OUT.safetensors
+                                convert LEMO / VPoser torch checkpoints to safetensors
+  convert-prox DIR [--force]    write .npz beside every PROX-D fit .pkl under DIR
   env                           print the environment variables the other commands set
 ";
 
@@ -92,19 +98,62 @@ fn run(args: &[String]) -> Result<(), String> {
         "bench" => {
             let venv = setup()?;
             match rest.first().map(String::as_str) {
-                Some("body") => bench_body(&venv, &rest[1..]),
-                other => Err(format!("unknown benchmark {other:?}; available: body")),
+                Some("body") => {
+                    let bin = build_lemo(&venv)?;
+                    let mut args: Vec<String> = vec!["--lemo".into(), bin.display().to_string()];
+                    args.extend(rest[1..].iter().cloned());
+                    python_script(&venv, "crates/lemo-body/bench/bench_body.py", &args)
+                }
+                Some("metrics") => python_script(&venv, "crates/lemo-metrics/bench/bench_pskl.py", &rest[1..]),
+                Some("scene") => {
+                    let mut c = venv.cargo();
+                    c.args(["build", "--release", "-p", "lemo-scene", "--example", "bench_scene"]);
+                    status(c, "cargo build --example bench_scene")?;
+                    let bin = repo_root().join("target/release/examples/bench_scene");
+                    let mut args: Vec<String> = vec!["--bin".into(), bin.display().to_string()];
+                    args.extend(rest[1..].iter().cloned());
+                    python_script(&venv, "crates/lemo-scene/bench/bench_scene.py", &args)
+                }
+                Some("motion") => cargo_example(&venv, "lemo-motion", "bench_repr", &rest[1..]),
+                Some("prior") => cargo_example(&venv, "lemo-prior", "bench_prior", &rest[1..]),
+                other => Err(format!("unknown benchmark {other:?}; available: body, metrics, scene, motion, prior")),
             }
+        }
+        "train" => {
+            let venv = setup()?;
+            if !rest.iter().any(|a| a == "--data") {
+                return Err("train: --data D.npz is required (clip images as `lemo prior train --help` describes; \
+                            building them from the shipped motion clips is not automated yet)"
+                    .into());
+            }
+            let mut args: Vec<&String> = Vec::new();
+            let prior = "prior".to_string();
+            let train = "train".to_string();
+            args.push(&prior);
+            args.push(&train);
+            args.extend(rest.iter());
+            run_lemo(&venv, &args)
         }
         "convert-model" => {
             let [input, output] = rest else {
                 return Err("usage: cargo xtask convert-model IN.pkl OUT.npz".into());
             };
             let venv = setup()?;
-            let script = repo_root().join("xtask/py/convert_model.py");
-            let mut c = Command::new(venv.python());
-            c.arg(script).arg(input).arg(output);
-            status(c, "convert_model.py")
+            python_script(&venv, "xtask/py/convert_model.py", &[input.clone(), output.clone()])
+        }
+        "convert-weights" => {
+            let [input, output] = rest else {
+                return Err("usage: cargo xtask convert-weights IN.pkl OUT.safetensors".into());
+            };
+            let venv = setup()?;
+            python_script(&venv, "crates/lemo-prior/py/convert_weights.py", &[input.clone(), output.clone()])
+        }
+        "convert-prox" => {
+            if rest.is_empty() {
+                return Err("usage: cargo xtask convert-prox DIR [--force]".into());
+            }
+            let venv = setup()?;
+            python_script(&venv, "crates/lemo-scene/py/convert_prox.py", rest)
         }
         "help" | "--help" | "-h" => {
             print!("{USAGE}");
@@ -247,10 +296,21 @@ fn run_lemo(venv: &Venv, args: &[&String]) -> Result<(), String> {
     status(c, "lemo")
 }
 
-fn bench_body(venv: &Venv, args: &[String]) -> Result<(), String> {
-    let bin = build_lemo(venv)?;
-    let script = repo_root().join("crates/lemo-body/bench/bench_body.py");
+/// Builds and runs a crate's example (release) with the set-up environment.
+fn cargo_example(venv: &Venv, package: &str, example: &str, args: &[String]) -> Result<(), String> {
+    let mut c = venv.cargo();
+    c.args(["run", "--release", "-p", package, "--example", example, "--"]).args(args);
+    status(c, &format!("cargo run --example {example}"))
+}
+
+/// Runs one of the project's Python scripts (path relative to the repository root) with the
+/// venv's interpreter and the same environment as the cargo commands.
+fn python_script(venv: &Venv, script: &str, args: &[String]) -> Result<(), String> {
     let mut c = Command::new(venv.python());
-    c.arg(script).arg("--lemo").arg(bin).args(args);
-    status(c, "bench_body.py")
+    c.current_dir(repo_root()).arg(repo_root().join(script)).args(args);
+    for (k, v) in venv.env_vars() {
+        c.env(k, v);
+    }
+    c.env_remove("LIBTORCH_USE_PYTORCH");
+    status(c, script)
 }

@@ -1,6 +1,7 @@
-//! Optimisers over free tch tensors: Adam (the formula of `torch.optim.Adam`) and L-BFGS with a
-//! strong-Wolfe line search (tch has none). Both work on a list of leaf tensors that require
-//! gradients; the caller's closure zeroes the gradients, evaluates the loss and calls `backward`.
+//! Optimisers over free tch tensors: Adam (the formula of `torch.optim.Adam`, from `lemo-prior`)
+//! and L-BFGS with a strong-Wolfe line search (tch has none), which works on a list of leaf tensors
+//! that require gradients; the caller's closure zeroes the gradients, evaluates the loss and calls
+//! `backward`.
 
 use std::collections::VecDeque;
 
@@ -8,76 +9,9 @@ use tch::{Kind, Tensor};
 
 use crate::error::{FitError, Result};
 
-/// Adam with torch's update: `m ← β1 m + (1−β1) g`, `v ← β2 v + (1−β2) g²`,
-/// `p ← p − lr/(1−β1ᵗ) · m / (√v/√(1−β2ᵗ) + ε)`.
-#[derive(Debug)]
-pub struct Adam {
-    pub lr: f64,
-    pub beta1: f64,
-    pub beta2: f64,
-    pub eps: f64,
-    step: i64,
-    m: Vec<Tensor>,
-    v: Vec<Tensor>,
-}
-
-impl Adam {
-    pub fn new(params: &[Tensor], lr: f64) -> Adam {
-        Adam {
-            lr,
-            beta1: 0.9,
-            beta2: 0.999,
-            eps: 1e-8,
-            step: 0,
-            m: params.iter().map(Tensor::zeros_like).collect(),
-            v: params.iter().map(Tensor::zeros_like).collect(),
-        }
-    }
-
-    /// Number of updates applied so far.
-    pub fn steps(&self) -> i64 {
-        self.step
-    }
-
-    /// One update from the gradients currently stored in `params` (undefined gradients count as 0).
-    pub fn step(&mut self, params: &[Tensor]) {
-        self.step += 1;
-        let bc1 = 1.0 - self.beta1.powi(self.step as i32);
-        let bc2 = 1.0 - self.beta2.powi(self.step as i32);
-        tch::no_grad(|| {
-            for ((p, m), v) in params.iter().zip(&mut self.m).zip(&mut self.v) {
-                let g = p.grad();
-                if !g.defined() {
-                    continue;
-                }
-                let _ = m.g_mul_scalar_(self.beta1).g_add_(&(&g * (1.0 - self.beta1)));
-                let _ = v.g_mul_scalar_(self.beta2).g_add_(&(&g * &g * (1.0 - self.beta2)));
-                let denom = v.sqrt() / bc2.sqrt() + self.eps;
-                let mut p = p.shallow_clone();
-                let _ = p.g_sub_(&(&*m / denom * (self.lr / bc1)));
-            }
-        });
-    }
-
-    /// Saves the state (for rolling back after a non-finite loss).
-    pub fn snapshot(&self) -> AdamState {
-        AdamState { step: self.step, m: self.m.iter().map(Tensor::copy).collect(), v: self.v.iter().map(Tensor::copy).collect() }
-    }
-
-    pub fn restore(&mut self, s: &AdamState) {
-        self.step = s.step;
-        self.m = s.m.iter().map(Tensor::copy).collect();
-        self.v = s.v.iter().map(Tensor::copy).collect();
-    }
-}
-
-/// A copy of Adam's moments and step count.
-#[derive(Debug)]
-pub struct AdamState {
-    step: i64,
-    m: Vec<Tensor>,
-    v: Vec<Tensor>,
-}
+/// Adam exactly as `torch.optim.Adam`, shared with prior training (named parameters, savable and
+/// snapshot-able state).
+pub use lemo_prior::train::Adam;
 
 /// Settings of [`Lbfgs`] (torch's defaults).
 #[derive(Clone, Debug)]

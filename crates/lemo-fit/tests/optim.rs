@@ -28,18 +28,13 @@ fn adam_follows_torch_step_for_step() {
     let b = t(&r, "adam_b0").set_requires_grad(true);
     let target = t(&r, "adam_target");
     let traj = t(&r, "adam_traj");
-    let params = [a.shallow_clone(), b.shallow_clone()];
-    let mut opt = Adam::new(&params, 0.05);
+    let params: std::collections::BTreeMap<String, Tensor> = [("a".to_string(), a.shallow_clone()), ("b".to_string(), b.shallow_clone())].into();
+    let mut opt = Adam::new(0.05);
     for i in 0..30 {
-        for p in &params {
-            let mut g = p.grad();
-            if g.defined() {
-                let _ = g.zero_();
-            }
-        }
+        Adam::zero_grad(&params);
         let loss = (&a - &target).pow_tensor_scalar(4).sum(Kind::Double) + b.square().sum(Kind::Double) * a.sum(Kind::Double).square();
         loss.backward();
-        opt.step(&params);
+        opt.update(&params);
         let now = Tensor::cat(&[a.detach().reshape([-1]), b.detach().reshape([-1])], 0);
         let err = (now - traj.get(i)).abs().max().double_value(&[]);
         assert!(err < 1e-12, "step {i}: {err:e}");

@@ -429,7 +429,11 @@ impl NpzWriter {
         let mut cursor = io::Cursor::new(Vec::new());
         {
             let mut zip = zip::ZipWriter::new(&mut cursor);
-            let opts = zip::write::FileOptions::default().compression_method(zip::CompressionMethod::Stored).large_file(true);
+            // a fixed timestamp keeps files byte-for-byte reproducible
+            let opts = zip::write::FileOptions::default()
+                .compression_method(zip::CompressionMethod::Stored)
+                .last_modified_time(zip::DateTime::default())
+                .large_file(true);
             for (name, a) in &self.arrays {
                 zip.start_file(format!("{name}.npy"), opts).map_err(io::Error::other)?;
                 let mut buf = Vec::new();

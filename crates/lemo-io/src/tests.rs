@@ -98,3 +98,12 @@ np.savez_compressed(sys.argv[2][:-4] + '_deflate.npz', x=np.arange(1000.0))
     let c = Npz::open(dir.path().join("theirs_deflate.npz")).unwrap();
     assert_eq!(c.f64("x", &[Dim::Is(1000)]).unwrap().1[999], 999.0);
 }
+
+#[test]
+fn npz_bytes_are_reproducible() {
+    let mut w = NpzWriter::new();
+    w.add("x", Array::f32(&[2], vec![1.0, 2.0]));
+    let a = w.to_bytes().unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(2100)); // zip timestamps have 2 s resolution
+    assert_eq!(a, w.to_bytes().unwrap());
+}

@@ -5,6 +5,10 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod cmd_body;
+mod cmd_motion;
+mod cmd_metrics;
+mod cmd_prior;
+mod cmd_scene;
 
 #[derive(Parser, Debug)]
 #[command(name = "lemo", version, about = "LEMO: 4D human body capture with learned motion priors")]
@@ -18,6 +22,16 @@ enum Cmd {
     /// SMPL-X body model tools.
     #[command(subcommand)]
     Body(cmd_body::BodyCmd),
+    /// Motion data: mocap import, AMASS files.
+    #[command(subcommand)]
+    Motion(cmd_motion::MotionCmd),
+    #[command(flatten)]
+    Metrics(cmd_metrics::MetricsCmds),
+    /// Motion priors: E_smooth, training.
+    #[command(subcommand)]
+    Prior(cmd_prior::PriorCmd),
+    #[command(flatten)]
+    Scene(cmd_scene::SceneCmds),
 }
 
 fn main() -> ExitCode {
@@ -28,6 +42,10 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.cmd {
         Cmd::Body(c) => cmd_body::run(c),
+        Cmd::Motion(c) => cmd_motion::run(c),
+        Cmd::Metrics(c) => cmd_metrics::run(c),
+        Cmd::Prior(c) => cmd_prior::run(c),
+        Cmd::Scene(c) => cmd_scene::run(c),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

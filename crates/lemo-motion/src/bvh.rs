@@ -1,0 +1,356 @@
+//! BVH (Biovision hierarchy) reader.
+//!
+//! Supports any channel order per joint (`Xposition Yposition Zposition` and `Xrotation
+//! Yrotation Zrotation` in any order and subset), Euler angles in degrees composed in the listed
+//! order (`R = R(c₁)·R(c₂)·R(c₃)`, the BVH convention), position channels on any joint (added to
+//! the joint's OFFSET), `End Site` blocks, and a length unit given by the caller
+//! ([`BvhOptions::metres_per_unit`]; BVH files do not store one). The MOTION section is
+//! validated: the frame count, a positive frame time, one line per frame with exactly one number
+//! per channel, finite values. Every error names the file and the line.
+
+use std::path::Path;
+
+use glam::{DMat3, DVec3};
+
+use crate::rot::{Axis, EulerConvention, euler};
+use crate::skeleton::{Joint, Skeleton, SkeletonMotion};
+use crate::{MotionError, Result};
+
+/// CMU's mocap unit (the ASF `length 0.45` convention: 1/0.45 inch) in metres.
+pub const CMU_METRES_PER_UNIT: f64 = 0.0254 / 0.45;
+
+/// Reader options.
+#[derive(Clone, Copy, Debug)]
+pub struct BvhOptions {
+    /// Metres per BVH length unit.
+    pub metres_per_unit: f64,
+}
+
+impl Default for BvhOptions {
+    fn default() -> Self {
+        BvhOptions { metres_per_unit: CMU_METRES_PER_UNIT }
+    }
+}
+
+/// One channel of a BVH joint.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Channel {
+    Position(Axis),
+    Rotation(Axis),
+}
+
+/// A parsed BVH file: the motion plus the channel layout.
+#[derive(Clone, Debug)]
+pub struct Bvh {
+    pub motion: SkeletonMotion,
+    /// Channels of each joint, in file order.
+    pub channels: Vec<Vec<Channel>>,
+}
+
+struct Tok<'a> {
+    s: &'a str,
+    line: usize,
+}
+
+/// Reads a BVH file.
+pub fn read_bvh(path: &Path, opts: &BvhOptions) -> Result<Bvh> {
+    let text = std::fs::read_to_string(path).map_err(|source| MotionError::Read { path: path.to_path_buf(), source })?;
+    parse_bvh(&text, path, opts)
+}
+
+/// Parses BVH text; `path` is used in messages.
+pub fn parse_bvh(text: &str, path: &Path, opts: &BvhOptions) -> Result<Bvh> {
+    let err = |line: usize, message: String| MotionError::Parse { path: path.to_path_buf(), line, message };
+    let lines: Vec<&str> = text.lines().collect();
+    let motion_line = lines
+        .iter()
+        .position(|l| l.trim() == "MOTION")
+        .ok_or_else(|| err(lines.len().max(1), "no MOTION section (file truncated?)".to_string()))?;
+    let toks: Vec<Tok> = lines[..motion_line]
+        .iter()
+        .enumerate()
+        .flat_map(|(i, l)| l.split_whitespace().map(move |s| Tok { s, line: i + 1 }))
+        .collect();
+    let mut pos = 0usize;
+    let last_line = motion_line.max(1);
+    let next = |pos: &mut usize, what: &str| -> Result<(&str, usize)> {
+        let t = toks.get(*pos).ok_or_else(|| err(last_line, format!("hierarchy ends early: expected {what}")))?;
+        *pos += 1;
+        Ok((t.s, t.line))
+    };
+    let (h, hl) = next(&mut pos, "HIERARCHY")?;
+    if h != "HIERARCHY" {
+        return Err(err(hl, format!("expected HIERARCHY, found `{h}`")));
+    }
+    let mut joints: Vec<Joint> = Vec::new();
+    let mut channels: Vec<Vec<Channel>> = Vec::new();
+    // Stack of open blocks: Some(joint index) for joints, None for End Site.
+    let mut stack: Vec<Option<usize>> = Vec::new();
+    let num = |s: &str, line: usize, what: &str| -> Result<f64> {
+        let v: f64 = s.parse().map_err(|_| err(line, format!("expected a number for {what}, found `{s}`")))?;
+        if !v.is_finite() {
+            return Err(err(line, format!("{what} is not finite")));
+        }
+        Ok(v)
+    };
+    while let Some(t) = toks.get(pos) {
+        let (word, line) = (t.s, t.line);
+        pos += 1;
+        match word {
+            "ROOT" | "JOINT" => {
+                if word == "ROOT" && !stack.is_empty() {
+                    return Err(err(line, "ROOT inside another joint".to_string()));
+                }
+                if word == "JOINT" && stack.is_empty() {
+                    return Err(err(line, "JOINT outside ROOT".to_string()));
+                }
+                if word == "ROOT" && !joints.is_empty() {
+                    return Err(err(line, "a second ROOT is not supported".to_string()));
+                }
+                let (name, _) = next(&mut pos, "a joint name")?;
+                if joints.iter().any(|j| j.name == name) {
+                    return Err(err(line, format!("duplicate joint name `{name}`")));
+                }
+                let parent = match stack.last() {
+                    Some(Some(p)) => Some(*p),
+                    Some(None) => return Err(err(line, "JOINT inside End Site".to_string())),
+                    None => None,
+                };
+                let (b, bl) = next(&mut pos, "{")?;
+                if b != "{" {
+                    return Err(err(bl, format!("expected `{{` after joint `{name}`, found `{b}`")));
+                }
+                joints.push(Joint { name: name.to_string(), parent, offset: DVec3::ZERO, end_site: None });
+                channels.push(Vec::new());
+                stack.push(Some(joints.len() - 1));
+                let mut seen_offset = false;
+                // OFFSET and CHANNELS
+                while let Some(t2) = toks.get(pos) {
+                    match t2.s {
+                        "OFFSET" => {
+                            pos += 1;
+                            let mut o = [0.0; 3];
+                            for v in &mut o {
+                                let (s, l) = next(&mut pos, "an OFFSET value")?;
+                                *v = num(s, l, "OFFSET")?;
+                            }
+                            let last = joints.len() - 1;
+                            joints[last].offset = DVec3::from_array(o);
+                            seen_offset = true;
+                        }
+                        "CHANNELS" => {
+                            pos += 1;
+                            let (s, l) = next(&mut pos, "a channel count")?;
+                            let n: usize = s.parse().map_err(|_| err(l, format!("expected a channel count, found `{s}`")))?;
+                            if n > 6 {
+                                return Err(err(l, format!("{n} channels (at most 6 supported)")));
+                            }
+                            let mut ch = Vec::with_capacity(n);
+                            for _ in 0..n {
+                                let (s, l) = next(&mut pos, "a channel name")?;
+                                ch.push(parse_channel(s).ok_or_else(|| err(l, format!("unknown channel `{s}`")))?);
+                            }
+                            let last = joints.len() - 1;
+                            channels[last] = ch;
+                        }
+                        _ => break,
+                    }
+                }
+                if !seen_offset {
+                    return Err(err(line, format!("joint `{name}` has no OFFSET")));
+                }
+            }
+            "End" => {
+                let (s, l) = next(&mut pos, "Site")?;
+                if s != "Site" {
+                    return Err(err(l, format!("expected `Site` after `End`, found `{s}`")));
+                }
+                let Some(Some(owner)) = stack.last().copied() else {
+                    return Err(err(line, "End Site outside a joint".to_string()));
+                };
+                let (b, bl) = next(&mut pos, "{")?;
+                if b != "{" {
+                    return Err(err(bl, format!("expected `{{` after End Site, found `{b}`")));
+                }
+                let (o, ol) = next(&mut pos, "OFFSET")?;
+                if o != "OFFSET" {
+                    return Err(err(ol, format!("expected OFFSET in End Site, found `{o}`")));
+                }
+                let mut v = [0.0; 3];
+                for x in &mut v {
+                    let (s, l) = next(&mut pos, "an OFFSET value")?;
+                    *x = num(s, l, "End Site OFFSET")?;
+                }
+                joints[owner].end_site = Some(DVec3::from_array(v));
+                stack.push(None);
+            }
+            "}" => {
+                if stack.pop().is_none() {
+                    return Err(err(line, "unbalanced `}`".to_string()));
+                }
+            }
+            other => return Err(err(line, format!("unexpected `{other}` in HIERARCHY"))),
+        }
+    }
+    if !stack.is_empty() {
+        return Err(err(last_line, format!("{} unclosed block(s) before MOTION", stack.len())));
+    }
+    if joints.is_empty() {
+        return Err(err(last_line, "no ROOT joint".to_string()));
+    }
+
+    // MOTION section
+    let mut li = motion_line + 1;
+    let mut header = |key: &str| -> Result<(String, usize)> {
+        while li < lines.len() && lines[li].trim().is_empty() {
+            li += 1;
+        }
+        let l = lines.get(li).ok_or_else(|| err(lines.len(), format!("file ends before `{key}`")))?;
+        let t = l.trim();
+        let rest = t.strip_prefix(key).ok_or_else(|| err(li + 1, format!("expected `{key}`, found `{t}`")))?;
+        li += 1;
+        Ok((rest.trim().to_string(), li))
+    };
+    let (frames_s, fl) = header("Frames:")?;
+    let n_frames: usize = frames_s.parse().map_err(|_| err(fl, format!("bad frame count `{frames_s}`")))?;
+    let (dt_s, dl) = header("Frame Time:")?;
+    let dt: f64 = dt_s.parse().map_err(|_| err(dl, format!("bad frame time `{dt_s}`")))?;
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(err(dl, format!("frame time {dt} must be a positive number of seconds")));
+    }
+    if n_frames == 0 {
+        return Err(err(fl, "zero frames".to_string()));
+    }
+    let n_ch: usize = channels.iter().map(Vec::len).sum();
+    let nj = joints.len();
+    let mut rots = Vec::with_capacity(n_frames * nj);
+    let mut trans = Vec::with_capacity(n_frames * nj);
+    let mut vals = Vec::with_capacity(n_ch);
+    let mut frame = 0usize;
+    while frame < n_frames {
+        let Some(l) = lines.get(li) else {
+            return Err(err(
+                lines.len(),
+                format!("truncated MOTION section: {n_frames} frames declared, the file ends after {frame}"),
+            ));
+        };
+        li += 1;
+        if l.trim().is_empty() {
+            continue;
+        }
+        vals.clear();
+        for s in l.split_whitespace() {
+            let v: f64 = s.parse().map_err(|_| err(li, format!("frame {frame}: `{s}` is not a number")))?;
+            if !v.is_finite() {
+                return Err(err(li, format!("frame {frame}: non-finite value `{s}`")));
+            }
+            vals.push(v);
+        }
+        if vals.len() != n_ch {
+            return Err(err(li, format!("frame {frame} has {} values, the hierarchy has {n_ch} channels (truncated line?)", vals.len())));
+        }
+        let mut k = 0;
+        for (j, ch) in channels.iter().enumerate() {
+            let mut axes = Vec::with_capacity(3);
+            let mut angles = Vec::with_capacity(3);
+            let mut t = joints[j].offset;
+            for c in ch {
+                match c {
+                    Channel::Position(a) => t += a.unit() * vals[k],
+                    Channel::Rotation(a) => {
+                        axes.push(*a);
+                        angles.push(vals[k].to_radians());
+                    }
+                }
+                k += 1;
+            }
+            rots.push(if axes.is_empty() { DMat3::IDENTITY } else { euler(&axes, &angles, EulerConvention::IntrinsicListed) });
+            trans.push(t);
+        }
+        frame += 1;
+    }
+    if let Some((extra, _)) = lines[li..].iter().enumerate().find(|(_, l)| !l.trim().is_empty()) {
+        return Err(err(li + extra + 1, format!("data after the {n_frames} declared frames")));
+    }
+    let skeleton = Skeleton { joints, metres_per_unit: opts.metres_per_unit };
+    let motion = SkeletonMotion::new(skeleton, 1.0 / dt, rots, trans, &path.display().to_string())?;
+    Ok(Bvh { motion, channels })
+}
+
+fn parse_channel(s: &str) -> Option<Channel> {
+    let lower = s.to_ascii_lowercase();
+    let axis = Axis::from_letter(lower.chars().next()?)?;
+    match &lower[1..] {
+        "position" => Some(Channel::Position(axis)),
+        "rotation" => Some(Channel::Rotation(axis)),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SMALL: &str = "HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Yrotation Xrotation Zrotation
+  JOINT Up
+  {
+    OFFSET 0 10 0
+    CHANNELS 3 Xrotation Zrotation Yrotation
+    End Site
+    {
+      OFFSET 0 5 0
+    }
+  }
+}
+MOTION
+Frames: 2
+Frame Time: 0.0333333
+1 2 3 0 0 0 0 0 0
+0 0 0 90 0 0 0 0 90
+";
+
+    #[test]
+    fn parses_channels_in_any_order() {
+        let b = parse_bvh(SMALL, Path::new("small.bvh"), &BvhOptions { metres_per_unit: 0.01 }).expect("parses");
+        let m = &b.motion;
+        assert_eq!(m.num_frames(), 2);
+        assert!((m.fps - 30.0).abs() < 1e-3);
+        let p0 = m.pose(0);
+        assert!((p0.positions_m[0] - DVec3::new(0.01, 0.02, 0.03)).length() < 1e-12);
+        assert!((p0.positions_m[1] - DVec3::new(0.01, 0.12, 0.03)).length() < 1e-12);
+        // frame 1: root Yrot 90 then Up: X0 Z0 Y90: the up bone stays up, its end site stays above
+        let p1 = m.pose(1);
+        assert!((p1.positions_m[1] - DVec3::new(0.0, 0.1, 0.0)).length() < 1e-12);
+        let rz = m.pose(1).rotations[0];
+        assert!((rz * DVec3::Z - DVec3::X).length() < 1e-12, "root Yrotation 90°: z → x");
+        assert_eq!(b.channels[1], vec![Channel::Rotation(Axis::X), Channel::Rotation(Axis::Z), Channel::Rotation(Axis::Y)]);
+    }
+
+    #[test]
+    fn truncated_and_bad_files_name_the_line() {
+        let p = Path::new("t.bvh");
+        let o = BvhOptions::default();
+        let cut = &SMALL[..SMALL.len() - 10];
+        let e = parse_bvh(cut, p, &o).expect_err("truncated").to_string();
+        assert!(e.starts_with("t.bvh:20:"), "{e}");
+        let missing = SMALL.replace("0 0 0 90 0 0 0 0 90\n", "");
+        let e = parse_bvh(&missing, p, &o).expect_err("missing frame").to_string();
+        assert!(e.contains("truncated MOTION") && e.starts_with("t.bvh:19:"), "{e}");
+        let e = parse_bvh(&SMALL.replace("Frame Time: 0.0333333", "Frame Time: 0"), p, &o).expect_err("dt 0").to_string();
+        assert!(e.starts_with("t.bvh:18:"), "{e}");
+        let e = parse_bvh(&SMALL.replace("Zrotation\n  JOINT", "Wrotation\n  JOINT"), p, &o).expect_err("channel").to_string();
+        assert!(e.starts_with("t.bvh:5:") && e.contains("Wrotation"), "{e}");
+        let e = parse_bvh(&SMALL.replace("1 2 3", "1 x 3"), p, &o).expect_err("nan").to_string();
+        assert!(e.starts_with("t.bvh:19:"), "{e}");
+        let e = parse_bvh(&SMALL.replace("MOTION", ""), p, &o).expect_err("no motion").to_string();
+        assert!(e.contains("no MOTION"), "{e}");
+        let e = parse_bvh(&SMALL.replacen("}\n}", "}", 1), p, &o).expect_err("unbalanced").to_string();
+        assert!(e.contains("unclosed"), "{e}");
+        let e = parse_bvh(&format!("{SMALL}1 2 3 0 0 0 0 0 0\n"), p, &o).expect_err("extra").to_string();
+        assert!(e.starts_with("t.bvh:21:"), "{e}");
+    }
+}

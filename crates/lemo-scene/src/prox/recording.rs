@@ -1,0 +1,264 @@
+//! A PROX recording folder (`lemo-prox-fitting.md` §1.1).
+//!
+//! `<BASE>/recordings/<Scene>_<Subject>_<Seq>/` plus, relative to `<BASE>`:
+//! `keypoints/<rec>/<stem>_keypoints.json`, `calibration/Color.json`, `cam2world/<Scene>.json`,
+//! `scenes/<Scene>.ply`, `scenes_sdf/<Scene>.json` + `<Scene>_sdf.npy` (PROX's own `sdf/` is
+//! accepted too), `PROXD/<rec>/results/<stem>/000.npz` (PROX-D fits converted from `000.pkl`),
+//! `mask_markers/<rec>/mask_markers.npy` ([T, 67], 1 = visible). Synthetic recordings add
+//! `ground_truth/<rec>/motion.npz`.
+//!
+//! Frames are the stems of `recordings/<rec>/Color/*.jpg` (or `.png`) in lexicographic order; when
+//! there are no images (synthetic recordings), the PROX-D result folders, then the keypoint files,
+//! give the frame list.
+
+use std::path::{Path, PathBuf};
+
+use crate::mesh::{MeshReport, TriMesh};
+use crate::prox::camera::{CamToWorld, Intrinsics};
+use crate::prox::fits::ProxFit;
+use crate::prox::openpose::{read_keypoints, KeypointFrame};
+use crate::sdf::SdfGrid;
+use crate::{Result, SceneError};
+
+/// Number of SSM2 markers in the occlusion masks.
+pub const NUM_MASK_MARKERS: usize = 67;
+
+/// Paths of one recording in the PROX layout.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ProxLayout {
+    pub base: PathBuf,
+    /// Recording name, e.g. `N3OpenArea_00157_01`.
+    pub name: String,
+    /// Scene name: the part of `name` before the first `_`.
+    pub scene: String,
+}
+
+impl ProxLayout {
+    pub fn new(base: &Path, name: &str) -> Result<ProxLayout> {
+        let scene = name.split('_').next().unwrap_or("").to_string();
+        if scene.is_empty() || name.contains('/') {
+            return Err(crate::invalid("PROX recording name", format!("`{name}` is not of the form <Scene>_<Subject>_<Seq>")));
+        }
+        Ok(ProxLayout { base: base.to_path_buf(), name: name.to_string(), scene })
+    }
+
+    /// From `<BASE>/recordings/<rec>`.
+    pub fn from_recording_dir(dir: &Path) -> Result<ProxLayout> {
+        let name = dir.file_name().and_then(|n| n.to_str()).ok_or_else(|| crate::invalid(dir.display().to_string(), "no recording name"))?;
+        let parent = dir.parent().filter(|p| p.file_name().is_some_and(|n| n == "recordings")).ok_or_else(|| {
+            crate::invalid(dir.display().to_string(), "a PROX recording folder must be <BASE>/recordings/<Scene>_<Subject>_<Seq>")
+        })?;
+        let base = parent.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+        Self::new(&base, name)
+    }
+
+    pub fn recording_dir(&self) -> PathBuf {
+        self.base.join("recordings").join(&self.name)
+    }
+    pub fn color_dir(&self) -> PathBuf {
+        self.recording_dir().join("Color")
+    }
+    pub fn keypoints_dir(&self) -> PathBuf {
+        self.base.join("keypoints").join(&self.name)
+    }
+    pub fn keypoint_file(&self, stem: &str) -> PathBuf {
+        self.keypoints_dir().join(format!("{stem}_keypoints.json"))
+    }
+    pub fn calibration(&self) -> PathBuf {
+        self.base.join("calibration").join("Color.json")
+    }
+    pub fn cam2world(&self) -> PathBuf {
+        self.base.join("cam2world").join(format!("{}.json", self.scene))
+    }
+    pub fn scene_mesh(&self) -> PathBuf {
+        self.base.join("scenes").join(format!("{}.ply", self.scene))
+    }
+    /// `scenes_sdf/` (LEMO) when it holds the scene, else `sdf/` (PROX) when that does.
+    pub fn sdf_dir(&self) -> PathBuf {
+        let lemo = self.base.join("scenes_sdf");
+        let prox = self.base.join("sdf");
+        if !lemo.join(format!("{}.json", self.scene)).exists() && prox.join(format!("{}.json", self.scene)).exists() { prox } else { lemo }
+    }
+    pub fn fits_dir(&self) -> PathBuf {
+        self.base.join("PROXD").join(&self.name).join("results")
+    }
+    pub fn fit_file(&self, stem: &str) -> PathBuf {
+        self.fits_dir().join(stem).join("000.npz")
+    }
+    pub fn mask_markers(&self) -> PathBuf {
+        self.base.join("mask_markers").join(&self.name).join("mask_markers.npy")
+    }
+    pub fn ground_truth(&self) -> PathBuf {
+        self.base.join("ground_truth").join(&self.name).join("motion.npz")
+    }
+}
+
+/// Marker visibility [frames, 67], 1 = visible.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MarkerMask {
+    pub frames: usize,
+    pub markers: usize,
+    pub visible: Vec<bool>,
+}
+
+impl MarkerMask {
+    pub fn load(path: &Path) -> Result<MarkerMask> {
+        let a = lemo_io::read_npy(path)?;
+        let bad = |m: String| SceneError::Field { path: path.to_path_buf(), field: "mask".into(), message: m };
+        let [frames, markers] = a.shape[..] else {
+            return Err(bad(format!("expected shape [T, {NUM_MASK_MARKERS}], got {:?}", a.shape)));
+        };
+        let v = a.to_f64().ok_or_else(|| bad("expected a numeric or bool array".into()))?;
+        if let Some(i) = v.iter().position(|&x| x != 0.0 && x != 1.0) {
+            return Err(bad(format!("values must be 0 or 1; flat index {i} holds {}", v[i])));
+        }
+        Ok(MarkerMask { frames, markers, visible: v.into_iter().map(|x| x == 1.0).collect() })
+    }
+
+    /// Writes float64 0/1 (as LEMO's files).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        let v = self.visible.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect();
+        Ok(lemo_io::write_npy(path, &lemo_io::Array::f64(&[self.frames, self.markers], v))?)
+    }
+
+    pub fn is_visible(&self, frame: usize, marker: usize) -> bool {
+        self.visible[frame * self.markers + marker]
+    }
+}
+
+/// A recording read from disk. Scene mesh and SDF are read on demand (they are large).
+#[derive(Clone, Debug)]
+pub struct ProxRecording {
+    pub layout: ProxLayout,
+    pub frames: Vec<String>,
+    pub intrinsics: Intrinsics,
+    pub cam2world: CamToWorld,
+    /// One entry per frame.
+    pub keypoints: Vec<KeypointFrame>,
+    /// One entry per frame; `None` where the frame has no PROX-D result.
+    pub fits: Vec<Option<ProxFit>>,
+    pub marker_mask: Option<MarkerMask>,
+    pub warnings: Vec<String>,
+}
+
+fn sorted_stems(dir: &Path, keep: impl Fn(&Path) -> Option<String>) -> Result<Vec<String>> {
+    if !dir.is_dir() {
+        return Ok(Vec::new());
+    }
+    let rd = std::fs::read_dir(dir).map_err(|source| SceneError::File { path: dir.to_path_buf(), source })?;
+    let mut out = Vec::new();
+    for e in rd {
+        let e = e.map_err(|source| SceneError::File { path: dir.to_path_buf(), source })?;
+        if let Some(s) = keep(&e.path()) {
+            out.push(s);
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+impl ProxRecording {
+    /// Opens `<BASE>/recordings/<rec>`.
+    pub fn open(recording_dir: &Path) -> Result<ProxRecording> {
+        Self::open_layout(ProxLayout::from_recording_dir(recording_dir)?)
+    }
+
+    pub fn open_layout(layout: ProxLayout) -> Result<ProxRecording> {
+        let mut warnings = Vec::new();
+        let rec_dir = layout.recording_dir();
+        if !rec_dir.is_dir() {
+            return Err(SceneError::Missing { path: rec_dir, what: "recording folder".into() });
+        }
+        let mut frames = sorted_stems(&layout.color_dir(), |p| {
+            let ext = p.extension()?.to_str()?.to_ascii_lowercase();
+            (ext == "jpg" || ext == "png").then(|| p.file_stem()?.to_str().map(str::to_string))?
+        })?;
+        if frames.is_empty() {
+            frames = sorted_stems(&layout.fits_dir(), |p| p.is_dir().then(|| p.file_name()?.to_str().map(str::to_string))?)?;
+        }
+        if frames.is_empty() {
+            frames = sorted_stems(&layout.keypoints_dir(), |p| p.file_name()?.to_str()?.strip_suffix("_keypoints.json").map(str::to_string))?;
+        }
+        if frames.is_empty() {
+            return Err(SceneError::Missing {
+                path: rec_dir,
+                what: "frames (no Color/*.jpg images, PROXD results or keypoint files)".into(),
+            });
+        }
+        let calib = layout.calibration();
+        if !calib.exists() {
+            return Err(SceneError::Missing { path: calib, what: "camera calibration (calibration/Color.json)".into() });
+        }
+        let intrinsics = Intrinsics::load(&calib)?;
+        let c2w = layout.cam2world();
+        if !c2w.exists() {
+            return Err(SceneError::Missing { path: c2w, what: format!("camera-to-world transform of scene `{}`", layout.scene) });
+        }
+        let cam2world = CamToWorld::load(&c2w)?;
+        let mut keypoints = Vec::with_capacity(frames.len());
+        let mut fits = Vec::with_capacity(frames.len());
+        for stem in &frames {
+            let kp = read_keypoints(&layout.keypoint_file(stem))?;
+            if let KeypointFrame::Unobserved(why) = &kp
+                && why != "no keypoint file"
+            {
+                warnings.push(format!("{}: {why}; frame unobserved", layout.keypoint_file(stem).display()));
+            }
+            keypoints.push(kp);
+            let npz = layout.fit_file(stem);
+            if npz.exists() {
+                fits.push(Some(ProxFit::load(&npz)?));
+            } else if npz.with_extension("pkl").exists() {
+                return Err(SceneError::Missing {
+                    path: npz,
+                    what: format!(
+                        "converted PROX-D fit (only 000.pkl exists: run `cargo xtask convert-prox {}`)",
+                        layout.base.join("PROXD").display()
+                    ),
+                });
+            } else {
+                fits.push(None);
+            }
+        }
+        let missing_kp = keypoints.iter().filter(|k| matches!(k, KeypointFrame::Unobserved(w) if w == "no keypoint file")).count();
+        if missing_kp > 0 {
+            warnings.push(format!("{missing_kp} of {} frames have no keypoint file", frames.len()));
+        }
+        let mask_path = layout.mask_markers();
+        let marker_mask = if mask_path.exists() {
+            let m = MarkerMask::load(&mask_path)?;
+            if m.frames != frames.len() || m.markers != NUM_MASK_MARKERS {
+                return Err(SceneError::Field {
+                    path: mask_path,
+                    field: "shape".into(),
+                    message: format!("expected [{}, {NUM_MASK_MARKERS}] (one row per frame), got [{}, {}]", frames.len(), m.frames, m.markers),
+                });
+            }
+            Some(m)
+        } else {
+            None
+        };
+        for w in &warnings {
+            tracing::warn!("{w}");
+        }
+        Ok(ProxRecording { layout, frames, intrinsics, cam2world, keypoints, fits, marker_mask, warnings })
+    }
+
+    pub fn scene_mesh(&self) -> Result<(TriMesh, MeshReport)> {
+        let p = self.layout.scene_mesh();
+        if !p.exists() {
+            return Err(SceneError::Missing { path: p, what: "scene mesh".into() });
+        }
+        TriMesh::load(&p)
+    }
+
+    pub fn scene_sdf(&self) -> Result<SdfGrid> {
+        SdfGrid::load_prox(&self.layout.sdf_dir(), &self.layout.scene)
+    }
+
+    /// The ground-truth motion file of a synthetic recording, if present.
+    pub fn ground_truth(&self) -> Option<PathBuf> {
+        let p = self.layout.ground_truth();
+        p.exists().then_some(p)
+    }
+}
