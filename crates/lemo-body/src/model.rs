@@ -96,7 +96,7 @@ pub struct BodyOutput {
 /// Shape-dependent quantities for fixed betas and expression (see [`BodyModel::shape`]).
 #[derive(Debug)]
 pub struct Shaped {
-    /// `[Bs, V, 3]` in the model's internal vertex order.
+    /// `[3, V, Bs]` (component-major) in the model's internal vertex order.
     v_shaped: Tensor,
     /// `[Bs, J, 3]` rest joints.
     joints: Tensor,
@@ -104,7 +104,7 @@ pub struct Shaped {
 
 impl Shaped {
     pub fn batch(&self) -> i64 {
-        self.v_shaped.size()[0]
+        self.v_shaped.size()[2]
     }
 }
 
@@ -134,11 +134,11 @@ pub struct BodyModel {
     /// The internal vertex order keeps skinning groups contiguous; `inverse[v]` = internal index
     /// of file vertex v.
     inverse: Tensor,
-    v_template: Tensor,       // [V,3] internal order
-    shape_dirs: Tensor,       // [S+E, V*3] internal order
+    v_template: Tensor,       // [3, V, 1] component-major, internal order
+    shape_dirs: Tensor,       // [3·V, S+E] component-major rows (c·V + v), internal order
     joint_template: Tensor,   // [J,3]
     joint_dirs: Tensor,       // [S+E, J*3]
-    pose_dirs: Option<Tensor>, // [P, V*3] internal order; None when all zero
+    pose_dirs: Option<Tensor>, // [3·V, P] component-major rows, internal order; None when all zero
     skin: Vec<SkinGroup>,
     hands_components: Option<(Tensor, Tensor)>, // [k,45] each
     pose_mean: Tensor,        // [165]
@@ -358,7 +358,7 @@ impl BodyModel {
         let reorder_rows = |t: Tensor| t.index_select(0, &order_t);
 
         let v_template_file = t64(&b.v_template, &[v as i64, 3]);
-        let v_template = reorder_rows(v_template_file.shallow_clone());
+        let v_template = reorder_rows(v_template_file.shallow_clone()).transpose(0, 1).unsqueeze(-1).contiguous();
 
         // --- shape + expression directions [S+E, V*3] ---
         let cols: Vec<usize> = (0..b.num_betas).chain(b.expr_start..b.expr_start + b.num_expression).collect();
@@ -375,13 +375,14 @@ impl BodyModel {
         let jreg = t64(&b.j_regressor, &[j as i64, v as i64]);
         let joint_template = jreg.matmul(&v_template_file);
         let joint_dirs = Tensor::einsum("jv,kvc->kjc", &[&jreg, &shape_dirs_file], None::<i64>).reshape([nsd as i64, (j * 3) as i64]);
-        let shape_dirs = shape_dirs_file.index_select(1, &order_t).reshape([nsd as i64, (v * 3) as i64]);
+        // [S+E, V, 3] -> [3, V, S+E] -> [3·V, S+E]
+        let shape_dirs = shape_dirs_file.index_select(1, &order_t).permute([2, 1, 0]).contiguous().reshape([(3 * v) as i64, nsd as i64]);
 
         // --- pose blend shapes [P, V*3] (skipped when all zero, e.g. Anny) ---
         let pose_dirs = if b.p > 0 && b.posedirs.iter().any(|&x| x != 0.0) {
-            // file layout [V,3,P] -> [P, V, 3]
-            let pd = t64(&b.posedirs, &[v as i64, 3, b.p as i64]).permute([2, 0, 1]).index_select(1, &order_t);
-            Some(pd.reshape([b.p as i64, (v * 3) as i64]).contiguous())
+            // file layout [V, 3, P] -> [3, V, P] (internal vertex order) -> [3·V, P]
+            let pd = t64(&b.posedirs, &[v as i64, 3, b.p as i64]).index_select(0, &order_t).permute([1, 0, 2]);
+            Some(pd.contiguous().reshape([(3 * v) as i64, b.p as i64]))
         } else {
             None
         };
@@ -497,10 +498,10 @@ impl BodyModel {
         let coeffs = Tensor::cat(&[betas, expr], 1); // [bs, S+E]
         let v = self.num_vertices as i64;
         let (v_shaped, joints) = if coeffs.size()[1] == 0 {
-            (self.v_template.unsqueeze(0).expand([bs, v, 3], false), self.joint_template.unsqueeze(0).expand([bs, NUM_JOINTS as i64, 3], false))
+            (self.v_template.expand([3, v, bs], false), self.joint_template.unsqueeze(0).expand([bs, NUM_JOINTS as i64, 3], false))
         } else {
             (
-                self.v_template.unsqueeze(0) + coeffs.matmul(&self.shape_dirs).view([bs, v, 3]),
+                &self.v_template + self.shape_dirs.matmul(&coeffs.transpose(0, 1)).view([3, v, bs]),
                 self.joint_template.unsqueeze(0) + coeffs.matmul(&self.joint_dirs).view([bs, NUM_JOINTS as i64, 3]),
             )
         };
@@ -590,13 +591,14 @@ impl BodyModel {
         let j = NUM_JOINTS as i64;
         let v = self.num_vertices as i64;
         let rot = axis_angle_to_matrix(&full_pose.reshape([b * j, 3])).reshape([b, j, 3, 3]);
-        let v_shaped = shaped.v_shaped.expand([b, v, 3], false);
         let rest_joints = shaped.joints.expand([b, j, 3], false);
+        // vertices before skinning, component-major [3, V, B]
+        let v_shaped = shaped.v_shaped.expand([3, v, b], false);
         let v_posed = match &self.pose_dirs {
             Some(pd) => {
                 let eye = Tensor::eye(3, (self.kind, self.device));
                 let feat = (rot.narrow(1, 1, j - 1) - eye).reshape([b, (j - 1) * 9]);
-                &v_shaped + feat.matmul(pd).view([b, v, 3])
+                &v_shaped + pd.matmul(&feat.transpose(0, 1)).view([3, v, b])
             }
             None => v_shaped,
         };
@@ -619,20 +621,22 @@ impl BodyModel {
         // A_j = [R_j | t_j − R_j J_j]
         let a_t = &t_world - r_world.matmul(&rest_joints.unsqueeze(-1)).squeeze_dim(-1);
         let a = Tensor::cat(&[r_world.reshape([b, j, 9]), a_t], 2); // [B,J,12]
-        let a_jm = a.permute([1, 0, 2]).reshape([j, b * 12]); // [J, B*12]
+        // component-major columns (c·B + b), so that every component of T is a [V, B] plane
+        let a_cm = a.permute([1, 2, 0]).reshape([j, 12 * b]); // [J, 12·B]
 
-        // skinning: T_v = Σ_j w_vj A_j, by groups of vertices with few joints, in a vertex-major
-        // [V, B, ·] layout so that restoring the file's vertex order is a gather along dim 0
+        // skinning: T_v = Σ_j w_vj A_j, by groups of vertices with few joints; then
+        // v = R_v · v_posed + t_v on contiguous [V, B] planes (no tiny batched products)
         let mut blocks = Vec::with_capacity(self.skin.len());
         for g in &self.skin {
-            blocks.push(g.weights.matmul(&g.select.matmul(&a_jm)));
+            blocks.push(g.weights.matmul(&g.select.matmul(&a_cm)));
         }
-        let t = Tensor::cat(&blocks, 0).view([v, b, 12]);
-        let tr = t.narrow(2, 0, 9).view([v, b, 3, 3]);
-        let tt = t.narrow(2, 9, 3);
-        let v_posed = v_posed.permute([1, 0, 2]); // [V,B,3]
-        let verts_internal = (tr * v_posed.unsqueeze(2)).sum_dim_intlist([-1].as_slice(), false, None::<Kind>) + tt;
-        let vertices = verts_internal.index_select(0, &self.inverse).permute([1, 0, 2]); // [B,V,3] file order
+        // (unbind, whose backward is one stack, rather than 12 selects, each of whose backward
+        // would fill a full-size gradient)
+        let t = Tensor::cat(&blocks, 0).view([v, 12, b]).unbind(1); // 12 × [V, B]
+        let vp = v_posed.unbind(0); // 3 × [V, B]
+        let rows: Vec<Tensor> = (0..3).map(|i| &t[3 * i] * &vp[0] + &t[3 * i + 1] * &vp[1] + &t[3 * i + 2] * &vp[2] + &t[9 + i]).collect();
+        let verts_cvb = Tensor::stack(&rows, 0); // [3, V, B], internal vertex order
+        let vertices = verts_cvb.index_select(1, &self.inverse).permute([2, 1, 0]).contiguous(); // [B, V, 3]
 
         let mut joints = vec![t_world];
         if let Some(ids) = &self.extra_vertex_ids {
@@ -645,7 +649,7 @@ impl BodyModel {
         }
         let joints = Tensor::cat(&joints, 1);
         let tr = transl.unsqueeze(1);
-        Ok(BodyOutput { vertices: (vertices + &tr).contiguous(), joints: joints + tr })
+        Ok(BodyOutput { vertices: vertices + &tr, joints: joints + tr })
     }
 }
 
