@@ -49,8 +49,9 @@ commands:
   lemo -- ARGS                  build (release) and run the `lemo` binary
   bench body|metrics|scene|motion|prior
                                 benchmarks against the Python reference (docs/performance.md)
-  train smooth|infill|pose --data D.npz --out runs/NAME [ARGS]
-                                train a prior (`lemo prior train`; see `lemo prior train --help`)
+  train smooth|infill|pose [--data D.npz] [--out runs/NAME] [ARGS]
+                                train a prior (`lemo prior train --help`); without --data, on
+                                the shipped CMU clips posed on the Anny body
   convert-model IN.pkl OUT.npz  convert an SMPL-X .pkl model file to .npz (no chumpy needed)
   convert-weights IN.pkl OUT.safetensors
                                 convert LEMO / VPoser torch checkpoints to safetensors
@@ -121,18 +122,55 @@ fn run(args: &[String]) -> Result<(), String> {
         }
         "train" => {
             let venv = setup()?;
-            if !rest.iter().any(|a| a == "--data") {
-                return Err("train: --data D.npz is required (clip images as `lemo prior train --help` describes; \
-                            building them from the shipped motion clips is not automated yet)"
-                    .into());
+            let Some(kind) = rest.first().filter(|k| ["smooth", "infill", "pose"].contains(&k.as_str())) else {
+                return Err("usage: cargo xtask train smooth|infill|pose [--data D.npz] [--out runs/NAME] [ARGS of `lemo prior train`]".into());
+            };
+            let mut args: Vec<String> = rest.to_vec();
+            let out = match args.iter().position(|a| a == "--out") {
+                Some(i) => args.get(i + 1).cloned().ok_or("train: --out needs a folder")?,
+                None => {
+                    let o = format!("runs/{kind}");
+                    args.extend(["--out".to_string(), o.clone()]);
+                    o
+                }
+            };
+            if !args.iter().any(|a| a == "--data") {
+                // the shipped CMU clips on the Anny body
+                let data = format!("{out}/data.npz");
+                let mut ds: Vec<String> = vec!["prior".into(), "dataset".into(), kind.clone(), "--model".into(), "fixtures/anny/anny_smplx55_tpose.npz".into()];
+                if kind != "pose" {
+                    let markers = if kind == "smooth" { "fixtures/anny/SSM2_withhand.json" } else { "fixtures/anny/SSM2.json" };
+                    ds.extend(["--markers".to_string(), markers.to_string()]);
+                }
+                ds.extend(["--out".to_string(), data.clone(), "--motion".to_string()]);
+                let mut motions: Vec<String> = fs::read_dir(repo_root().join("fixtures/motion"))
+                    .map_err(|e| format!("reading fixtures/motion: {e}"))?
+                    .flatten()
+                    .map(|e| e.path())
+                    .filter(|p| p.extension().is_some_and(|x| x == "npz"))
+                    .map(|p| p.display().to_string())
+                    .collect();
+                motions.sort();
+                ds.extend(motions);
+                let ds_refs: Vec<&String> = ds.iter().collect();
+                run_lemo(&venv, &ds_refs)?;
+                args.extend(["--data".to_string(), data]);
+                // the shipped clips are few (10 for training): whole-set batches, more epochs
+                let (batch, epochs) = match kind.as_str() {
+                    "pose" => ("128", "20"),
+                    "infill" => ("10", "20"), // epochs <= 20 use random marker masks (LEMO §3.3)
+                    _ => ("10", "50"),
+                };
+                for (flag, value) in [("--batch-size", batch), ("--epochs", epochs)] {
+                    if !args.iter().any(|a| a == flag) {
+                        args.extend([flag.to_string(), value.to_string()]);
+                    }
+                }
             }
-            let mut args: Vec<&String> = Vec::new();
-            let prior = "prior".to_string();
-            let train = "train".to_string();
-            args.push(&prior);
-            args.push(&train);
-            args.extend(rest.iter());
-            run_lemo(&venv, &args)
+            let mut full: Vec<String> = vec!["prior".into(), "train".into()];
+            full.extend(args);
+            let refs: Vec<&String> = full.iter().collect();
+            run_lemo(&venv, &refs)
         }
         "convert-model" => {
             let [input, output] = rest else {

@@ -132,7 +132,7 @@ mod tests {
     use super::*;
 
     fn lemo() -> PathBuf {
-        PathBuf::from(std::env::var("LEMO_DATA").unwrap_or_else(|_| "/work/shared/data/lemo".into()))
+        std::env::var("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lemo"))
     }
 
     #[test]

@@ -21,7 +21,7 @@ fn convert(src: &Path, dst: &Path) {
 
 #[test]
 fn converts_lemo_legacy_pickles_bit_exactly() {
-    let wdir = PathBuf::from(std::env::var("LEMO_DATA").unwrap_or_else(|_| "/work/shared/data/lemo".into())).join("weights/smooth_prior");
+    let wdir = std::env::var("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lemo")).join("weights/smooth_prior");
     let dir = tempfile::tempdir().expect("tempdir");
     let mut converted = Vec::new();
     for name in ["Enc_last_model", "Dec_last_model"] {

@@ -12,7 +12,7 @@ use tch::nn::VarStore;
 use tch::{Device, Tensor};
 
 fn lemo_dir() -> PathBuf {
-    PathBuf::from(std::env::var("LEMO_DATA").unwrap_or_else(|_| "/work/shared/data/lemo".into()))
+    std::env::var("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lemo"))
 }
 
 fn run_ref(args: &[&str]) -> NamedTensors {

@@ -14,6 +14,35 @@ pub enum PriorCmd {
     SmoothEnergy(SmoothEnergyArgs),
     /// Train a prior (LEMO §3) on an .npz of built clip images (keys `train`, `test`).
     Train(TrainArgs),
+    /// Build training data from motions: for smooth / infill, LEMO's 4 s / 30 fps clips posed on
+    /// a body model, markers read off the mesh, `global_markers` / `local_markers_4chan` images
+    /// normalised with statistics computed on the training clips (written beside the output as
+    /// `<out>_stats.npz`); for pose, the body poses of every frame. Writes `train` and `test` (the
+    /// last `--test-clips` clips; for pose, the frames of the last motion file).
+    Dataset(DatasetArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct DatasetArgs {
+    /// smooth or infill.
+    #[arg(value_enum)]
+    pub kind: KindArg,
+    /// Motion files (AMASS SMPL-X G or SMPL+H G .npz, Z-up).
+    #[arg(long, required = true, num_args = 1..)]
+    pub motion: Vec<PathBuf>,
+    /// SMPL-X-layout body model the motions are for.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Marker set JSON: 81 markers (SSM2 + hand/face) for smooth, 67 (SSM2) for infill (unused
+    /// for pose).
+    #[arg(long)]
+    pub markers: Option<PathBuf>,
+    /// Output .npz.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Clips held out as the test split (the last ones).
+    #[arg(long, default_value_t = 1)]
+    pub test_clips: usize,
 }
 
 #[derive(Args, Debug)]
@@ -118,6 +147,7 @@ fn read_f64(path: &PathBuf) -> anyhow::Result<Tensor> {
 
 pub fn run(cmd: PriorCmd) -> anyhow::Result<()> {
     match cmd {
+        PriorCmd::Dataset(a) => dataset(a),
         PriorCmd::SmoothEnergy(a) => {
             let device = a.device.device()?;
             let energy = SmoothEnergy::load(&a.weights, &a.stats, device)?;
@@ -166,4 +196,130 @@ pub fn run(cmd: PriorCmd) -> anyhow::Result<()> {
             Ok(())
         }
     }
+}
+
+/// Markers [T, K, 3], pelvis and frame-0 hips of one clip posed on `model`.
+fn pose_clip(model: &lemo_body::BodyModel, set: &lemo_body::MarkerSet, clip: &lemo_motion::SmplxMotion) -> anyhow::Result<(lemo_motion::repr::Points, Vec<glam::DVec3>, [glam::DVec3; 2])> {
+    let t = |v: &[f64], w: i64| Tensor::from_slice(v).to_kind(Kind::Double).reshape([-1, w]);
+    let betas: Vec<f64> = (0..model.num_betas()).map(|i| clip.betas.get(i).copied().unwrap_or(0.0)).collect();
+    let p = lemo_body::BodyParams {
+        betas: Some(t(&betas, betas.len() as i64)),
+        global_orient: Some(t(&clip.global_orient, 3)),
+        body_pose: Some(t(&clip.body_pose, 63)),
+        left_hand_pose: Some(t(&clip.left_hand_pose, 45)),
+        right_hand_pose: Some(t(&clip.right_hand_pose, 45)),
+        jaw_pose: Some(t(&clip.jaw_pose, 3)),
+        leye_pose: Some(t(&clip.leye_pose, 3)),
+        reye_pose: Some(t(&clip.reye_pose, 3)),
+        transl: Some(t(&clip.transl, 3)),
+        expression: None,
+    };
+    let out = tch::no_grad(|| model.forward(&p))?;
+    let n = clip.num_frames();
+    let mv = Vec::<f64>::try_from(set.positions(&out.vertices).contiguous().reshape([-1]))?;
+    let jv = Vec::<f64>::try_from(out.joints.narrow(1, 0, 3).contiguous().reshape([-1]))?;
+    let j = |f: usize, k: usize| glam::DVec3::new(jv[9 * f + 3 * k], jv[9 * f + 3 * k + 1], jv[9 * f + 3 * k + 2]);
+    let markers = lemo_motion::repr::Points::new(n, set.len(), mv, "markers")?;
+    Ok((markers, (0..n).map(|f| j(f, 0)).collect(), [j(0, 1), j(0, 2)]))
+}
+
+fn dataset(a: DatasetArgs) -> anyhow::Result<()> {
+    use lemo_motion::repr::{self, Facing, GlobalMarkerStats, LocalMarkerStats};
+    let want = match a.kind {
+        KindArg::Smooth => 81,
+        KindArg::Infill => 67,
+        KindArg::Pose => return pose_dataset(&a),
+    };
+    let opts = lemo_body::LoadOptions { kind: Kind::Double, flat_hand_mean: true, ..lemo_body::LoadOptions::default() };
+    let model = lemo_body::BodyModel::load(&a.model, &opts)?;
+    let markers = a.markers.as_ref().context("--markers is required for smooth and infill")?;
+    let set = lemo_body::MarkerSet::load(markers, model.num_vertices())?;
+    if set.len() != want {
+        bail!("{}: {} markers, the {:?} prior needs {want}", markers.display(), set.len(), a.kind);
+    }
+    let mut posed = Vec::new();
+    for path in &a.motion {
+        let m = lemo_motion::amass::read_amass(path)?;
+        if m.up != lemo_motion::UpAxis::Z {
+            bail!("{}: expected a Z-up motion (AMASS convention)", path.display());
+        }
+        for clip in lemo_motion::clips::lemo_clips(&m).with_context(|| path.display().to_string())? {
+            posed.push(pose_clip(&model, &set, &clip)?);
+        }
+    }
+    if posed.len() <= a.test_clips {
+        bail!("{} clips of 120 frames in the motions, more than --test-clips {} are needed", posed.len(), a.test_clips);
+    }
+    let n_train = posed.len() - a.test_clips;
+    let stats_path = a.out.with_file_name(format!("{}_stats.npz", a.out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()));
+    let images: Vec<lemo_io::Array> = match a.kind {
+        KindArg::Smooth => {
+            // canonical positions do not depend on the statistics: build once with neutral ones
+            let neutral = GlobalMarkerStats { xmean: vec![0.0; 3 * want], xstd: vec![1.0; 3 * want] };
+            let reprs = posed.iter().map(|(m, _, h)| repr::global_markers(m, h[0], h[1], &neutral)).collect::<Result<Vec<_>, _>>()?;
+            let stats = GlobalMarkerStats::compute(&reprs[..n_train])?;
+            stats.save(&stats_path)?;
+            reprs
+                .iter()
+                .map(|r| {
+                    let x = r.normalised(&stats); // [T, 243] frame-major → [1, 243, T]
+                    let (t, d) = (x.len() / (3 * want), 3 * want);
+                    let data: Vec<f64> = (0..d).flat_map(|k| (0..t).map(move |f| (f, k))).map(|(f, k)| x[f * d + k]).collect();
+                    lemo_io::Array::f32(&[1, d, t], data.iter().map(|&v| v as f32).collect())
+                })
+                .collect()
+        }
+        _ => {
+            let reprs = posed
+                .iter()
+                .map(|(m, p, h)| repr::local_markers_4chan(p, m, h[0], h[1], Facing::Smoothed { sigma_frames: 20.0 }))
+                .collect::<Result<Vec<_>, _>>()?;
+            let refs: Vec<_> = reprs[..n_train].iter().collect();
+            let stats = LocalMarkerStats::compute(&refs)?;
+            stats.save(&stats_path)?;
+            reprs
+                .iter()
+                .map(|r| {
+                    let img = r.normalised(&stats);
+                    lemo_io::Array::f32(&[img.channels, img.rows, img.cols], img.data.iter().map(|&v| v as f32).collect())
+                })
+                .collect()
+        }
+    };
+    let stack = |items: &[lemo_io::Array]| -> lemo_io::Array {
+        let mut shape = vec![items.len()];
+        shape.extend(&items[0].shape);
+        let data: Vec<f32> = items.iter().flat_map(|a| match &a.data {
+            lemo_io::Data::F32(v) => v.clone(),
+            _ => Vec::new(),
+        }).collect();
+        lemo_io::Array::f32(&shape, data)
+    };
+    let mut w = lemo_io::NpzWriter::new();
+    w.add("train", stack(&images[..n_train])).add("test", stack(&images[n_train..]));
+    w.write(&a.out)?;
+    let info = serde_json::json!({"out": a.out.display().to_string(), "stats": stats_path.display().to_string(),
+        "train_clips": n_train, "test_clips": a.test_clips, "shape": images[0].shape});
+    println!("{info}");
+    Ok(())
+}
+
+/// Body poses [N, 63] of every frame; the last motion file is the test split.
+fn pose_dataset(a: &DatasetArgs) -> anyhow::Result<()> {
+    if a.motion.len() < 2 {
+        bail!("prior dataset pose: at least two motion files are needed (the last one is the test split)");
+    }
+    let mut train = Vec::new();
+    let mut test = Vec::new();
+    for (i, path) in a.motion.iter().enumerate() {
+        let m = lemo_motion::amass::read_amass(path)?;
+        let dst = if i + 1 == a.motion.len() { &mut test } else { &mut train };
+        dst.extend(m.body_pose.iter().map(|&x| x as f32));
+    }
+    let mut w = lemo_io::NpzWriter::new();
+    let (n_train, n_test) = (train.len() / 63, test.len() / 63);
+    w.add("train", lemo_io::Array::f32(&[n_train, 63], train)).add("test", lemo_io::Array::f32(&[n_test, 63], test));
+    w.write(&a.out)?;
+    println!("{}", serde_json::json!({"out": a.out.display().to_string(), "train_poses": n_train, "test_poses": n_test}));
+    Ok(())
 }
