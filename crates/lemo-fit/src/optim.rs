@@ -225,9 +225,15 @@ fn strong_wolfe(
     const C1: f64 = 1e-4;
     const C2: f64 = 0.9;
     let d_norm = max_abs(d);
-    let (mut f_new, mut g_new) = phi(t)?;
-    let mut evals = 1;
-    let mut gtd_new = dot(&g_new, d);
+    let mut evals = 0;
+    // the loss, gradient and directional derivative at step t
+    let mut eval_at = |t: f64, evals: &mut usize| -> Result<(f64, Tensor, f64)> {
+        let (f, g) = phi(t)?;
+        *evals += 1;
+        let gtd = dot(&g, d);
+        Ok((f, g, gtd))
+    };
+    let (mut f_new, mut g_new, mut gtd_new) = eval_at(t, &mut evals)?;
     let (mut t_prev, mut f_prev, mut g_prev, mut gtd_prev) = (0.0, f0, g0.copy(), gtd0);
     let mut done = false;
     let mut iters = 0;
@@ -255,11 +261,7 @@ fn strong_wolfe(
         f_prev = f_new;
         g_prev = g_new.copy();
         gtd_prev = gtd_new;
-        let r = phi(t)?;
-        f_new = r.0;
-        g_new = r.1;
-        evals += 1;
-        gtd_new = dot(&g_new, d);
+        (f_new, g_new, gtd_new) = eval_at(t, &mut evals)?;
         iters += 1;
         if iters == max_ls {
             bracket = vec![(0.0, f0, g0.copy(), gtd0), (t, f_new, g_new.copy(), gtd_new)];
@@ -287,11 +289,7 @@ fn strong_wolfe(
         } else {
             insuf_progress = false;
         }
-        let r = phi(t)?;
-        f_new = r.0;
-        g_new = r.1;
-        evals += 1;
-        gtd_new = dot(&g_new, d);
+        (f_new, g_new, gtd_new) = eval_at(t, &mut evals)?;
         iters += 1;
         if f_new > f0 + C1 * t * gtd0 || f_new >= bracket[lo_i].1 {
             bracket[hi_i] = (t, f_new, g_new.copy(), gtd_new);

@@ -7,6 +7,7 @@
 //! * [`clips`]: LEMO's 30 fps, 120-frame clip extraction, resampling and the AMASS train/test split.
 //! * [`repr`]: LEMO's clip representations (`global_markers`, `local_markers_4chan`), their inverse,
 //!   normalisation statistics and occlusion masks.
+//! * [`posed`]: motions posed on a body model (`lemo-body`): markers, pelvis, frame-0 hips.
 //! * [`retarget`]: CMU 31-joint skeleton → SMPL-X body joints.
 //! * [`rot`]: small rotation helpers (axis-angle, Euler orders, slerp).
 
@@ -15,6 +16,7 @@ pub mod anny;
 pub mod asf;
 pub mod bvh;
 pub mod clips;
+pub mod posed;
 pub mod repr;
 pub mod retarget;
 pub mod rot;

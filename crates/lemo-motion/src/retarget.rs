@@ -172,8 +172,7 @@ impl NameMap {
     pub fn cmu_bvh() -> NameMap {
         use SrcPoint::{End, Joint as J};
         use TgtPoint::{Dir, Joint as T};
-        let (x, y, z) = (DVec3::X, DVec3::Y, DVec3::Z);
-        let _ = x;
+        let (y, z) = (DVec3::Y, DVec3::Z);
         NameMap {
             name: "CMU BVH",
             legs: ["LeftHip", "RightHip", "LeftKnee", "LeftAnkle", "LeftToe"],

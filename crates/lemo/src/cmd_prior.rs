@@ -198,31 +198,6 @@ pub fn run(cmd: PriorCmd) -> anyhow::Result<()> {
     }
 }
 
-/// Markers [T, K, 3], pelvis and frame-0 hips of one clip posed on `model`.
-fn pose_clip(model: &lemo_body::BodyModel, set: &lemo_body::MarkerSet, clip: &lemo_motion::SmplxMotion) -> anyhow::Result<(lemo_motion::repr::Points, Vec<glam::DVec3>, [glam::DVec3; 2])> {
-    let t = |v: &[f64], w: i64| Tensor::from_slice(v).to_kind(Kind::Double).reshape([-1, w]);
-    let betas: Vec<f64> = (0..model.num_betas()).map(|i| clip.betas.get(i).copied().unwrap_or(0.0)).collect();
-    let p = lemo_body::BodyParams {
-        betas: Some(t(&betas, betas.len() as i64)),
-        global_orient: Some(t(&clip.global_orient, 3)),
-        body_pose: Some(t(&clip.body_pose, 63)),
-        left_hand_pose: Some(t(&clip.left_hand_pose, 45)),
-        right_hand_pose: Some(t(&clip.right_hand_pose, 45)),
-        jaw_pose: Some(t(&clip.jaw_pose, 3)),
-        leye_pose: Some(t(&clip.leye_pose, 3)),
-        reye_pose: Some(t(&clip.reye_pose, 3)),
-        transl: Some(t(&clip.transl, 3)),
-        expression: None,
-    };
-    let out = tch::no_grad(|| model.forward(&p))?;
-    let n = clip.num_frames();
-    let mv = Vec::<f64>::try_from(set.positions(&out.vertices).contiguous().reshape([-1]))?;
-    let jv = Vec::<f64>::try_from(out.joints.narrow(1, 0, 3).contiguous().reshape([-1]))?;
-    let j = |f: usize, k: usize| glam::DVec3::new(jv[9 * f + 3 * k], jv[9 * f + 3 * k + 1], jv[9 * f + 3 * k + 2]);
-    let markers = lemo_motion::repr::Points::new(n, set.len(), mv, "markers")?;
-    Ok((markers, (0..n).map(|f| j(f, 0)).collect(), [j(0, 1), j(0, 2)]))
-}
-
 fn dataset(a: DatasetArgs) -> anyhow::Result<()> {
     use lemo_motion::repr::{self, Facing, GlobalMarkerStats, LocalMarkerStats};
     let want = match a.kind {
@@ -244,7 +219,7 @@ fn dataset(a: DatasetArgs) -> anyhow::Result<()> {
             bail!("{}: expected a Z-up motion (AMASS convention)", path.display());
         }
         for clip in lemo_motion::clips::lemo_clips(&m).with_context(|| path.display().to_string())? {
-            posed.push(pose_clip(&model, &set, &clip)?);
+            posed.push(lemo_motion::posed::pose_motion(&model, &set, &clip)?);
         }
     }
     if posed.len() <= a.test_clips {
@@ -256,7 +231,7 @@ fn dataset(a: DatasetArgs) -> anyhow::Result<()> {
         KindArg::Smooth => {
             // canonical positions do not depend on the statistics: build once with neutral ones
             let neutral = GlobalMarkerStats { xmean: vec![0.0; 3 * want], xstd: vec![1.0; 3 * want] };
-            let reprs = posed.iter().map(|(m, _, h)| repr::global_markers(m, h[0], h[1], &neutral)).collect::<Result<Vec<_>, _>>()?;
+            let reprs = posed.iter().map(|p| repr::global_markers(&p.markers, p.hips0[0], p.hips0[1], &neutral)).collect::<Result<Vec<_>, _>>()?;
             let stats = GlobalMarkerStats::compute(&reprs[..n_train])?;
             stats.save(&stats_path)?;
             reprs
@@ -272,7 +247,7 @@ fn dataset(a: DatasetArgs) -> anyhow::Result<()> {
         _ => {
             let reprs = posed
                 .iter()
-                .map(|(m, p, h)| repr::local_markers_4chan(p, m, h[0], h[1], Facing::Smoothed { sigma_frames: 20.0 }))
+                .map(|p| repr::local_markers_4chan(&p.pelvis, &p.markers, p.hips0[0], p.hips0[1], Facing::LEMO_TRAINING))
                 .collect::<Result<Vec<_>, _>>()?;
             let refs: Vec<_> = reprs[..n_train].iter().collect();
             let stats = LocalMarkerStats::compute(&refs)?;
