@@ -19,27 +19,13 @@ import time
 
 import numpy as np
 
-EPS = 1e-8
-
-
-def mean_power_spectrum(x, fps):
-    n, t, m, _ = x.shape
-    acc = (x[:, 2:] - 2 * x[:, 1:-1] + x[:, :-2]) * fps ** 2
-    acc = acc.reshape(n, t - 2, m * 3)
-    ps = np.abs(np.fft.fft(acc, axis=1)) ** 2
-    return ps.mean(axis=0)
-
-
-def normalise(ps):
-    s = ps + EPS
-    return s / s.sum(axis=0, keepdims=True)
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "tests", "reference"))
+from pskl_ref import pskl  # noqa: E402  (the reference's PSKL, timed here)
 
 
 def pskl_numpy(a, b, fps):
-    pa = normalise(mean_power_spectrum(a, fps))
-    pb = normalise(mean_power_spectrum(b, fps))
-    kl = lambda p, q: float(np.mean(np.sum(p * np.log(p / q), axis=0)))
-    return kl(pa, pb), kl(pb, pa)
+    ab, ba = pskl(a, b, fps)
+    return float(ab), float(ba)
 
 
 def rust_binary(root):
