@@ -142,6 +142,9 @@ fn run(args: &[String]) -> Result<(), String> {
                     let markers = if kind == "smooth" { "fixtures/anny/SSM2_withhand.json" } else { "fixtures/anny/SSM2.json" };
                     ds.extend(["--markers".to_string(), markers.to_string()]);
                 }
+                // few shipped clips: overlapping training clips every 20 frames (issue 4 recipe)
+                let stride = if kind == "pose" { "120" } else { "20" };
+                ds.extend(["--stride".to_string(), stride.to_string()]);
                 ds.extend(["--out".to_string(), data.clone(), "--motion".to_string()]);
                 let mut motions: Vec<String> = fs::read_dir(repo_root().join("fixtures/motion"))
                     .map_err(|e| format!("reading fixtures/motion: {e}"))?

@@ -467,6 +467,15 @@ impl BodyModel {
     pub fn hand_pose_dim(&self) -> usize {
         self.hand_pca.unwrap_or(45)
     }
+    /// Hand pose parameters `[B, hand_pose_dim]` each → absolute axis-angle hand poses `[B, 45]`
+    /// each (PCA expanded, the mean hand added), as AMASS stores them.
+    pub fn absolute_hand_poses(&self, left: &Tensor, right: &Tensor) -> (Tensor, Tensor) {
+        let (l, r) = match &self.hands_components {
+            Some((cl, cr)) => (left.to_kind(self.kind).matmul(cl), right.to_kind(self.kind).matmul(cr)),
+            None => (left.to_kind(self.kind), right.to_kind(self.kind)),
+        };
+        (l + self.pose_mean.narrow(0, 75, 45), r + self.pose_mean.narrow(0, 120, 45))
+    }
     /// Number of output joints: 55 + extra vertex joints + landmarks.
     pub fn num_output_joints(&self) -> usize {
         NUM_JOINTS

@@ -146,6 +146,10 @@ pub struct Stage1Config {
     /// Scene contact: robust scale (metres) and the normal-angle test (degrees).
     pub contact_rho_m: f64,
     pub contact_angle_deg: f64,
+    /// λ_depth of `λ²·(t_z − t0_z)²`: each frame's camera depth anchored to the recording's own
+    /// fit of that frame (PROX's `depth_loss_weight`, 1e2; the depth images' role, which PROX-D's
+    /// scan terms play). 0 turns it off; frames without a fit have no anchor.
+    pub depth_weight: f64,
     /// BODY_25 keypoints given weight 0 (the hand and face weights are per phase).
     pub ignore_body_keypoints: Vec<usize>,
     pub phases: Vec<Stage1Phase>,
@@ -348,6 +352,7 @@ impl FitConfig {
         positive("stage1.rho_px", s1.rho_px)?;
         positive("stage1.contact_rho_m", s1.contact_rho_m)?;
         in_range("stage1.contact_angle_deg", s1.contact_angle_deg, 0.0, 180.0)?;
+        non_negative("stage1.depth_weight", s1.depth_weight)?;
         if let Some(bad) = s1.ignore_body_keypoints.iter().find(|&&k| k >= 25) {
             return Err(config_err("stage1.ignore_body_keypoints", &format!("{bad} is not a BODY_25 keypoint (0..=24)")));
         }

@@ -9,6 +9,24 @@ pub enum FitError {
     Config { field: String, message: String },
     #[error("{path}: {message}")]
     ConfigFile { path: PathBuf, message: String },
+    /// Fitting inputs that do not fit together (a recording, a body model, prior weights).
+    #[error("{path}: {message}")]
+    Input { path: PathBuf, message: String },
+    /// A result folder written by another configuration or recording (`--resume`).
+    #[error("{path}: {message}")]
+    Resume { path: PathBuf, message: String },
+    #[error(transparent)]
+    Body(#[from] lemo_body::BodyError),
+    #[error(transparent)]
+    Scene(#[from] lemo_scene::SceneError),
+    #[error(transparent)]
+    Prior(#[from] lemo_prior::PriorError),
+    #[error(transparent)]
+    Motion(#[from] lemo_motion::MotionError),
+    #[error(transparent)]
+    Io(#[from] lemo_io::IoError),
+    #[error("libtorch: {0}")]
+    Tch(#[from] tch::TchError),
 }
 
 impl FitError {
@@ -19,6 +37,10 @@ impl FitError {
             other => other,
         }
     }
+}
+
+pub(crate) fn input_err(path: &Path, message: impl Into<String>) -> FitError {
+    FitError::Input { path: path.to_path_buf(), message: message.into() }
 }
 
 pub type Result<T, E = FitError> = std::result::Result<T, E>;

@@ -102,6 +102,26 @@ pub fn lemo_clips(m: &SmplxMotion) -> Result<Vec<SmplxMotion>> {
     Ok((0..r.num_frames() / CLIP_FRAMES).map(|i| r.slice(i * CLIP_FRAMES, (i + 1) * CLIP_FRAMES)).collect())
 }
 
+/// Overlapping 4 s / 30 fps clips of `m` starting every `stride` frames (at 30 fps), each with its
+/// start frame; `stride = 120` gives [`lemo_clips`]' clips (data augmentation for small motion sets).
+pub fn strided_clips(m: &SmplxMotion, stride: usize) -> Result<Vec<(usize, SmplxMotion)>> {
+    if stride == 0 {
+        return Err(MotionError::Invalid { what: "clip stride".into(), message: "must be >= 1 frame".into() });
+    }
+    m.validate("clip input")?;
+    let r = to_fps(m, CLIP_FPS)?;
+    let n = r.num_frames();
+    let mut out = Vec::new();
+    let mut s = 0;
+    while s + CLIP_FRAMES <= n {
+        let mut c = r.slice(s, s + CLIP_FRAMES);
+        c.fps = CLIP_FPS;
+        out.push((s, c));
+        s += stride;
+    }
+    Ok(out)
+}
+
 /// LEMO's data split.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Split {

@@ -166,9 +166,9 @@ fn to_vec(t: &Tensor) -> anyhow::Result<FlatArray> {
 
 /// Evaluates AMASS SMPL-X parameters (poses [T,165], trans [T,3], betas [B]) through the model.
 /// A shape and its row-major values.
-type FlatArray = (Vec<usize>, Vec<f64>);
+pub(crate) type FlatArray = (Vec<usize>, Vec<f64>);
 
-fn forward_amass(npz: &Npz, path: &Path, model: &BodyModel) -> anyhow::Result<(FlatArray, FlatArray)> {
+pub(crate) fn forward_amass(npz: &Npz, path: &Path, model: &BodyModel) -> anyhow::Result<(FlatArray, FlatArray)> {
     let (ps, poses) = npz.f64("poses", &[Dim::Any, Dim::Any])?;
     if ps[1] != 165 {
         bail!("{}: `poses` has {} columns; expected 165 (AMASS SMPL-X G: root 3, body 63, jaw 3, eyes 6, hands 90)", path.display(), ps[1]);
@@ -551,15 +551,34 @@ fn write_report(
 
 /// 2DJE and non-collision of a prediction (world frame) against a PROX-layout recording.
 fn recording_metrics(dir: &Path, pred: &Motion, a: &EvalArgs) -> anyhow::Result<(Value, Value)> {
-    use lemo_scene::prox::joint_map::JointMapper;
     use lemo_scene::prox::recording::ProxRecording;
     let rec = ProxRecording::open(dir)?;
-    let frames = rec.frames.len();
-    if frames != pred.frames {
-        bail!("{}: the recording has {frames} frames, {} has {}", dir.display(), a.pred.display(), pred.frames);
+    if rec.frames.len() != pred.frames {
+        bail!("{}: the recording has {} frames, {} has {}", dir.display(), rec.frames.len(), a.pred.display(), pred.frames);
     }
-    let (js, jd) = pred.joints.as_ref().context("prediction has no joints")?;
-    let (vs, vd) = pred.vertices.as_ref().with_context(|| format!("{}: --recording needs vertices (a `vertices` key, or parameters with --model)", a.pred.display()))?;
+    let joints = pred.joints.as_ref().context("prediction has no joints")?;
+    let vertices = pred.vertices.as_ref().with_context(|| format!("{}: --recording needs vertices (a `vertices` key, or parameters with --model)", a.pred.display()))?;
+    recording_scores(&rec, &a.pred.display().to_string(), joints, vertices, a.conf_threshold)
+}
+
+/// 2DJE of world-frame `joints` [T, J, 3] projected into the recording's camera against its
+/// OpenPose keypoints (BODY_25 without 1, 9, 12; slots the model cannot fill left out), and
+/// non-collision of `vertices` [T, V, 3] in its scene SDF.
+pub(crate) fn recording_scores(
+    rec: &lemo_scene::prox::recording::ProxRecording,
+    pred_name: &str,
+    joints: &FlatArray,
+    vertices: &FlatArray,
+    conf_threshold: f64,
+) -> anyhow::Result<(Value, Value)> {
+    use lemo_scene::prox::joint_map::JointMapper;
+    let dir = rec.layout.recording_dir();
+    let frames = rec.frames.len();
+    let (js, jd) = joints;
+    let (vs, vd) = vertices;
+    if js[0] != frames || vs[0] != frames {
+        bail!("{}: the recording has {frames} frames, {pred_name} has {}", dir.display(), js[0]);
+    }
     // BODY_25: the first 25 of the 118 OpenPose slots; slots the model cannot fill are left out
     let mapper = JointMapper::default();
     let valid = mapper.valid(js[1]);
@@ -582,14 +601,14 @@ fn recording_metrics(dir: &Path, pred: &Motion, a: &EvalArgs) -> anyhow::Result<
             }
         }
     }
-    let pn = format!("{}:projected joints", a.pred.display());
+    let pn = format!("{pred_name}:projected joints");
     let kn = format!("{}:keypoints", dir.display());
     let p = m::Track::new(&pn, &proj, &[frames, 25, 2], 2)?;
     let k = m::Track::new(&kn, &kp, &[frames, 25, 2], 2)?;
-    let cfg = m::JointError2dConfig { confidence_threshold: a.conf_threshold, ignore: m::OPENPOSE_IGNORED_JOINTS.to_vec() };
+    let cfg = m::JointError2dConfig { confidence_threshold: conf_threshold, ignore: m::OPENPOSE_IGNORED_JOINTS.to_vec() };
     let j2d = serde_json::to_value(m::joint_error_2d(&p, &k, &conf, &cfg)?)?;
     let grid = rec.scene_sdf()?;
     let sdf: Vec<f64> = vd.chunks_exact(3).map(|c| grid.sample([c[0], c[1], c[2]])).collect();
-    let nc = m::non_collision(&format!("{}:vertices in {}", a.pred.display(), dir.display()), &sdf, frames, vs[1])?;
+    let nc = m::non_collision(&format!("{pred_name}:vertices in {}", dir.display()), &sdf, frames, vs[1])?;
     Ok((j2d, json!({"score": nc.score, "penetrating_frame_ratio": nc.penetrating_frame_ratio})))
 }

@@ -40,9 +40,14 @@ pub struct DatasetArgs {
     /// Output .npz.
     #[arg(long)]
     pub out: PathBuf,
-    /// Clips held out as the test split (the last ones).
+    /// Clips held out as the test split (the last non-overlapping ones of the last motion file).
     #[arg(long, default_value_t = 1)]
     pub test_clips: usize,
+    /// Training clips start every this many frames (30 fps); 120 = LEMO's non-overlapping clips.
+    /// Smaller strides augment a small motion set with overlapping clips; training clips that
+    /// overlap a test clip are dropped. Must divide 120.
+    #[arg(long, default_value_t = 120)]
+    pub stride: usize,
 }
 
 #[derive(Args, Debug)]
@@ -212,20 +217,45 @@ fn dataset(a: DatasetArgs) -> anyhow::Result<()> {
     if set.len() != want {
         bail!("{}: {} markers, the {:?} prior needs {want}", markers.display(), set.len(), a.kind);
     }
-    let mut posed = Vec::new();
-    for path in &a.motion {
+    const CLIP: usize = lemo_motion::clips::CLIP_FRAMES;
+    if a.stride == 0 || CLIP % a.stride != 0 {
+        bail!("--stride {}: must be a divisor of {CLIP} (frames at 30 fps)", a.stride);
+    }
+    // (file, start frame, clip): the last `test_clips` non-overlapping clips of the last file are
+    // the test split; training clips overlapping them are dropped
+    let mut clips = Vec::new();
+    for (fi, path) in a.motion.iter().enumerate() {
         let m = lemo_motion::amass::read_amass(path)?;
         if m.up != lemo_motion::UpAxis::Z {
             bail!("{}: expected a Z-up motion (AMASS convention)", path.display());
         }
-        for clip in lemo_motion::clips::lemo_clips(&m).with_context(|| path.display().to_string())? {
-            posed.push(lemo_motion::posed::pose_motion(&model, &set, &clip)?);
+        for (start, clip) in lemo_motion::clips::strided_clips(&m, a.stride).with_context(|| path.display().to_string())? {
+            clips.push((fi, start, clip));
         }
     }
-    if posed.len() <= a.test_clips {
-        bail!("{} clips of 120 frames in the motions, more than --test-clips {} are needed", posed.len(), a.test_clips);
+    let last = a.motion.len() - 1;
+    let mut test_starts: Vec<usize> = clips.iter().filter(|(f, s, _)| *f == last && s % CLIP == 0).map(|(_, s, _)| *s).collect();
+    if test_starts.len() < a.test_clips || clips.len() <= a.test_clips {
+        bail!(
+            "{}: {} non-overlapping clips of {CLIP} frames, --test-clips {} are needed from the last motion file",
+            a.motion[last].display(),
+            test_starts.len(),
+            a.test_clips
+        );
     }
-    let n_train = posed.len() - a.test_clips;
+    test_starts.drain(..test_starts.len() - a.test_clips);
+    let overlaps_test = |f: usize, s: usize| f == last && test_starts.iter().any(|&t| s < t + CLIP && t < s + CLIP);
+    let mut posed = Vec::new();
+    let mut test = Vec::new();
+    for (f, s, clip) in &clips {
+        if f == &last && test_starts.contains(s) {
+            test.push(lemo_motion::posed::pose_motion(&model, &set, clip)?);
+        } else if !overlaps_test(*f, *s) {
+            posed.push(lemo_motion::posed::pose_motion(&model, &set, clip)?);
+        }
+    }
+    let n_train = posed.len();
+    posed.extend(test);
     let stats_path = a.out.with_file_name(format!("{}_stats.npz", a.out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()));
     let images: Vec<lemo_io::Array> = match a.kind {
         KindArg::Smooth => {

@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod cmd_body;
+mod cmd_fit;
 mod cmd_motion;
 mod cmd_metrics;
 mod cmd_prior;
@@ -25,6 +26,8 @@ enum Cmd {
     /// Motion data: mocap import, AMASS files.
     #[command(subcommand)]
     Motion(cmd_motion::MotionCmd),
+    /// Fit SMPL-X motion to recordings: Stage 1 (per frame), 2 (smoothness prior), 3 (infilling prior).
+    Fit(Box<cmd_fit::FitArgs>),
     #[command(flatten)]
     Metrics(cmd_metrics::MetricsCmds),
     /// Motion priors: E_smooth, training.
@@ -43,6 +46,7 @@ fn main() -> ExitCode {
     let result = match cli.cmd {
         Cmd::Body(c) => cmd_body::run(c),
         Cmd::Motion(c) => cmd_motion::run(c),
+        Cmd::Fit(a) => cmd_fit::run(*a),
         Cmd::Metrics(c) => cmd_metrics::run(c),
         Cmd::Prior(c) => cmd_prior::run(c),
         Cmd::Scene(c) => cmd_scene::run(c),

@@ -1,0 +1,238 @@
+//! The fitting objective: every term of PROX's Stage 1 (`lemo-prox-fitting.md` §2.2) and of
+//! LEMO's temporal stages (§3.3), evaluated on a batch of frames.
+//!
+//! Conventions (as in the references): prior weights are squared (`λ²·‖x‖²`), the 2D term's weight
+//! is squared in the robust (Stage 1) form and not in the L1 (temporal) form, the scene and motion
+//! terms' weights are not squared. Bodies live in the camera frame; the scene and motion terms
+//! see them mapped to the (z-up) world with cam2world.
+
+use lemo_body::BodyParams;
+use lemo_scene::losses::{self, ContactConfig, FootContactConfig, FrictionConfig};
+use lemo_scene::prox::openpose::NUM_KEYPOINTS;
+use tch::{Kind, Tensor};
+
+use crate::error::Result;
+use crate::params::MotionParams;
+use crate::problem::Problem;
+
+/// Elbow (y) and knee (x) components of the 63-d body pose and their signs (PROX's bending prior).
+pub const BEND_INDEX: [i64; 4] = [52, 55, 9, 12];
+pub const BEND_SIGN: [f64; 4] = [1.0, -1.0, -1.0, -1.0];
+
+/// The form of the 2D keypoint term.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum DataTerm {
+    /// PROX Stage 1: `λ² · Σ (w·c)² · ρ²r²/(r²+ρ²)` per coordinate.
+    Gmof { rho_px: f64 },
+    /// LEMO S2/S3: `λ · mean (w·c)² · |r|` over frames × 118 × 2.
+    L1Mean,
+}
+
+/// All term weights of one optimisation (a Stage 1 phase or a temporal stage).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Weights {
+    pub data: f64,
+    pub data_term: DataTerm,
+    /// Per-keypoint weights (118): 1 body, 0 ignored, hand / face weights.
+    pub keypoint_weights: Vec<f64>,
+    pub pose: f64,
+    pub shape: f64,
+    pub hand: f64,
+    pub expression: f64,
+    pub jaw: [f64; 3],
+    pub bend: f64,
+    pub penetration: f64,
+    /// PROX's contact term (Stage 1).
+    pub contact: Option<ContactConfig>,
+    pub friction: Option<FrictionConfig>,
+    pub smooth: f64,
+    /// Stage 3: L1 pull of occluded markers and the contact-aware foot term.
+    pub infill_rec: f64,
+    pub infill_contact: Option<FootContactConfig>,
+}
+
+/// The 118 per-keypoint weights: body 1 (0 for `ignore_body`), hands `hand`, face `face`
+/// (SMPLify-X's slices 25..67 / 67..; PROX's 25..76 / 76.. differ only when the two weights do),
+/// 0 where the model has no such joint.
+pub fn keypoint_weights(hand: f64, face: f64, ignore_body: &[usize], valid: &[bool; NUM_KEYPOINTS]) -> Vec<f64> {
+    (0..NUM_KEYPOINTS)
+        .map(|k| {
+            let w = if k < 25 {
+                if ignore_body.contains(&k) { 0.0 } else { 1.0 }
+            } else if k < 67 {
+                hand
+            } else {
+                face
+            };
+            if valid[k] { w } else { 0.0 }
+        })
+        .collect()
+}
+
+/// Targets of Stage 3's infilling terms for one window of T frames.
+#[derive(Debug)]
+pub struct InfillTargets {
+    /// Infilled SSM2 markers `[T−1, 67, 3]`, world.
+    pub markers: Tensor,
+    /// `[T−1, 67]` true where the marker is occluded (the pull acts there only).
+    pub occluded: Tensor,
+    /// Predicted foot contacts `[T−1, 4]` (left heel, right heel, left toe, right toe).
+    pub contacts: Tensor,
+}
+
+/// A posed batch.
+#[derive(Debug)]
+pub struct Posed {
+    /// Camera frame `[T, V, 3]` / `[T, J, 3]`.
+    pub vertices: Tensor,
+    pub joints: Tensor,
+    /// World frame.
+    pub vertices_world: Tensor,
+    pub joints_world: Tensor,
+    /// `[T, 63]` axis-angle.
+    pub body_pose: Tensor,
+}
+
+/// Poses the body for `p` (betas as given per frame).
+pub fn pose(problem: &Problem, p: &MotionParams) -> Result<Posed> {
+    let body_pose = p.body_pose(problem.pose_prior.as_ref())?;
+    let out = problem.body.model.forward(&BodyParams {
+        betas: Some(p.betas.shallow_clone()),
+        expression: Some(p.expression.shallow_clone()),
+        global_orient: Some(p.global_orient.shallow_clone()),
+        body_pose: Some(body_pose.shallow_clone()),
+        jaw_pose: Some(p.jaw_pose.shallow_clone()),
+        leye_pose: Some(p.leye_pose.shallow_clone()),
+        reye_pose: Some(p.reye_pose.shallow_clone()),
+        left_hand_pose: Some(p.left_hand_pose.shallow_clone()),
+        right_hand_pose: Some(p.right_hand_pose.shallow_clone()),
+        transl: Some(p.transl.shallow_clone()),
+    })?;
+    let vertices_world = problem.cam2world.apply_tensor(&out.vertices)?;
+    let joints_world = problem.cam2world.apply_tensor(&out.joints)?;
+    Ok(Posed { vertices: out.vertices, joints: out.joints, vertices_world, joints_world, body_pose })
+}
+
+/// One evaluation: the total and every active term (weighted), in a fixed order.
+#[derive(Debug)]
+pub struct Energy {
+    pub total: Tensor,
+    pub terms: Vec<(&'static str, Tensor)>,
+}
+
+impl Energy {
+    /// Term values as numbers.
+    pub fn values(&self) -> Vec<(&'static str, f64)> {
+        self.terms.iter().map(|(n, t)| (*n, t.double_value(&[]))).collect()
+    }
+}
+
+fn sq_sum(x: &Tensor) -> Tensor {
+    x.square().sum(Kind::Float)
+}
+
+/// The objective of `p` against `keypoints` `[T, 118, 3]` (the frames of `p`).
+pub fn energy(problem: &Problem, p: &MotionParams, keypoints: &Tensor, w: &Weights, infill: Option<&InfillTargets>) -> Result<Energy> {
+    let posed = pose(problem, p)?;
+    energy_posed(problem, p, &posed, keypoints, w, infill)
+}
+
+/// [`energy`] for an already posed batch.
+pub fn energy_posed(problem: &Problem, p: &MotionParams, posed: &Posed, keypoints: &Tensor, w: &Weights, infill: Option<&InfillTargets>) -> Result<Energy> {
+    let dev = problem.device;
+    let t_n = p.frames() as i64;
+    let mut terms: Vec<(&'static str, Tensor)> = Vec::new();
+
+    // 2D keypoints (only the slots with a weight: the others may be unfillable by the model,
+    // whose zeros would project to NaN and poison the gradient)
+    let used: Vec<i64> = w.keypoint_weights.iter().enumerate().filter(|(_, x)| **x > 0.0).map(|(k, _)| k as i64).collect();
+    if w.data > 0.0 && !used.is_empty() {
+        let idx = Tensor::from_slice(&used).to_device(dev);
+        let mapped = problem.mapper.map(&posed.joints)?.index_select(1, &idx);
+        let proj = problem.intrinsics.project_tensor(&mapped)?; // [T,K,2]
+        let kps = keypoints.index_select(1, &idx);
+        let xy = kps.narrow(2, 0, 2);
+        let conf = kps.select(2, 2);
+        let kw: Vec<f64> = used.iter().map(|&k| w.keypoint_weights[k as usize]).collect();
+        let kw = Tensor::from_slice(&kw).to_kind(Kind::Float).to_device(dev).reshape([1, -1]);
+        let wc2 = (kw * conf).square().unsqueeze(2); // [T,K,1]
+        let r = &xy - &proj;
+        let e = match w.data_term {
+            DataTerm::Gmof { rho_px } => {
+                let r2 = r.square();
+                let rho2 = rho_px * rho_px;
+                (&wc2 * (&r2 * rho2) / (&r2 + rho2)).sum(Kind::Float) * (w.data * w.data)
+            }
+            // the mean runs over all 118 slots, as LEMO's
+            DataTerm::L1Mean => (&wc2 * r.abs()).sum(Kind::Float) / (t_n * NUM_KEYPOINTS as i64 * 2) as f64 * w.data,
+        };
+        terms.push(("data_2d", e));
+    }
+    // per-frame priors (λ²)
+    if w.pose > 0.0 {
+        terms.push(("pose_prior", sq_sum(&p.pose) * (w.pose * w.pose)));
+    }
+    if w.shape > 0.0 {
+        terms.push(("shape_prior", sq_sum(&p.betas) * (w.shape * w.shape)));
+    }
+    if w.hand > 0.0 {
+        terms.push(("hand_prior", (sq_sum(&p.left_hand_pose) + sq_sum(&p.right_hand_pose)) * (w.hand * w.hand)));
+    }
+    if w.expression > 0.0 {
+        terms.push(("expression_prior", sq_sum(&p.expression) * (w.expression * w.expression)));
+    }
+    if w.jaw.iter().any(|&x| x > 0.0) {
+        let jw = Tensor::from_slice(&w.jaw).to_kind(Kind::Float).to_device(dev).reshape([1, 3]);
+        terms.push(("jaw_prior", sq_sum(&(&p.jaw_pose * jw))));
+    }
+    if w.bend > 0.0 {
+        let idx = Tensor::from_slice(&BEND_INDEX).to_device(dev);
+        let sign = Tensor::from_slice(&BEND_SIGN).to_kind(Kind::Float).to_device(dev).reshape([1, 4]);
+        let e = (posed.body_pose.index_select(1, &idx) * sign).exp().sum(Kind::Float) * (w.bend * w.bend);
+        terms.push(("bend_prior", e));
+    }
+    // scene
+    if w.penetration > 0.0 {
+        terms.push(("penetration", problem.sdf.penetration_sum(&posed.vertices_world)? * w.penetration));
+    }
+    if let Some(c) = &w.contact
+        && c.weight > 0.0
+    {
+        let faces = problem.body.model.faces().to_device(dev);
+        terms.push(("contact", losses::contact(&posed.vertices_world, &faces, &problem.body.contact, problem.contact_scene()?, c)?));
+    }
+    if let Some(f) = &w.friction
+        && t_n >= 2
+        && (f.normal_weight > 0.0 || f.tangent_weight > 0.0)
+    {
+        let fr = losses::friction(&problem.sdf, &posed.vertices_world, &problem.body.friction, f)?;
+        terms.push(("friction_normal", fr.normal));
+        terms.push(("friction_tangent", fr.tangent));
+    }
+    // motion priors
+    if w.smooth > 0.0 {
+        let markers = posed.vertices_world.index_select(1, &problem.body.markers81);
+        terms.push(("smooth", problem.smooth.energy(&markers, &posed.joints_world)? * w.smooth));
+    }
+    if let Some(inf) = infill {
+        let n = t_n - 1;
+        if w.infill_rec > 0.0 {
+            let markers = posed.vertices_world.index_select(1, &problem.body.markers67).narrow(0, 0, n);
+            let diff = (&inf.markers - markers).abs();
+            let mask = inf.occluded.unsqueeze(2).expand_as(&diff).logical_and(&diff.gt(0.0));
+            let count = mask.to_kind(Kind::Float).sum(Kind::Float).clamp_min(1.0);
+            let e = diff.where_self(&mask, &diff.zeros_like()).sum(Kind::Float) / count * w.infill_rec;
+            terms.push(("infill_rec", e));
+        }
+        if let Some(fc) = &w.infill_contact
+            && fc.weight > 0.0
+        {
+            terms.push(("infill_contact", losses::foot_contact(&posed.vertices_world, &problem.body.foot_parts, &inf.contacts, fc)?));
+        }
+    }
+    let mut total = Tensor::zeros([0i64; 0], (Kind::Float, dev));
+    for (_, t) in &terms {
+        total = total + t;
+    }
+    Ok(Energy { total, terms })
+}

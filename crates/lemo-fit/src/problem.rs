@@ -1,0 +1,242 @@
+//! What a fit needs, loaded and checked once: the recording (keypoints, camera, scene, marker
+//! occlusion mask, initial per-frame fits), the body model with its marker and contact vertex
+//! sets, and the priors.
+
+use std::path::{Path, PathBuf};
+
+use lemo_body::{BodyModel, LoadOptions, MarkerSet};
+use lemo_motion::repr::LocalMarkerStats;
+use lemo_prior::checkpoint::NamedTensors;
+use lemo_prior::energy::SmoothEnergy;
+use lemo_prior::nets::VPoserV1;
+use lemo_scene::losses::ContactScene;
+use lemo_scene::prox::openpose::NUM_KEYPOINTS;
+use lemo_scene::prox::{CamToWorld, Intrinsics, JointMapper, ProxRecording};
+use lemo_scene::segments::ContactVertexSets;
+use lemo_scene::SdfTensor;
+use tch::nn::VarStore;
+use tch::{Device, Kind, Tensor};
+
+use crate::error::{input_err, Result};
+
+/// Where the body assets and the priors are.
+#[derive(Clone, Debug)]
+pub struct AssetPaths {
+    /// SMPL-X-layout body model (`.npz`; `<model>.vertex_ids.json` beside it adds the extra
+    /// vertex joints).
+    pub model: PathBuf,
+    /// Folder with `SSM2.json` (67 markers), `SSM2_withhand.json` (81), `body_segments/` and,
+    /// for bodies that are not SMPL-X topology, `foot_verts/` (left/right heel/toe vertex sets).
+    pub body_assets: PathBuf,
+    /// Smoothness-prior encoder weights (LEMO's `Enc_last_model.npz`, or `.safetensors`).
+    pub smooth_weights: Vec<PathBuf>,
+    /// Its normalisation statistics (`preprocess_stats_smooth_withHand_global_markers.npz`).
+    pub smooth_stats: PathBuf,
+    /// Pose prior (VPoser v1 layout). With it, the body pose is its 32-d latent, as in LEMO;
+    /// without, the body pose is optimised as axis-angle with an L2 prior.
+    pub pose_prior: Option<PathBuf>,
+    /// Infilling prior weights and statistics (Stage 3).
+    pub infill_weights: Option<PathBuf>,
+    pub infill_stats: Option<PathBuf>,
+}
+
+/// A frozen pose prior.
+#[derive(Debug)]
+pub struct PosePrior {
+    pub vs: VarStore,
+    pub net: VPoserV1,
+    pub path: PathBuf,
+}
+
+impl PosePrior {
+    pub fn load(path: &Path, device: Device) -> Result<PosePrior> {
+        let mut vs = VarStore::new(device);
+        let net = VPoserV1::new(&vs.root());
+        NamedTensors::read(path)?.load_into(&mut vs, "pose prior (VPoser v1)", |_| false)?;
+        vs.freeze();
+        Ok(PosePrior { vs, net, path: path.to_path_buf() })
+    }
+
+    /// Axis-angle body pose `[B, 63]` → the latent mean `[B, 32]` (the starting point of a fit
+    /// whose initial fits hold no `pose_embedding`).
+    pub fn encode(&self, pose: &Tensor) -> Result<Tensor> {
+        Ok(tch::no_grad(|| self.net.encode(&pose.to_kind(Kind::Float), false))?.0)
+    }
+}
+
+/// The pretrained infilling prior (its weights are re-loaded for every window's fine-tuning).
+#[derive(Debug)]
+pub struct InfillPrior {
+    pub weights: NamedTensors,
+    pub stats: LocalMarkerStats,
+    pub path: PathBuf,
+}
+
+/// The body model and its vertex sets, on the fitting device (f32).
+#[derive(Debug)]
+pub struct BodyAssets {
+    pub model: BodyModel,
+    /// Hand pose columns: 12 (PROX-D's PCA) or 45 (axis-angle).
+    pub hand_dim: usize,
+    /// `SSM2_withhand` (81, smoothness prior) and `SSM2` (67, infilling prior) vertex ids.
+    pub markers81: Tensor,
+    pub markers67: Tensor,
+    pub friction: Tensor,
+    pub contact: Tensor,
+    /// Left heel, right heel, left toe, right toe.
+    pub foot_parts: Vec<Tensor>,
+    /// Which of the 118 OpenPose slots the model can fill.
+    pub keypoint_valid: [bool; NUM_KEYPOINTS],
+}
+
+/// Everything a fit reads.
+#[derive(Debug)]
+pub struct Problem {
+    pub recording_dir: PathBuf,
+    pub rec: ProxRecording,
+    pub frames: usize,
+    /// Recording frame rate (PROX: 30).
+    pub fps: f64,
+    /// `[T, 118, 3]` (x px, y px, confidence); unobserved frames are zeros.
+    pub keypoints: Tensor,
+    pub observed: Vec<bool>,
+    pub body: BodyAssets,
+    pub sdf: SdfTensor,
+    pub intrinsics: Intrinsics,
+    pub cam2world: CamToWorld,
+    pub smooth: SmoothEnergy,
+    pub pose_prior: Option<PosePrior>,
+    pub infill: Option<InfillPrior>,
+    pub mapper: JointMapper,
+    pub device: Device,
+    contact_scene: std::sync::OnceLock<ContactScene>,
+}
+
+fn ids(v: &[i64], device: Device) -> Tensor {
+    Tensor::from_slice(v).to_device(device)
+}
+
+fn asset(dir: &Path, name: &str) -> Result<PathBuf> {
+    let p = dir.join(name);
+    if p.exists() {
+        Ok(p)
+    } else {
+        Err(input_err(&p, format!("missing body asset `{name}` (the body-assets folder holds SSM2.json, SSM2_withhand.json, body_segments/ and foot_verts/)")))
+    }
+}
+
+impl Problem {
+    /// Opens a recording (`<BASE>/recordings/<rec>`) and loads the assets for it.
+    pub fn load(recording_dir: &Path, paths: &AssetPaths, device: Device) -> Result<Problem> {
+        let rec = ProxRecording::open(recording_dir)?;
+        let frames = rec.frames.len();
+        // hands: PROX-D stores 12 PCA coefficients (with the mean hand); other fits full axis-angle
+        let hand_len = rec.fits.iter().flatten().map(|f| f.left_hand_pose.len()).next().unwrap_or(0);
+        let (hand_pca, flat_hand_mean) = match hand_len {
+            0 | 45 => (None, true),
+            n => (Some(n), false),
+        };
+        let model = BodyModel::load(&paths.model, &LoadOptions { kind: Kind::Float, device, hand_pca, flat_hand_mean, ..LoadOptions::default() })?;
+        let hand_dim = model.hand_pose_dim();
+        for (stem, f) in rec.frames.iter().zip(&rec.fits) {
+            if let Some(f) = f {
+                for (key, len) in [("left_hand_pose", f.left_hand_pose.len()), ("right_hand_pose", f.right_hand_pose.len())] {
+                    if len != 0 && len != hand_dim {
+                        return Err(input_err(&rec.layout.fit_file(stem), format!("`{key}` has {len} values, the other fits {hand_dim}")));
+                    }
+                }
+            }
+        }
+        let nv = model.num_vertices();
+        let m81 = MarkerSet::load(asset(&paths.body_assets, "SSM2_withhand.json")?, nv)?;
+        let m67 = MarkerSet::load(asset(&paths.body_assets, "SSM2.json")?, nv)?;
+        for (set, want, name) in [(&m81, 81, "SSM2_withhand.json"), (&m67, 67, "SSM2.json")] {
+            if set.len() != want {
+                return Err(input_err(&paths.body_assets.join(name), format!("{} markers, expected {want}", set.len())));
+            }
+        }
+        let foot = paths.body_assets.join("foot_verts");
+        let sets = ContactVertexSets::load(&asset(&paths.body_assets, "body_segments")?, foot.is_dir().then_some(foot.as_path()), nv)?;
+        let keypoint_valid = JointMapper::default().valid(model.num_output_joints());
+        let body = BodyAssets {
+            hand_dim,
+            markers81: ids(&m81.vertex_ids, device),
+            markers67: ids(&m67.vertex_ids, device),
+            friction: ids(&sets.friction, device),
+            contact: ids(&sets.contact, device),
+            foot_parts: sets.foot_parts.iter().map(|p| ids(p, device)).collect(),
+            keypoint_valid,
+            model,
+        };
+
+        let mut kp = vec![0f32; frames * NUM_KEYPOINTS * 3];
+        let mut observed = vec![false; frames];
+        for (t, k) in rec.keypoints.iter().enumerate() {
+            if let Some(k) = k.keypoints() {
+                observed[t] = true;
+                for (j, p) in k.points.iter().enumerate() {
+                    for c in 0..3 {
+                        kp[(t * NUM_KEYPOINTS + j) * 3 + c] = p[c] as f32;
+                    }
+                }
+            }
+        }
+        if !observed.iter().any(|&o| o) {
+            return Err(input_err(&rec.layout.keypoints_dir(), "no frame has OpenPose keypoints"));
+        }
+        let keypoints = Tensor::from_slice(&kp).reshape([frames as i64, NUM_KEYPOINTS as i64, 3]).to_device(device);
+        let sdf = rec.scene_sdf()?.to_tensor(device, Kind::Float);
+        let smooth = SmoothEnergy::load(&paths.smooth_weights, &paths.smooth_stats, device)?;
+        let pose_prior = paths.pose_prior.as_ref().map(|p| PosePrior::load(p, device)).transpose()?;
+        let infill = match (&paths.infill_weights, &paths.infill_stats) {
+            (Some(w), Some(s)) => {
+                let weights = NamedTensors::read(w)?;
+                // check the tensors fit the network now, not in Stage 3
+                let mut vs = VarStore::new(Device::Cpu);
+                let _net = lemo_prior::nets::InfillAe::new(&vs.root());
+                weights.load_into(&mut vs, "infilling prior", |_| false)?;
+                Some(InfillPrior { weights, stats: LocalMarkerStats::load(s)?, path: w.clone() })
+            }
+            (None, None) => None,
+            (Some(w), None) => return Err(input_err(w, "infilling weights given without their statistics (`_stats.npz`)")),
+            (None, Some(s)) => return Err(input_err(s, "infilling statistics given without weights")),
+        };
+        Ok(Problem {
+            recording_dir: recording_dir.to_path_buf(),
+            frames,
+            fps: 30.0,
+            keypoints,
+            observed,
+            body,
+            sdf,
+            intrinsics: rec.intrinsics.clone(),
+            cam2world: rec.cam2world.clone(),
+            smooth,
+            pose_prior,
+            infill,
+            mapper: JointMapper::default(),
+            device,
+            contact_scene: std::sync::OnceLock::new(),
+            rec,
+        })
+    }
+
+    /// The scene as points with normals for PROX's contact term (built on first use).
+    pub fn contact_scene(&self) -> Result<&ContactScene> {
+        if let Some(s) = self.contact_scene.get() {
+            return Ok(s);
+        }
+        let (mesh, _) = self.rec.scene_mesh()?;
+        let s = ContactScene::from_mesh(&mesh)?;
+        Ok(self.contact_scene.get_or_init(|| s))
+    }
+
+    /// Marker visibility of frames `start..start + len` as `[len, 67]` (true = visible); all
+    /// visible when the recording has no mask.
+    pub fn visibility(&self, start: usize, len: usize) -> Vec<bool> {
+        match &self.rec.marker_mask {
+            Some(m) => (start..start + len).flat_map(|t| (0..67).map(move |k| (t, k))).map(|(t, k)| m.is_visible(t, k)).collect(),
+            None => vec![true; len * 67],
+        }
+    }
+}
