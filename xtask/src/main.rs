@@ -56,6 +56,11 @@ commands:
   convert-weights IN.pkl OUT.safetensors
                                 convert LEMO / VPoser torch checkpoints to safetensors
   convert-prox DIR [--force]    write .npz beside every PROX-D fit .pkl under DIR
+  fit [--out DIR] [--motion F.npz] [--scene NAME] [--frames N] [-- ARGS of `lemo fit`]
+                                the demo: synthesise a recording (a shipped CMU clip on the Anny
+                                body, a scene that occludes the legs part of the time), run
+                                Stages 1-3 with the shipped priors, print metrics after each
+                                stage, write out/demo/ (fit.npz, metrics.json, report.md, PNGs)
   env                           print the environment variables the other commands set
 ";
 
@@ -175,6 +180,10 @@ fn run(args: &[String]) -> Result<(), String> {
             let refs: Vec<&String> = full.iter().collect();
             run_lemo(&venv, &refs)
         }
+        "fit" => {
+            let venv = setup()?;
+            fit_demo(&venv, rest)
+        }
         "convert-model" => {
             let [input, output] = rest else {
                 return Err("usage: cargo xtask convert-model IN.pkl OUT.npz".into());
@@ -253,6 +262,79 @@ impl Venv {
         c.env_remove("LIBTORCH_USE_PYTORCH");
         c
     }
+}
+
+/// LEMO's MIT data files: `$LEMO_DATA`, else `../shared/data/lemo` beside the checkout.
+fn lemo_data() -> PathBuf {
+    env::var_os("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|| repo_root().join("../shared/data/lemo"))
+}
+
+/// `cargo xtask fit`: the end-to-end demo on shipped data.
+fn fit_demo(venv: &Venv, args: &[String]) -> Result<(), String> {
+    let (own, extra): (&[String], &[String]) = match args.iter().position(|a| a == "--") {
+        Some(i) => (&args[..i], &args[i + 1..]),
+        None => (args, &[]),
+    };
+    let mut out = "out/demo".to_string();
+    let mut motion = "fixtures/motion/cmu_131_02_walk.npz".to_string();
+    let mut scene = "counter".to_string();
+    let mut frames = "150".to_string();
+    let mut it = own.iter();
+    while let Some(flag) = it.next() {
+        let value = it.next().ok_or_else(|| format!("fit: {flag} needs a value"))?.clone();
+        match flag.as_str() {
+            "--out" => out = value,
+            "--motion" => motion = value,
+            "--scene" => scene = value,
+            "--frames" => frames = value,
+            other => return Err(format!("fit: unknown option {other} (options of `lemo fit` go after `--`)")),
+        }
+    }
+    let data = lemo_data();
+    let smooth = data.join("weights/smooth_prior/Enc_last_model.npz");
+    if !smooth.exists() {
+        return Err(format!("{} not found: the demo uses LEMO's smoothness-prior weights from ../shared/data/lemo (or set LEMO_DATA)", smooth.display()));
+    }
+    let root = repo_root();
+    let out_dir = root.join(&out);
+    let rec_base = out_dir.join("recording");
+    if rec_base.exists() {
+        fs::remove_dir_all(&rec_base).map_err(|e| format!("removing {}: {e}", rec_base.display()))?;
+    }
+    let s = |x: &str| x.to_string();
+    let p = |x: PathBuf| x.display().to_string();
+    let synth = vec![
+        s("synth"), s("--motion"), p(root.join(&motion)), s("--model"), s("fixtures/anny/anny_smplx55_tpose.npz"),
+        s("--scene"), scene, s("--markers"), s("fixtures/anny/SSM2.json"), s("--max-frames"), frames,
+        s("--keypoint-noise"), s("4"), s("--out"), p(rec_base.clone()),
+    ];
+    let recordings = rec_base.join("recordings");
+    let synth_refs: Vec<&String> = synth.iter().collect();
+    let bin = build_lemo(venv)?;
+    let mut c = Command::new(&bin);
+    c.current_dir(&root).args(&synth_refs);
+    status(c, "lemo synth")?;
+    let rec = fs::read_dir(&recordings)
+        .map_err(|e| format!("reading {}: {e}", recordings.display()))?
+        .flatten()
+        .map(|e| e.path())
+        .find(|p| p.is_dir())
+        .ok_or_else(|| format!("lemo synth wrote no recording under {}", recordings.display()))?;
+    let mut fit = vec![
+        s("fit"), s("--recording"), p(rec), s("--model"), s("fixtures/anny/anny_smplx55_tpose.npz"),
+        s("--preset"), s("demo"), s("--smooth-weights"), p(smooth),
+        s("--smooth-stats"), p(data.join("preprocess_stats/preprocess_stats_smooth_withHand_global_markers.npz")),
+        s("--pose-prior"), s("fixtures/priors/pose_prior.safetensors"),
+        s("--infill-weights"), s("fixtures/priors/infill_prior.safetensors"),
+        s("--infill-stats"), s("fixtures/priors/infill_prior_stats.npz"),
+        s("--out"), p(out_dir.clone()),
+    ];
+    fit.extend(extra.iter().cloned());
+    let mut c = Command::new(&bin);
+    c.current_dir(&root).args(&fit);
+    status(c, "lemo fit")?;
+    eprintln!("xtask: the demo's results are in {} (report.md, metrics.json, fit.npz)", out_dir.display());
+    Ok(())
 }
 
 fn repo_root() -> PathBuf {

@@ -10,6 +10,7 @@ pub mod objective;
 pub mod optim;
 pub mod output;
 pub mod params;
+pub mod reference;
 pub mod pipeline;
 pub mod problem;
 pub mod stage1;

@@ -45,6 +45,8 @@ pub enum Progress {
     Frame { frame: usize, frames: usize },
     /// A temporal stage's window `window` (of `windows`) is at `step` of `steps`.
     Step { stage: u8, window: usize, windows: usize, step: usize, steps: usize },
+    /// A stage's result is written (or was reused) in `dir`.
+    StageDone { stage: u8, reused: bool },
 }
 
 pub fn stage_dir(out: &Path, stage: u8) -> PathBuf {
@@ -131,6 +133,7 @@ pub fn run(problem: &Problem, cfg: &FitConfig, opts: &PipelineOptions, progress:
         {
             let windows = if stage == 1 { Vec::new() } else { temporal::read_logs(&dir.join("windows"))? };
             results.push(StageResult { stage, dir, params: p, frame_losses: Vec::new(), windows, reused: true });
+            progress(Progress::StageDone { stage, reused: true });
             continue;
         }
         let _ = std::fs::remove_file(&sig_path);
@@ -153,6 +156,7 @@ pub fn run(problem: &Problem, cfg: &FitConfig, opts: &PipelineOptions, progress:
         output::write_stage(&dir, problem, &params)?;
         lemo_io::write_atomic_bytes(&sig_path, sig.as_bytes())?;
         results.push(StageResult { stage, dir, params, frame_losses, windows, reused: false });
+        progress(Progress::StageDone { stage, reused: false });
     }
     Ok(results)
 }

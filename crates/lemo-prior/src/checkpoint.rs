@@ -83,9 +83,12 @@ impl NamedTensors {
                         Dtype::F32 => Kind::Float,
                         Dtype::F64 => Kind::Double,
                         Dtype::I64 => Kind::Int64,
-                        d => return Err(ckpt_err(path, format!("tensor `{name}` has dtype {d:?}, expected F32, F64 or I64"))),
+                        Dtype::F16 => Kind::Half,
+                        d => return Err(ckpt_err(path, format!("tensor `{name}` has dtype {d:?}, expected F32, F16, F64 or I64"))),
                     };
+                    // half-precision files (compact shipped weights) are widened to f32
                     let t = Tensor::f_from_data_size(view.data(), &shape, kind)?;
+                    let t = if kind == Kind::Half { t.to_kind(Kind::Float) } else { t };
                     self.insert(path, name, t)?;
                 }
             }
@@ -153,6 +156,11 @@ fn tensor_bytes(path: &Path, name: &str, t: &Tensor) -> Result<(Dtype, Vec<usize
         Kind::Float => (Dtype::F32, Vec::<f32>::try_from(&flat)?.iter().flat_map(|x| x.to_le_bytes()).collect()),
         Kind::Double => (Dtype::F64, Vec::<f64>::try_from(&flat)?.iter().flat_map(|x| x.to_le_bytes()).collect()),
         Kind::Int64 => (Dtype::I64, Vec::<i64>::try_from(&flat)?.iter().flat_map(|x| x.to_le_bytes()).collect()),
+        Kind::Half => {
+            // the raw f16 bits, via an int16 view of the same storage
+            let bits = Vec::<i16>::try_from(&flat.view_dtype(Kind::Int16))?;
+            (Dtype::F16, bits.iter().flat_map(|x| x.to_le_bytes()).collect())
+        }
         k => return Err(ckpt_err(path, format!("cannot save tensor `{name}` of kind {k:?}"))),
     };
     Ok((dtype, shape, bytes))

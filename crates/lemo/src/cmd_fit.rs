@@ -181,16 +181,38 @@ fn fit_one(rec: &Path, out: &Path, cfg: &FitConfig, paths: &AssetPaths, stages: 
             let init = lemo_fit::stage1::initial_params(&problem)?;
             let dir = out.join("input");
             lemo_fit::output::write_stage(&dir, &problem, &init)?;
-            table_rows.push(("input fits".into(), ev.metrics(&dir.join("motion.npz"), None)?));
+            table_rows.push(("input fits".into(), ev.metrics(&dir.join("motion.npz"))?));
         }
     }
     let opts = PipelineOptions { out: out.to_path_buf(), stages: stages.to_vec(), resume: a.resume };
     let mut bar: Option<(u8, ProgressBar)> = None;
     let quiet = a.quiet;
+    let mut eval_error: Option<anyhow::Error> = None;
     let mut on_progress = |p: Progress| {
         let (stage, len, pos, msg) = match p {
             Progress::Frame { frame, frames } => (1u8, frames as u64, frame as u64 + 1, String::new()),
             Progress::Step { stage, window, windows, step, steps } => (stage, (windows * steps) as u64, (window * steps + step) as u64, format!("window {}/{}", window + 1, windows)),
+            Progress::StageDone { stage, reused } => {
+                if let Some((_, b)) = bar.take() {
+                    b.finish_and_clear();
+                }
+                // the metrics table right after the stage
+                if let Some(ev) = &eval {
+                    let motion = pipeline::stage_dir(out, stage).join("motion.npz");
+                    match ev.metrics(&motion) {
+                        Ok(mv) => {
+                            let name = if reused { format!("stage {stage} (reused)") } else { format!("stage {stage}") };
+                            match single_table(&name, &mv) {
+                                Ok(t) => eprintln!("\n{t}"),
+                                Err(e) => eval_error = Some(e),
+                            }
+                            table_rows.push((format!("stage {stage}"), mv));
+                        }
+                        Err(e) => eval_error = Some(e),
+                    }
+                }
+                return;
+            }
         };
         if bar.as_ref().is_none_or(|(s, _)| *s != stage) {
             if let Some((_, b)) = bar.take() {
@@ -204,23 +226,13 @@ fn fit_one(rec: &Path, out: &Path, cfg: &FitConfig, paths: &AssetPaths, stages: 
         }
     };
     let results = pipeline::run(&problem, cfg, &opts, &mut on_progress)?;
-    if let Some((_, b)) = bar.take() {
-        b.finish();
+    if let Some(e) = eval_error {
+        return Err(e.context("evaluating against the ground truth"));
     }
     for r in &results {
         write_losses(r)?;
     }
-    let mut contacts: Option<Vec<[bool; 4]>> = None;
-    for r in &results {
-        if r.stage == 3 {
-            contacts = Some(stitched_contacts(r, problem.frames));
-        }
-        if let Some(ev) = &eval {
-            let mv = ev.metrics(&r.dir.join("motion.npz"), Some(r))?;
-            eprintln!("\n{}", single_table(&format!("stage {}", r.stage), &mv)?);
-            table_rows.push((format!("stage {}", r.stage), mv));
-        }
-    }
+    let contacts: Option<Vec<[bool; 4]>> = results.iter().find(|r| r.stage == 3).map(|r| stitched_contacts(r, problem.frames));
     if let Some(last) = results.last() {
         std::fs::copy(last.dir.join("motion.npz"), out.join("fit.npz")).with_context(|| format!("copying the final motion into {}", out.display()))?;
     }
@@ -347,7 +359,7 @@ impl Evaluator {
         Ok(Some(Evaluator { model, gt_joints, occluded_frames, rec: problem.rec.clone(), fps: problem.fps }))
     }
 
-    fn metrics(&self, motion: &Path, stage: Option<&StageResult>) -> anyhow::Result<Value> {
+    fn metrics(&self, motion: &Path) -> anyhow::Result<Value> {
         let (joints, vertices) = forward_amass(&Npz::open(motion)?, motion, &self.model)?;
         let name = motion.display().to_string();
         let pj = leading(&joints, BODY_JOINTS);
@@ -363,7 +375,7 @@ impl Evaluator {
         let all_p = m::Track::new(&name, &joints.1, &joints.0, 3)?;
         let all_g = m::Track::new("ground truth", &self.gt_joints.1, &self.gt_joints.0, 3)?;
         let sk = m::foot_skating_vs_gt(&all_p, &all_g, &m::SkatingConfig { fps: self.fps, ..Default::default() })?;
-        let mut v = json!({
+        Ok(json!({
             "mpjpe_mm": e.mean_m * 1e3,
             "mpjpe_occluded_frames_mm": (!occ.is_empty()).then(|| occ.iter().sum::<f64>() / occ.len() as f64 * 1e3),
             "occluded_frames": occ.len(),
@@ -376,11 +388,7 @@ impl Evaluator {
             "non_collision": nc["score"],
             "skating_ratio": sk.pred.ratio,
             "skating_ratio_gt": sk.gt.ratio,
-        });
-        if let Some(r) = stage {
-            v["stage"] = json!(r.stage);
-        }
-        Ok(v)
+        }))
     }
 }
 

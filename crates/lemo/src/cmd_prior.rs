@@ -20,6 +20,22 @@ pub enum PriorCmd {
     /// `<out>_stats.npz`); for pose, the body poses of every frame. Writes `train` and `test` (the
     /// last `--test-clips` clips; for pose, the frames of the last motion file).
     Dataset(DatasetArgs),
+    /// Copy weights to a `.safetensors` file, optionally as float16 (half the size; loading
+    /// widens them to float32) — how the shipped weights in fixtures/priors were made.
+    Export(ExportArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct ExportArgs {
+    /// Weight files (.safetensors or .npz).
+    #[arg(long, required = true)]
+    pub weights: Vec<PathBuf>,
+    /// Output .safetensors.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Store floating-point tensors as float16.
+    #[arg(long)]
+    pub half: bool,
 }
 
 #[derive(Args, Debug)]
@@ -153,6 +169,19 @@ fn read_f64(path: &PathBuf) -> anyhow::Result<Tensor> {
 pub fn run(cmd: PriorCmd) -> anyhow::Result<()> {
     match cmd {
         PriorCmd::Dataset(a) => dataset(a),
+        PriorCmd::Export(a) => {
+            let nt = lemo_prior::checkpoint::NamedTensors::read_all(&a.weights)?;
+            let tensors: std::collections::BTreeMap<String, tch::Tensor> = nt
+                .tensors
+                .iter()
+                .map(|(k, t)| (k.clone(), if a.half && t.is_floating_point() { t.to_kind(Kind::Half) } else { t.shallow_clone() }))
+                .collect();
+            let mut meta = nt.metadata.clone();
+            meta.insert("exported_from".into(), a.weights.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(";"));
+            lemo_prior::checkpoint::save_safetensors(&a.out, &tensors, &meta)?;
+            println!("{}", serde_json::json!({"out": a.out.display().to_string(), "tensors": tensors.len(), "half": a.half}));
+            Ok(())
+        }
         PriorCmd::SmoothEnergy(a) => {
             let device = a.device.device()?;
             let energy = SmoothEnergy::load(&a.weights, &a.stats, device)?;
