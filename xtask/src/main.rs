@@ -47,7 +47,7 @@ commands:
   setup                         create or check the libtorch/Python venv (idempotent)
   test [CARGO TEST ARGS]        every test, PyTorch/smplx reference checks included
   lemo -- ARGS                  build (release) and run the `lemo` binary
-  bench body|metrics|scene|motion|prior
+  bench body|metrics|scene|motion|prior|fit
                                 benchmarks against the Python reference (docs/performance.md)
   train smooth|infill|pose [--data D.npz] [--out runs/NAME] [ARGS]
                                 train a prior (`lemo prior train --help`); without --data, on
@@ -122,7 +122,8 @@ fn run(args: &[String]) -> Result<(), String> {
                 }
                 Some("motion") => cargo_example(&venv, "lemo-motion", "bench_repr", &rest[1..]),
                 Some("prior") => cargo_example(&venv, "lemo-prior", "bench_prior", &rest[1..]),
-                other => Err(format!("unknown benchmark {other:?}; available: body, metrics, scene, motion, prior")),
+                Some("fit") => cargo_example(&venv, "lemo-fit", "bench_stage2", &rest[1..]),
+                other => Err(format!("unknown benchmark {other:?}; available: body, metrics, scene, motion, prior, fit")),
             }
         }
         "train" => {

@@ -3,7 +3,10 @@ the spec: the real `smplx` body model, a pinhole camera, PROX's priors, the SDF 
 LEMO's friction term, E_smooth through the smoothness-prior encoder (nets_ref.py), and Stage 3's
 infilling terms against given targets.
 
-usage: objective_ref.py CASE.npz OUT.npz
+usage: objective_ref.py CASE.npz OUT.npz [--bench N]
+
+With --bench N, the first case is instead optimised for N Adam steps (lr 0.005, after 2 warm-up
+steps) and OUT.npz gets `seconds_per_iteration` and `losses`.
 
 CASE.npz (written by tests/objective_reference.rs) holds the parameters, the inputs and a JSON
 `config`; OUT.npz gets, per case `<c>`: `<c>.total`, `<c>.term.<name>` and `<c>.grad.<param>`.
@@ -28,7 +31,7 @@ BEND_INDEX = [52, 55, 9, 12]
 BEND_SIGN = torch.tensor([1.0, -1.0, -1.0, -1.0])
 
 
-def main(case_path, out_path):
+def main(case_path, out_path, bench=0):
     c = np.load(case_path)
     cfg = json.loads(str(c["config"]))
     T = int(c["transl"].shape[0])
@@ -55,10 +58,7 @@ def main(case_path, out_path):
     xmean = torch.from_numpy(st["Xmean"]).float().reshape(-1)
     xstd = torch.from_numpy(np.asarray(st["Xstd"])).float().reshape(-1)
 
-    out = {}
-    for case in cfg["cases"]:
-        name, w = case["name"], case["weights"]
-        params = {k: t(k).float().clone().requires_grad_(True) for k in PARAMS}
+    def objective(params, w):
         o = model(betas=params["betas"], expression=params["expression"], global_orient=params["global_orient"],
                   body_pose=params["pose"], jaw_pose=params["jaw_pose"], leye_pose=params["leye_pose"],
                   reye_pose=params["reye_pose"], left_hand_pose=params["left_hand_pose"],
@@ -123,7 +123,31 @@ def main(case_path, out_path):
                 mask = (speed > fc["threshold"]) & (labels[:, k:k + 1] > 0.5)
                 e = e + (speed * mask).sum() / mask.sum().clamp(min=1)
             terms["infill_contact"] = e * fc["weight"]
-        total = sum(terms.values())
+        return sum(terms.values()), terms
+
+    out = {}
+    if bench:
+        import time
+        w = cfg["cases"][0]["weights"]
+        params = {k: t(k).float().clone().requires_grad_(k != "betas") for k in PARAMS}
+        opt = torch.optim.Adam([p for k, p in params.items() if k != "betas"], lr=0.005)
+        losses = []
+        for it in range(bench + 2):
+            if it == 2:
+                t0 = time.perf_counter()
+            opt.zero_grad()
+            total, _ = objective(params, w)
+            total.backward()
+            opt.step()
+            losses.append(total.item())
+        out["seconds_per_iteration"] = np.array((time.perf_counter() - t0) / bench)
+        out["losses"] = np.array(losses)
+        np.savez(out_path, **out)
+        return
+    for case in cfg["cases"]:
+        name, w = case["name"], case["weights"]
+        params = {k: t(k).float().clone().requires_grad_(True) for k in PARAMS}
+        total, terms = objective(params, w)
         total.backward()
         out[f"{name}.total"] = total.detach().numpy()
         for k, v in terms.items():
@@ -134,4 +158,4 @@ def main(case_path, out_path):
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], sys.argv[2])
+    main(sys.argv[1], sys.argv[2], int(sys.argv[4]) if len(sys.argv) > 4 and sys.argv[3] == "--bench" else 0)

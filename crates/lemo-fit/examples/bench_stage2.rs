@@ -1,0 +1,119 @@
+//! Benchmark: one Adam iteration of Stage 2 on a 100-frame window (objective with every Stage-2
+//! term, backward, frozen-frame gradient zeroing, Adam update) against the PyTorch reference
+//! objective (`tests/reference/objective_ref.py --bench`, the real `smplx` model) + torch.optim.Adam,
+//! same inputs, same machine, same run, 2 threads each.
+//!
+//! usage: bench_stage2 [ITERATIONS=10] [REPETITIONS=3]   (needs $LEMO_PYTHON)
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use lemo_fit::objective::energy;
+use lemo_fit::optim::Adam;
+use lemo_fit::temporal::TemporalStage;
+use lemo_fit::{AssetPaths, Preset, Problem};
+use lemo_scene::synth::{synthesize, SceneSource, SynthOptions};
+use tch::{Device, Tensor};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<usize> = std::env::args().skip(1).map(|a| a.parse()).collect::<Result<_, _>>()?;
+    let iters = args.first().copied().unwrap_or(10);
+    let reps = args.get(1).copied().unwrap_or(3);
+    tch::set_num_threads(2);
+    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let lemo = std::env::var("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|_| repo.join("../shared/data/lemo"));
+    let dir = tempfile::tempdir()?;
+    let mut so = SynthOptions::new(
+        repo.join("fixtures/motion/cmu_131_02_walk.npz"),
+        repo.join("fixtures/anny/anny_smplx55_tpose.npz"),
+        SceneSource::Named("counter".into()),
+        dir.path().join("data"),
+    );
+    so.markers = Some(repo.join("fixtures/anny/SSM2.json"));
+    so.max_frames = Some(100);
+    so.frame_dropout = 0.0;
+    let synth = synthesize(&so)?;
+    let assets = AssetPaths {
+        model: repo.join("fixtures/anny/anny_smplx55_tpose.npz"),
+        body_assets: repo.join("fixtures/anny"),
+        smooth_weights: vec![lemo.join("weights/smooth_prior/Enc_last_model.npz")],
+        smooth_stats: lemo.join("preprocess_stats/preprocess_stats_smooth_withHand_global_markers.npz"),
+        pose_prior: None,
+        infill_weights: None,
+        infill_stats: None,
+    };
+    let problem = Problem::load(&synth.layout.recording_dir(), &assets, Device::Cpu)?;
+    let cfg = Preset::Lemo.config()?;
+    let s = &cfg.stage2;
+    let stage = TemporalStage {
+        name: "stage2".into(),
+        window: s.window.clone(),
+        optimizer: s.optimizer.clone(),
+        weights: s.weights.clone(),
+        friction: s.friction.clone(),
+        keypoints: s.keypoints.clone(),
+        infill: None,
+    };
+    let weights = stage.objective_weights(&problem);
+    let init = lemo_fit::stage1::initial_params(&problem)?;
+    let case = dir.path().join("case.npz");
+    lemo_fit::reference::write_case(&problem, &init, &[("stage2", &weights, None)], &lemo.join("weights/smooth_prior"), &assets.smooth_stats, &case)?;
+    let script = repo.join("crates/lemo-fit/tests/reference/objective_ref.py");
+
+    let rust_once = || -> Result<f64, Box<dyn std::error::Error>> {
+        let mut p = init.copy();
+        let leaf = |t: &Tensor| t.detach().copy().set_requires_grad(true);
+        p.transl = leaf(&p.transl);
+        p.global_orient = leaf(&p.global_orient);
+        p.pose = leaf(&p.pose);
+        p.left_hand_pose = leaf(&p.left_hand_pose);
+        p.right_hand_pose = leaf(&p.right_hand_pose);
+        p.jaw_pose = leaf(&p.jaw_pose);
+        p.leye_pose = leaf(&p.leye_pose);
+        p.reye_pose = leaf(&p.reye_pose);
+        p.expression = leaf(&p.expression);
+        let named = lemo_fit::params::PARAM_NAMES[..9].iter().zip(p.tensors()).map(|(n, t)| (n.to_string(), t.shallow_clone())).collect();
+        let mut adam = Adam::new(0.005);
+        let mut t0 = Instant::now();
+        for it in 0..iters + 2 {
+            if it == 2 {
+                t0 = Instant::now();
+            }
+            Adam::zero_grad(&named);
+            let e = energy(&problem, &p, &problem.keypoints, &weights, None)?;
+            e.total.backward();
+            for t in named.values() {
+                let g = t.grad();
+                if g.defined() {
+                    let _ = tch::no_grad(|| g.narrow(0, 0, 15).zero_());
+                }
+            }
+            adam.update(&named);
+        }
+        Ok(t0.elapsed().as_secs_f64() / iters as f64)
+    };
+    let torch_once = || -> Result<f64, Box<dyn std::error::Error>> {
+        let out = dir.path().join("bench.npz");
+        let n = iters.to_string();
+        lemo_io::reference::run_script(&script, &[case.as_os_str(), out.as_os_str(), "--bench".as_ref(), n.as_ref()])?;
+        Ok(lemo_io::Npz::open(&out)?.scalar("seconds_per_iteration")?)
+    };
+    let (mut rs, mut ts) = (Vec::new(), Vec::new());
+    for r in 0..reps {
+        // alternate which side runs first
+        if r % 2 == 0 {
+            rs.push(rust_once()?);
+            ts.push(torch_once()?);
+        } else {
+            ts.push(torch_once()?);
+            rs.push(rust_once()?);
+        }
+    }
+    let best = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+    let fmt = |v: &[f64]| v.iter().map(|x| format!("{:.3}", x)).collect::<Vec<_>>().join(", ");
+    println!("Stage 2 Adam iteration, 100-frame window, {} vertices, {iters} timed iterations", problem.body.model.num_vertices());
+    println!("rust    s/iteration: {}", fmt(&rs));
+    println!("pytorch s/iteration: {}", fmt(&ts));
+    println!("speed-up (best/best): {:.2}x", best(&ts) / best(&rs));
+    Ok(())
+}
