@@ -57,7 +57,7 @@ pub struct FitArgs {
     pub infill_weights: Option<PathBuf>,
     #[arg(long)]
     pub infill_stats: Option<PathBuf>,
-    /// Output folder (one recording: the results go here; several: one sub-folder each).
+    /// Output folder (one --recording: the results go here; several, or a list: one sub-folder each).
     #[arg(long)]
     pub out: PathBuf,
     /// Stages to run, comma-separated.
@@ -85,8 +85,9 @@ fn parse_shard(s: &str) -> anyhow::Result<(usize, usize)> {
     Ok((i, n))
 }
 
-/// The recordings this process fits (list order, then the shard).
-pub fn recordings(a: &FitArgs) -> anyhow::Result<Vec<PathBuf>> {
+/// The recordings this process fits (list order, then the shard), and whether they get one output
+/// sub-folder each (several recordings, or a list).
+pub fn recordings(a: &FitArgs) -> anyhow::Result<(Vec<PathBuf>, bool)> {
     let mut all = a.recording.clone();
     if let Some(list) = &a.recording_list {
         let text = std::fs::read_to_string(list).with_context(|| format!("reading {}", list.display()))?;
@@ -99,13 +100,15 @@ pub fn recordings(a: &FitArgs) -> anyhow::Result<Vec<PathBuf>> {
     if all.is_empty() {
         bail!("no recording: give --recording DIR or --recording-list FILE");
     }
-    Ok(match &a.shard {
+    let several = all.len() > 1 || a.recording_list.is_some();
+    let mine = match &a.shard {
         Some(s) => {
             let (i, n) = parse_shard(s)?;
             all.into_iter().enumerate().filter(|(k, _)| k % n == i).map(|(_, p)| p).collect()
         }
         None => all,
-    })
+    };
+    Ok((mine, several))
 }
 
 fn parse_stages(s: &str) -> anyhow::Result<Vec<u8>> {
@@ -120,7 +123,7 @@ fn parse_stages(s: &str) -> anyhow::Result<Vec<u8>> {
 }
 
 pub fn run(a: FitArgs) -> anyhow::Result<()> {
-    let recs = recordings(&a)?;
+    let (recs, several) = recordings(&a)?;
     let stages = parse_stages(&a.stages)?;
     let cfg = match &a.config {
         Some(p) => FitConfig::load(p)?,
@@ -150,7 +153,6 @@ pub fn run(a: FitArgs) -> anyhow::Result<()> {
     if stages.contains(&3) && paths.infill_weights.is_none() {
         bail!("stage 3 needs the infilling prior: give --infill-weights and --infill-stats (or --stages 1,2)");
     }
-    let several = recs.len() > 1;
     for rec in &recs {
         let name = rec.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "recording".into());
         let out = if several { a.out.join(&name) } else { a.out.clone() };

@@ -89,7 +89,6 @@ pub fn read_keypoints(path: &Path) -> Result<KeypointFrame> {
         .and_then(|p| p.as_array())
         .ok_or_else(|| SceneError::Field { path: path.to_path_buf(), field: "people".into(), message: "missing or not a list".into() })?;
     let Some(person) = people.first() else {
-        tracing::warn!("{}: no person detected; frame unobserved", path.display());
         return Ok(KeypointFrame::Unobserved("no person detected".into()));
     };
     let parts = [
@@ -101,7 +100,6 @@ pub fn read_keypoints(path: &Path) -> Result<KeypointFrame> {
     let mut points = Vec::with_capacity(NUM_KEYPOINTS);
     for (i, p) in parts.into_iter().enumerate() {
         let Some(p) = p else {
-            tracing::warn!("{}: NaN keypoint values; frame unobserved", path.display());
             return Ok(KeypointFrame::Unobserved("NaN keypoint values".into()));
         };
         if i == 3 {

@@ -238,7 +238,12 @@ impl ProxRecording {
         } else {
             None
         };
-        for w in &warnings {
+        // one log line per kind of problem (a recording may have hundreds of undetected frames)
+        let unobserved = warnings.iter().filter(|w| w.ends_with("frame unobserved")).count();
+        if let Some(first) = warnings.iter().find(|w| w.ends_with("frame unobserved")) {
+            tracing::warn!("{unobserved} frames unobserved, e.g. {first}");
+        }
+        for w in warnings.iter().filter(|w| !w.ends_with("frame unobserved")) {
             tracing::warn!("{w}");
         }
         Ok(ProxRecording { layout, frames, intrinsics, cam2world, keypoints, fits, marker_mask, warnings })
