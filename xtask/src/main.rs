@@ -164,15 +164,24 @@ fn run(args: &[String]) -> Result<(), String> {
                 let ds_refs: Vec<&String> = ds.iter().collect();
                 run_lemo(&venv, &ds_refs)?;
                 args.extend(["--data".to_string(), data]);
-                // the shipped clips are few (10 for training): whole-set batches, more epochs
-                let (batch, epochs) = match kind.as_str() {
-                    "pose" => ("128", "20"),
-                    "infill" => ("10", "20"), // epochs <= 20 use random marker masks (LEMO §3.3)
-                    _ => ("10", "50"),
+                // the default recipes for the few shipped clips (47 overlapping training clips),
+                // each <= 10 min on 2 cores; the weights in fixtures/priors were made by them
+                // (docs/priors.md)
+                let masks = lemo_data().join("mask_markers").display().to_string();
+                let recipe: Vec<(&str, String)> = match kind.as_str() {
+                    "pose" => vec![("--batch-size", "128".into()), ("--epochs", "300".into())],
+                    "infill" => vec![
+                        ("--batch-size", "5".into()),
+                        ("--epochs", "45".into()),
+                        ("--lr", "1e-3".into()),
+                        ("--random-mask-epochs", "10".into()),
+                        ("--masks", masks),
+                    ],
+                    _ => vec![("--batch-size", "10".into()), ("--epochs", "12".into()), ("--lr", "1e-3".into())],
                 };
-                for (flag, value) in [("--batch-size", batch), ("--epochs", epochs)] {
+                for (flag, value) in recipe {
                     if !args.iter().any(|a| a == flag) {
-                        args.extend([flag.to_string(), value.to_string()]);
+                        args.extend([flag.to_string(), value]);
                     }
                 }
             }

@@ -3,6 +3,7 @@
 //! objective, Stage 1 (per frame), Stages 2 and 3 (sliding windows with the smoothness and
 //! infilling priors), and the pipeline with its outputs.
 
+pub mod amass;
 pub mod config;
 mod error;
 pub mod infill;

@@ -89,6 +89,44 @@ pub struct BodyAssets {
     pub keypoint_valid: [bool; NUM_KEYPOINTS],
 }
 
+impl BodyAssets {
+    /// The model (f32 on `device`) and the vertex sets from `paths.body_assets`.
+    pub fn load(paths: &AssetPaths, device: Device, hand_pca: Option<usize>, flat_hand_mean: bool) -> Result<BodyAssets> {
+        let model = BodyModel::load(&paths.model, &LoadOptions { kind: Kind::Float, device, hand_pca, flat_hand_mean, ..LoadOptions::default() })?;
+        let nv = model.num_vertices();
+        let m81 = MarkerSet::load(asset(&paths.body_assets, "SSM2_withhand.json")?, nv)?;
+        let m67 = MarkerSet::load(asset(&paths.body_assets, "SSM2.json")?, nv)?;
+        for (set, want, name) in [(&m81, 81, "SSM2_withhand.json"), (&m67, 67, "SSM2.json")] {
+            if set.len() != want {
+                return Err(input_err(&paths.body_assets.join(name), format!("{} markers, expected {want}", set.len())));
+            }
+        }
+        let foot = paths.body_assets.join("foot_verts");
+        let sets = ContactVertexSets::load(&asset(&paths.body_assets, "body_segments")?, foot.is_dir().then_some(foot.as_path()), nv)?;
+        Ok(BodyAssets {
+            hand_dim: model.hand_pose_dim(),
+            markers81: ids(&m81.vertex_ids, device),
+            markers67: ids(&m67.vertex_ids, device),
+            friction: ids(&sets.friction, device),
+            contact: ids(&sets.contact, device),
+            foot_parts: sets.foot_parts.iter().map(|p| ids(p, device)).collect(),
+            keypoint_valid: JointMapper::default().valid(model.num_output_joints()),
+            model,
+        })
+    }
+}
+
+impl InfillPrior {
+    /// Reads the weights (checked against the network) and the statistics.
+    pub fn load(weights: &Path, stats: &Path) -> Result<InfillPrior> {
+        let nt = NamedTensors::read(weights)?;
+        let mut vs = VarStore::new(Device::Cpu);
+        let _net = lemo_prior::nets::InfillAe::new(&vs.root());
+        nt.load_into(&mut vs, "infilling prior", |_| false)?;
+        Ok(InfillPrior { weights: nt, stats: LocalMarkerStats::load(stats)?, path: weights.to_path_buf() })
+    }
+}
+
 /// Everything a fit reads.
 #[derive(Debug)]
 pub struct Problem {
@@ -136,8 +174,8 @@ impl Problem {
             0 | 45 => (None, true),
             n => (Some(n), false),
         };
-        let model = BodyModel::load(&paths.model, &LoadOptions { kind: Kind::Float, device, hand_pca, flat_hand_mean, ..LoadOptions::default() })?;
-        let hand_dim = model.hand_pose_dim();
+        let body = BodyAssets::load(paths, device, hand_pca, flat_hand_mean)?;
+        let hand_dim = body.hand_dim;
         for (stem, f) in rec.frames.iter().zip(&rec.fits) {
             if let Some(f) = f {
                 for (key, len) in [("left_hand_pose", f.left_hand_pose.len()), ("right_hand_pose", f.right_hand_pose.len())] {
@@ -147,28 +185,6 @@ impl Problem {
                 }
             }
         }
-        let nv = model.num_vertices();
-        let m81 = MarkerSet::load(asset(&paths.body_assets, "SSM2_withhand.json")?, nv)?;
-        let m67 = MarkerSet::load(asset(&paths.body_assets, "SSM2.json")?, nv)?;
-        for (set, want, name) in [(&m81, 81, "SSM2_withhand.json"), (&m67, 67, "SSM2.json")] {
-            if set.len() != want {
-                return Err(input_err(&paths.body_assets.join(name), format!("{} markers, expected {want}", set.len())));
-            }
-        }
-        let foot = paths.body_assets.join("foot_verts");
-        let sets = ContactVertexSets::load(&asset(&paths.body_assets, "body_segments")?, foot.is_dir().then_some(foot.as_path()), nv)?;
-        let keypoint_valid = JointMapper::default().valid(model.num_output_joints());
-        let body = BodyAssets {
-            hand_dim,
-            markers81: ids(&m81.vertex_ids, device),
-            markers67: ids(&m67.vertex_ids, device),
-            friction: ids(&sets.friction, device),
-            contact: ids(&sets.contact, device),
-            foot_parts: sets.foot_parts.iter().map(|p| ids(p, device)).collect(),
-            keypoint_valid,
-            model,
-        };
-
         let mut kp = vec![0f32; frames * NUM_KEYPOINTS * 3];
         let mut observed = vec![false; frames];
         for (t, k) in rec.keypoints.iter().enumerate() {
@@ -189,14 +205,8 @@ impl Problem {
         let smooth = SmoothEnergy::load(&paths.smooth_weights, &paths.smooth_stats, device)?;
         let pose_prior = paths.pose_prior.as_ref().map(|p| PosePrior::load(p, device)).transpose()?;
         let infill = match (&paths.infill_weights, &paths.infill_stats) {
-            (Some(w), Some(s)) => {
-                let weights = NamedTensors::read(w)?;
-                // check the tensors fit the network now, not in Stage 3
-                let mut vs = VarStore::new(Device::Cpu);
-                let _net = lemo_prior::nets::InfillAe::new(&vs.root());
-                weights.load_into(&mut vs, "infilling prior", |_| false)?;
-                Some(InfillPrior { weights, stats: LocalMarkerStats::load(s)?, path: w.clone() })
-            }
+            // the tensors are checked against the network now, not in Stage 3
+            (Some(w), Some(s)) => Some(InfillPrior::load(w, s)?),
             (None, None) => None,
             (Some(w), None) => return Err(input_err(w, "infilling weights given without their statistics (`_stats.npz`)")),
             (None, Some(s)) => return Err(input_err(s, "infilling statistics given without weights")),

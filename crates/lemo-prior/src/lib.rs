@@ -10,6 +10,7 @@
 
 pub mod checkpoint;
 pub mod energy;
+pub mod eval;
 pub mod nets;
 
 pub mod train;

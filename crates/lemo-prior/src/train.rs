@@ -327,7 +327,8 @@ impl MaskPool {
     }
 
     /// Channel-0 masks `[B, 208, width]` from `b` distinct windows drawn with `rng` (§3.3).
-    fn draw(&self, rng: &mut ChaCha8Rng, b: usize, width: i64) -> Result<Tensor> {
+    /// `b` distinct windows cropped to `width` frames as channel-0 masks `[b, 208, width]`.
+    pub fn draw(&self, rng: &mut ChaCha8Rng, b: usize, width: i64) -> Result<Tensor> {
         let p = self.windows.size()[0] as usize;
         if b > p || width > Self::WINDOW {
             return Err(PriorError::Invalid { what: "occlusion masks".into(), message: format!("need {b} windows of {width} frames, the pool has {p} of {}", Self::WINDOW) });

@@ -427,13 +427,17 @@ fn write_report(out: &Path, problem: &Problem, ev: &Evaluator, rows: &[(String, 
     md.push('\n');
     let mut images: Vec<(String, String)> = Vec::new();
     // top view
-    let mut series = vec![pelvis_xy("ground truth", &ev.gt_joints)];
+    let mut series = Vec::new();
+    if let Some(outline) = scene_footprint(problem) {
+        series.push(outline);
+    }
+    series.push(pelvis_xy("ground truth", &ev.gt_joints));
     for r in results {
         let (j, _) = forward_amass(&Npz::open(&r.dir.join("motion.npz"))?, &r.dir.join("motion.npz"), &ev.model)?;
         series.push(pelvis_xy(&format!("stage {}", r.stage), &j));
     }
-    plot_lines(&out.join("top_view.png"), &PlotSpec::new("Top view: pelvis trajectory (world x–y)", "x (m)", "y (m)"), &series)?;
-    images.push(("Top view of the pelvis trajectories".into(), "top_view.png".into()));
+    plot_lines(&out.join("top_view.png"), &PlotSpec::new("Top view: scene footprint and pelvis trajectories (world x–y)", "x (m)", "y (m)"), &series)?;
+    images.push(("Top view of the scene and the pelvis trajectories".into(), "top_view.png".into()));
     // camera view of the last stage for three frames
     if let Some(last) = results.last() {
         let (j, _) = forward_amass(&Npz::open(&last.dir.join("motion.npz"))?, &last.dir.join("motion.npz"), &ev.model)?;
@@ -462,6 +466,36 @@ fn write_report(out: &Path, problem: &Problem, ev: &Evaluator, rows: &[(String, 
     }
     lemo_io::write_atomic_bytes(&out.join("report.md"), md.as_bytes())?;
     Ok(())
+}
+
+/// The convex outline (x–y) of the scene's geometry above the floor (the lowest 5 cm left out).
+fn scene_footprint(problem: &Problem) -> Option<Series> {
+    let (mesh, _) = problem.rec.scene_mesh().ok()?;
+    let floor = mesh.vertices.iter().map(|v| v.z).fold(f64::INFINITY, f64::min);
+    let mut pts: Vec<(f64, f64)> = mesh.vertices.iter().filter(|v| v.z > floor + 0.05).map(|v| (v.x, v.y)).collect();
+    if pts.len() < 3 {
+        return None;
+    }
+    pts.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+    pts.dedup();
+    // Andrew's monotone chain
+    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0);
+    let mut hull: Vec<(f64, f64)> = Vec::new();
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &(f64, f64)>> = if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
+        for &p in iter {
+            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    if let Some(&first) = hull.first() {
+        hull.push(first);
+    }
+    Some(Series { name: "scene (above the floor)".into(), x: hull.iter().map(|p| p.0).collect(), y: hull.iter().map(|p| p.1).collect() })
 }
 
 fn pelvis_xy(name: &str, joints: &FlatArray) -> Series {
@@ -504,4 +538,143 @@ fn camera_view(path: &Path, problem: &Problem, joints: &FlatArray, frame: usize,
     }
     plot_lines(path, &PlotSpec::new(&format!("Frame {frame} in the camera (pixels, y up = image up)"), "u (px)", "−v (px)"), &series)?;
     Ok(true)
+}
+
+// ------------------------------------------------------------------------------------------------
+// AMASS mode
+
+#[derive(Args, Debug)]
+pub struct FitAmassArgs {
+    /// AMASS-style motion (.npz, SMPL-X G or SMPL+H G keys, Z-up): the ground truth whose markers
+    /// are observed.
+    #[arg(long)]
+    pub motion: PathBuf,
+    /// Fit this many of the motion's LEMO clips (4 s at 30 fps), from the first.
+    #[arg(long, default_value_t = 1)]
+    pub clips: usize,
+    #[arg(long)]
+    pub model: PathBuf,
+    #[arg(long)]
+    pub body_assets: Option<PathBuf>,
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    #[arg(long, default_value = "lemo")]
+    pub preset: String,
+    #[arg(long, required = true)]
+    pub smooth_weights: Vec<PathBuf>,
+    #[arg(long)]
+    pub smooth_stats: PathBuf,
+    #[arg(long)]
+    pub pose_prior: Option<PathBuf>,
+    #[arg(long)]
+    pub infill_weights: PathBuf,
+    #[arg(long)]
+    pub infill_stats: PathBuf,
+    /// Output folder: clip_<i>/perframe.npz, temporal.npz (AMASS SMPL-X G), metrics.json.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Marker / joint scores of a fitted clip against the ground truth's first `n` frames.
+fn amass_scores(body: &lemo_fit::problem::BodyAssets, fit: &lemo_motion::SmplxMotion, gt: &lemo_motion::SmplxMotion, occluded: &[usize]) -> anyhow::Result<Value> {
+    use lemo_body::BodyParams;
+    use tch::{Kind, Tensor};
+    let n = fit.num_frames();
+    let pose = |m: &lemo_motion::SmplxMotion| -> anyhow::Result<(Vec<f64>, Vec<f64>)> {
+        let rows = |v: &[f64], w: usize| Tensor::from_slice(&v[..n * w]).to_kind(Kind::Float).reshape([n as i64, w as i64]);
+        let nb = body.model.num_betas().min(m.betas.len());
+        let out = tch::no_grad(|| {
+            body.model.forward(&BodyParams {
+                betas: Some(Tensor::from_slice(&m.betas[..nb]).to_kind(Kind::Float).reshape([1, nb as i64])),
+                global_orient: Some(rows(&m.global_orient, 3)),
+                body_pose: Some(rows(&m.body_pose, 63)),
+                transl: Some(rows(&m.transl, 3)),
+                ..Default::default()
+            })
+        })?;
+        let f = |t: &Tensor| Vec::<f64>::try_from(&t.to_kind(Kind::Double).reshape([-1])).map_err(anyhow::Error::from);
+        Ok((f(&out.joints.narrow(1, 0, 22))?, f(&out.vertices.index_select(1, &body.markers67))?))
+    };
+    let (pj, pm) = pose(fit)?;
+    let (gj, gm) = pose(gt)?;
+    let p = m::Track::new("fit joints", &pj, &[n, 22, 3], 3)?;
+    let g = m::Track::new("gt joints", &gj, &[n, 22, 3], 3)?;
+    let mut visible = vec![true; n * 67];
+    for t in 0..n {
+        for &k in occluded {
+            visible[t * 67 + k] = false;
+        }
+    }
+    let pmk = m::Track::new("fit markers", &pm, &[n, 67, 3], 3)?;
+    let gmk = m::Track::new("gt markers", &gm, &[n, 67, 3], 3)?;
+    let split = m::split_position_error(&pmk, &gmk, &visible, "22 lower-body markers")?;
+    let sp = m::Sequences::new("fit", p.data(), &p.shape())?;
+    let sg = m::Sequences::new("gt", g.data(), &g.shape())?;
+    let ps = m::pskl(&sp, &sg, &m::PsklConfig { fps: fit.fps, ..Default::default() })?;
+    Ok(json!({
+        "mpjpe_mm": m::mpjpe(&p, &g)?.mean_m * 1e3,
+        "markers": serde_json::to_value(split)?,
+        "accel_error_mps2": m::acceleration_error(&p, &g, fit.fps)?.mean,
+        "pskl_fit_gt": ps.pskl_ab,
+        "pskl_gt_fit": ps.pskl_ba,
+    }))
+}
+
+pub fn run_amass(a: FitAmassArgs) -> anyhow::Result<()> {
+    let cfg = match &a.config {
+        Some(p) => FitConfig::load(p)?,
+        None => Preset::from_name(&a.preset).with_context(|| format!("--preset {}: expected lemo or demo", a.preset))?.config()?,
+    };
+    let paths = AssetPaths {
+        model: a.model.clone(),
+        body_assets: a.body_assets.clone().unwrap_or_else(|| a.model.parent().map(Path::to_path_buf).unwrap_or_default()),
+        smooth_weights: a.smooth_weights.clone(),
+        smooth_stats: a.smooth_stats.clone(),
+        pose_prior: a.pose_prior.clone(),
+        infill_weights: Some(a.infill_weights.clone()),
+        infill_stats: Some(a.infill_stats.clone()),
+    };
+    let device = Device::Cpu;
+    let body = lemo_fit::problem::BodyAssets::load(&paths, device, None, true)?;
+    let smooth = lemo_prior::energy::SmoothEnergy::load(&paths.smooth_weights, &paths.smooth_stats, device)?;
+    let pose_prior = paths.pose_prior.as_ref().map(|p| lemo_fit::problem::PosePrior::load(p, device)).transpose()?;
+    let infill = lemo_fit::problem::InfillPrior::load(&a.infill_weights, &a.infill_stats)?;
+    let motion = lemo_motion::amass::read_amass(&a.motion)?;
+    let clips = lemo_motion::clips::lemo_clips(&motion)?;
+    if clips.is_empty() {
+        bail!("{}: shorter than one 4 s clip", a.motion.display());
+    }
+    let fitter = lemo_fit::amass::MarkerFit {
+        body: &body,
+        smooth: &smooth,
+        pose_prior: pose_prior.as_ref(),
+        infill: &infill,
+        fps: lemo_motion::clips::CLIP_FPS,
+        finetune_steps: cfg.stage3.infill.finetune_steps,
+        finetune_lr: cfg.stage3.infill.finetune_lr,
+        device,
+    };
+    let mut all = Vec::new();
+    for (i, clip) in clips.iter().take(a.clips).enumerate() {
+        let started = std::time::Instant::now();
+        let r = fitter.fit(clip, &cfg.amass_perframe, &cfg.amass_temporal)?;
+        let dir = a.out.join(format!("clip_{i}"));
+        std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        lemo_motion::amass::write_smplx_g(&dir.join("perframe.npz"), &r.perframe)?;
+        lemo_motion::amass::write_smplx_g(&dir.join("temporal.npz"), &r.temporal)?;
+        let v = json!({
+            "clip": i,
+            "perframe": amass_scores(&body, &r.perframe, clip, &r.occluded_markers)?,
+            "temporal": amass_scores(&body, &r.temporal, clip, &r.occluded_markers)?,
+            "finetune_losses": r.finetune_losses,
+            "seconds": started.elapsed().as_secs_f64(),
+        });
+        lemo_io::write_atomic_bytes(&dir.join("metrics.json"), serde_json::to_string_pretty(&v)?.as_bytes())?;
+        eprintln!("clip {i}: per-frame MPJPE {:.1} mm, temporal {:.1} mm", v["perframe"]["mpjpe_mm"].as_f64().unwrap_or(f64::NAN), v["temporal"]["mpjpe_mm"].as_f64().unwrap_or(f64::NAN));
+        all.push(v);
+    }
+    let text = serde_json::to_string_pretty(&json!({"motion": a.motion.display().to_string(), "clips": all}))?;
+    lemo_io::write_atomic_bytes(&a.out.join("metrics.json"), text.as_bytes())?;
+    println!("{text}");
+    Ok(())
 }

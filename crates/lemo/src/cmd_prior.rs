@@ -23,6 +23,37 @@ pub enum PriorCmd {
     /// Copy weights to a `.safetensors` file, optionally as float16 (half the size; loading
     /// widens them to float32) — how the shipped weights in fixtures/priors were made.
     Export(ExportArgs),
+    /// How good trained weights are on a dataset's test split: infill — occluded-marker error of
+    /// the network against linear interpolation under real PROX occlusion masks; smooth — E_smooth
+    /// of the clips against the same clips with jitter. Prints JSON.
+    Evaluate(EvaluateArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct EvaluateArgs {
+    /// smooth or infill.
+    #[arg(value_enum)]
+    pub kind: KindArg,
+    /// Weight files (.safetensors / .npz).
+    #[arg(long, required = true)]
+    pub weights: Vec<PathBuf>,
+    /// Dataset (.npz from `lemo prior dataset`); its `test` split is evaluated.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// The dataset's statistics (`<data>_stats.npz`), for metres.
+    #[arg(long)]
+    pub stats: PathBuf,
+    /// Infill: folder of PROX `mask_markers.npy` files.
+    #[arg(long)]
+    pub masks: Option<PathBuf>,
+    /// Infill: masks drawn per clip.
+    #[arg(long, default_value_t = 8)]
+    pub draws: usize,
+    /// Smooth: jitter added to the marker positions, metres (standard deviation).
+    #[arg(long, default_value_t = 0.01)]
+    pub jitter_m: f64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
 }
 
 #[derive(Args, Debug)]
@@ -169,6 +200,7 @@ fn read_f64(path: &PathBuf) -> anyhow::Result<Tensor> {
 pub fn run(cmd: PriorCmd) -> anyhow::Result<()> {
     match cmd {
         PriorCmd::Dataset(a) => dataset(a),
+        PriorCmd::Evaluate(a) => evaluate(a),
         PriorCmd::Export(a) => {
             let nt = lemo_prior::checkpoint::NamedTensors::read_all(&a.weights)?;
             let tensors: std::collections::BTreeMap<String, tch::Tensor> = nt
@@ -355,5 +387,33 @@ fn pose_dataset(a: &DatasetArgs) -> anyhow::Result<()> {
     w.add("train", lemo_io::Array::f32(&[n_train, 63], train)).add("test", lemo_io::Array::f32(&[n_test, 63], test));
     w.write(&a.out)?;
     println!("{}", serde_json::json!({"out": a.out.display().to_string(), "train_poses": n_train, "test_poses": n_test}));
+    Ok(())
+}
+
+fn evaluate(a: EvaluateArgs) -> anyhow::Result<()> {
+    use lemo_prior::train::{Dataset, MaskPool, PriorKind};
+    let mut vs = tch::nn::VarStore::new(tch::Device::Cpu);
+    let out = match a.kind {
+        KindArg::Infill => {
+            let ds = Dataset::load(&a.data, PriorKind::Infill)?;
+            let net = lemo_prior::nets::InfillAe::new(&vs.root());
+            lemo_prior::checkpoint::load_var_store(&mut vs, &a.weights, "infilling prior")?;
+            let stats = lemo_motion::repr::LocalMarkerStats::load(&a.stats)?;
+            let masks = MaskPool::load_dir(a.masks.as_ref().context("--masks is required for infill")?)?;
+            let r = lemo_prior::eval::infill_vs_linear(&net, &ds.test, &masks, a.draws, a.seed, &stats.xstd_local[3..204])?;
+            serde_json::to_value(r)?
+        }
+        KindArg::Smooth => {
+            let ds = Dataset::load(&a.data, PriorKind::Smooth)?;
+            let prior = lemo_prior::nets::SmoothPrior::new(&vs.root(), 64)?;
+            lemo_prior::checkpoint::load_var_store(&mut vs, &a.weights, "smoothness prior")?;
+            let stats = lemo_motion::repr::GlobalMarkerStats::load(&a.stats)?;
+            let xstd = stats.xstd.iter().sum::<f64>() / stats.xstd.len() as f64;
+            let r = lemo_prior::eval::smooth_real_vs_jittered(&prior, &ds.test, a.jitter_m / xstd, a.seed as i64)?;
+            serde_json::to_value(r)?
+        }
+        KindArg::Pose => bail!("evaluate: smooth or infill"),
+    };
+    println!("{out}");
     Ok(())
 }

@@ -28,6 +28,9 @@ enum Cmd {
     Motion(cmd_motion::MotionCmd),
     /// Fit SMPL-X motion to recordings: Stage 1 (per frame), 2 (smoothness prior), 3 (infilling prior).
     Fit(Box<cmd_fit::FitArgs>),
+    /// LEMO's AMASS mode: fit a motion's markers with the lower body occluded (infilling prior,
+    /// per-frame then temporal fitting).
+    FitAmass(Box<cmd_fit::FitAmassArgs>),
     #[command(flatten)]
     Metrics(cmd_metrics::MetricsCmds),
     /// Motion priors: E_smooth, training.
@@ -47,6 +50,7 @@ fn main() -> ExitCode {
         Cmd::Body(c) => cmd_body::run(c),
         Cmd::Motion(c) => cmd_motion::run(c),
         Cmd::Fit(a) => cmd_fit::run(*a),
+        Cmd::FitAmass(a) => cmd_fit::run_amass(*a),
         Cmd::Metrics(c) => cmd_metrics::run(c),
         Cmd::Prior(c) => cmd_prior::run(c),
         Cmd::Scene(c) => cmd_scene::run(c),
