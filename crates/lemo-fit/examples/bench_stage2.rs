@@ -4,6 +4,7 @@
 //! same inputs, same machine, same run, 2 threads each.
 //!
 //! usage: bench_stage2 [ITERATIONS=10] [REPETITIONS=3]   (needs $LEMO_PYTHON)
+#![allow(clippy::unwrap_used)]
 
 use std::path::PathBuf;
 use std::time::Instant;

@@ -209,11 +209,11 @@ impl<'a> MarkerFit<'a> {
             let m = verts.index_select(1, &self.body.markers67);
             let mut e = (m - &tgt).abs().mean(Kind::Float) * temporal.marker + self.priors(&v, &betas1, temporal.pose, temporal.shape, temporal.hand);
             if temporal.foot > 0.0 {
-                e = e + lemo_scene::losses::foot_contact(&verts, &self.body.foot_parts, &labels, &foot_cfg)?;
+                e += lemo_scene::losses::foot_contact(&verts, &self.body.foot_parts, &labels, &foot_cfg)?;
             }
             if temporal.smooth > 0.0 {
                 let m81 = verts.index_select(1, &self.body.markers81);
-                e = e + self.smooth.energy(&m81, &joints)? * temporal.smooth;
+                e += self.smooth.energy(&m81, &joints)? * temporal.smooth;
             }
             let val = e.double_value(&[]);
             if !val.is_finite() {

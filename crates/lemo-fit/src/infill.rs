@@ -29,6 +29,7 @@ pub struct FinetuneLog {
 /// Infilled targets for a window: `markers` `[T, 67, 3]` and `pelvis` `[T, 3]` world (the window's
 /// initial motion), `hips0` the frame-0 left/right hip joints, `visible` `[T·67]`.
 /// Returns `None` when no marker is occluded in the window (LEMO adds no infilling terms then).
+#[allow(clippy::too_many_arguments)]
 pub fn targets(
     prior: &InfillPrior,
     markers: &[f64],

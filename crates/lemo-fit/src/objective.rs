@@ -232,7 +232,7 @@ pub fn energy_posed(problem: &Problem, p: &MotionParams, posed: &Posed, keypoint
     }
     let mut total = Tensor::zeros([0i64; 0], (Kind::Float, dev));
     for (_, t) in &terms {
-        total = total + t;
+        total += t;
     }
     Ok(Energy { total, terms })
 }

@@ -55,7 +55,7 @@ pub fn write_stage(dir: &Path, problem: &Problem, p: &MotionParams) -> Result<()
     lemo_motion::amass::write_smplx_g(&dir.join("motion.npz"), &world_motion(problem, p)?)?;
     let mut w = NpzWriter::new();
     p.add_to(&mut w)?;
-    w.write(&dir.join("params.npz"))?;
+    w.write(dir.join("params.npz"))?;
     Ok(())
 }
 

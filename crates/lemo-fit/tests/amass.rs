@@ -1,5 +1,6 @@
 //! LEMO's AMASS mode on the held-out shipped clip: markers observed with the lower body occluded,
 //! infilled, fitted per frame, then temporally.
+#![allow(clippy::unwrap_used)]
 
 use std::path::PathBuf;
 

@@ -2,6 +2,7 @@
 //! `smplx` body model (tests/reference/objective_ref.py), for a Stage 1 phase (robust 2D term,
 //! priors, penetration), a Stage 2 window (L1 2D term, priors, penetration, friction, E_smooth)
 //! and a Stage 3 window (Stage 2's terms and the infilling terms against given targets).
+#![allow(clippy::unwrap_used)]
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;

@@ -1,5 +1,6 @@
 //! The whole pipeline on a short synthetic recording (a shipped CMU walk on the Anny body behind a
 //! counter that hides the legs part of the time): each stage must do its job.
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 

@@ -433,14 +433,14 @@ fn write_report(out: &Path, problem: &Problem, ev: &Evaluator, rows: &[(String, 
     }
     series.push(pelvis_xy("ground truth", &ev.gt_joints));
     for r in results {
-        let (j, _) = forward_amass(&Npz::open(&r.dir.join("motion.npz"))?, &r.dir.join("motion.npz"), &ev.model)?;
+        let (j, _) = forward_amass(&Npz::open(r.dir.join("motion.npz"))?, &r.dir.join("motion.npz"), &ev.model)?;
         series.push(pelvis_xy(&format!("stage {}", r.stage), &j));
     }
     plot_lines(&out.join("top_view.png"), &PlotSpec::new("Top view: scene footprint and pelvis trajectories (world x–y)", "x (m)", "y (m)"), &series)?;
     images.push(("Top view of the scene and the pelvis trajectories".into(), "top_view.png".into()));
     // camera view of the last stage for three frames
     if let Some(last) = results.last() {
-        let (j, _) = forward_amass(&Npz::open(&last.dir.join("motion.npz"))?, &last.dir.join("motion.npz"), &ev.model)?;
+        let (j, _) = forward_amass(&Npz::open(last.dir.join("motion.npz"))?, &last.dir.join("motion.npz"), &ev.model)?;
         for f in sample_frames(problem) {
             let file = format!("camera_frame{f:04}.png");
             if camera_view(&out.join(&file), problem, &j, f, last.stage)? {

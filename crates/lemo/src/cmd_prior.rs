@@ -279,7 +279,7 @@ fn dataset(a: DatasetArgs) -> anyhow::Result<()> {
         bail!("{}: {} markers, the {:?} prior needs {want}", markers.display(), set.len(), a.kind);
     }
     const CLIP: usize = lemo_motion::clips::CLIP_FRAMES;
-    if a.stride == 0 || CLIP % a.stride != 0 {
+    if a.stride == 0 || !CLIP.is_multiple_of(a.stride) {
         bail!("--stride {}: must be a divisor of {CLIP} (frames at 30 fps)", a.stride);
     }
     // (file, start frame, clip): the last `test_clips` non-overlapping clips of the last file are

@@ -1,5 +1,6 @@
 //! `lemo fit` end to end on two tiny synthetic recordings (a list, sharded), its outputs, and its
 //! errors on bad arguments.
+#![allow(clippy::unwrap_used)]
 
 use std::path::PathBuf;
 use std::process::Command;

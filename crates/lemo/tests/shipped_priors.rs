@@ -2,6 +2,7 @@
 //! shipped clip: the infiller beats linear interpolation under real PROX occlusion masks, and the
 //! smoothness prior gives lower E_smooth to real motion than to jittered motion. The datasets are
 //! rebuilt with the recipe's command, which must reproduce the shipped statistics.
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
