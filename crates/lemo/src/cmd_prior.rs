@@ -298,9 +298,10 @@ fn dataset(a: DatasetArgs) -> anyhow::Result<()> {
     let mut test_starts: Vec<usize> = clips.iter().filter(|(f, s, _)| *f == last && s % CLIP == 0).map(|(_, s, _)| *s).collect();
     if test_starts.len() < a.test_clips || clips.len() <= a.test_clips {
         bail!(
-            "{}: {} non-overlapping clips of {CLIP} frames, --test-clips {} are needed from the last motion file",
-            a.motion[last].display(),
+            "{} clips of {CLIP} frames in the motions ({} non-overlapping in the last one, {}): more than --test-clips {} are needed, and that many in the last file",
+            clips.len(),
             test_starts.len(),
+            a.motion[last].display(),
             a.test_clips
         );
     }
