@@ -56,11 +56,12 @@ commands:
   convert-weights IN.pkl OUT.safetensors
                                 convert LEMO / VPoser torch checkpoints to safetensors
   convert-prox DIR [--force]    write .npz beside every PROX-D fit .pkl under DIR
-  fit [--out DIR] [--motion F.npz] [--scene NAME] [--frames N] [-- ARGS of `lemo fit`]
+  fit [--out DIR] [--motion F.npz] [--scene NAME] [--frames N] [--viz] [-- ARGS of `lemo fit`]
                                 the demo: synthesise a recording (a shipped CMU clip on the Anny
                                 body, a scene that occludes the legs part of the time), run
                                 Stages 1-3 with the shipped priors, print metrics after each
-                                stage, write out/demo/ (fit.npz, metrics.json, report.md, PNGs)
+                                stage, write out/demo/ (fit.npz, metrics.json, report.md, PNGs);
+                                --viz also builds rerun (~11 min once) and writes fit.rrd
   env                           print the environment variables the other commands set
 ";
 
@@ -289,7 +290,9 @@ fn fit_demo(venv: &Venv, args: &[String]) -> Result<(), String> {
     let mut motion = "fixtures/motion/cmu_131_02_walk.npz".to_string();
     let mut scene = "counter".to_string();
     let mut frames = "150".to_string();
-    let mut it = own.iter();
+    let viz = own.iter().any(|a| a == "--viz");
+    let own: Vec<&String> = own.iter().filter(|a| a.as_str() != "--viz").collect();
+    let mut it = own.into_iter();
     while let Some(flag) = it.next() {
         let value = it.next().ok_or_else(|| format!("fit: {flag} needs a value"))?.clone();
         match flag.as_str() {
@@ -320,7 +323,7 @@ fn fit_demo(venv: &Venv, args: &[String]) -> Result<(), String> {
     ];
     let recordings = rec_base.join("recordings");
     let synth_refs: Vec<&String> = synth.iter().collect();
-    let bin = build_lemo(venv)?;
+    let bin = if viz { build_lemo_with(venv, &["--features", "viz"])? } else { build_lemo(venv)? };
     let mut c = Command::new(&bin);
     c.current_dir(&root).args(&synth_refs);
     status(c, "lemo synth")?;
@@ -339,6 +342,9 @@ fn fit_demo(venv: &Venv, args: &[String]) -> Result<(), String> {
         s("--infill-stats"), s("fixtures/priors/infill_prior_stats.npz"),
         s("--out"), p(out_dir.clone()),
     ];
+    if viz {
+        fit.extend([s("--rrd"), p(out_dir.join("fit.rrd"))]);
+    }
     fit.extend(extra.iter().cloned());
     let mut c = Command::new(&bin);
     c.current_dir(&root).args(&fit);
@@ -416,8 +422,12 @@ fn status(mut c: Command, what: &str) -> Result<(), String> {
 }
 
 fn build_lemo(venv: &Venv) -> Result<PathBuf, String> {
+    build_lemo_with(venv, &[])
+}
+
+fn build_lemo_with(venv: &Venv, extra: &[&str]) -> Result<PathBuf, String> {
     let mut c = venv.cargo();
-    c.args(["build", "--release", "-p", "lemo", "--bin", "lemo"]);
+    c.args(["build", "--release", "-p", "lemo", "--bin", "lemo"]).args(extra);
     status(c, "cargo build -p lemo")?;
     Ok(repo_root().join("target/release/lemo"))
 }

@@ -74,6 +74,10 @@ pub struct FitArgs {
     /// Hide progress bars.
     #[arg(long)]
     pub quiet: bool,
+    /// Also write a rerun recording of the fit (scene, body meshes, markers, contacts,
+    /// keypoints); needs a `lemo` built with the `viz` feature (`cargo xtask fit --viz`).
+    #[arg(long)]
+    pub rrd: Option<PathBuf>,
 }
 
 fn parse_shard(s: &str) -> anyhow::Result<(usize, usize)> {
@@ -123,6 +127,9 @@ fn parse_stages(s: &str) -> anyhow::Result<Vec<u8>> {
 }
 
 pub fn run(a: FitArgs) -> anyhow::Result<()> {
+    if a.rrd.is_some() && !cfg!(feature = "viz") {
+        bail!("--rrd: this lemo was built without the `viz` feature (cargo build --release -p lemo --features viz, or cargo xtask fit --viz)");
+    }
     let (recs, several) = recordings(&a)?;
     let stages = parse_stages(&a.stages)?;
     let cfg = match &a.config {
@@ -235,6 +242,12 @@ fn fit_one(rec: &Path, out: &Path, cfg: &FitConfig, paths: &AssetPaths, stages: 
         write_losses(r)?;
     }
     let contacts: Option<Vec<[bool; 4]>> = results.iter().find(|r| r.stage == 3).map(|r| stitched_contacts(r, problem.frames));
+    #[cfg(feature = "viz")]
+    if let Some(p) = &a.rrd {
+        let p = if several_outputs(out, &a.out) { out.join(p.file_name().unwrap_or_default()) } else { p.clone() };
+        crate::viz::write_rrd(&p, &problem, &results, contacts.as_deref())?;
+        tracing::info!(rrd = %p.display(), "wrote the rerun recording");
+    }
     if let Some(last) = results.last() {
         std::fs::copy(last.dir.join("motion.npz"), out.join("fit.npz")).with_context(|| format!("copying the final motion into {}", out.display()))?;
     }
@@ -247,6 +260,12 @@ fn fit_one(rec: &Path, out: &Path, cfg: &FitConfig, paths: &AssetPaths, stages: 
     }
     tracing::info!(out = %out.display(), seconds = started.elapsed().as_secs_f64(), "fit finished");
     Ok(())
+}
+
+/// Whether `out` is a per-recording sub-folder of `base`.
+#[cfg(feature = "viz")]
+fn several_outputs(out: &Path, base: &Path) -> bool {
+    out != base
 }
 
 fn write_losses(r: &StageResult) -> anyhow::Result<()> {

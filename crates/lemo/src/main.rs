@@ -10,6 +10,8 @@ mod cmd_motion;
 mod cmd_metrics;
 mod cmd_prior;
 mod cmd_scene;
+#[cfg(feature = "viz")]
+mod viz;
 
 #[derive(Parser, Debug)]
 #[command(name = "lemo", version, about = "LEMO: 4D human body capture with learned motion priors")]
