@@ -447,7 +447,7 @@ fn write_report(out: &Path, problem: &Problem, ev: &Evaluator, rows: &[(String, 
     let mut images: Vec<(String, String)> = Vec::new();
     // top view
     let mut series = Vec::new();
-    if let Some(outline) = scene_footprint(problem) {
+    if let Some(outline) = scene_footprint(problem, &ev.gt_joints) {
         series.push(outline);
     }
     series.push(pelvis_xy("ground truth", &ev.gt_joints));
@@ -487,11 +487,12 @@ fn write_report(out: &Path, problem: &Problem, ev: &Evaluator, rows: &[(String, 
     Ok(())
 }
 
-/// The convex outline (x–y) of the scene's geometry above the floor (the lowest 5 cm left out).
-fn scene_footprint(problem: &Problem) -> Option<Series> {
+/// The convex outline (x–y) of the scene's geometry more than 10 cm above the lowest body joint of
+/// `joints` (world; the floor itself is left out).
+fn scene_footprint(problem: &Problem, joints: &FlatArray) -> Option<Series> {
     let (mesh, _) = problem.rec.scene_mesh().ok()?;
-    let floor = mesh.vertices.iter().map(|v| v.z).fold(f64::INFINITY, f64::min);
-    let mut pts: Vec<(f64, f64)> = mesh.vertices.iter().filter(|v| v.z > floor + 0.05).map(|v| (v.x, v.y)).collect();
+    let floor = joints.1.chunks_exact(3).map(|c| c[2]).fold(f64::INFINITY, f64::min);
+    let mut pts: Vec<(f64, f64)> = mesh.vertices.iter().filter(|v| v.z > floor + 0.1).map(|v| (v.x, v.y)).collect();
     if pts.len() < 3 {
         return None;
     }
@@ -514,7 +515,7 @@ fn scene_footprint(problem: &Problem) -> Option<Series> {
     if let Some(&first) = hull.first() {
         hull.push(first);
     }
-    Some(Series { name: "scene (above the floor)".into(), x: hull.iter().map(|p| p.0).collect(), y: hull.iter().map(|p| p.1).collect() })
+    Some(Series { name: "scene (outline above the floor)".into(), x: hull.iter().map(|p| p.0).collect(), y: hull.iter().map(|p| p.1).collect() })
 }
 
 fn pelvis_xy(name: &str, joints: &FlatArray) -> Series {

@@ -21,7 +21,7 @@ pub fn write_rrd(path: &Path, problem: &Problem, results: &[StageResult], contac
     let (mesh, _) = problem.rec.scene_mesh()?;
     let verts: Vec<[f32; 3]> = mesh.vertices.iter().map(|v| [v.x as f32, v.y as f32, v.z as f32]).collect();
     let tris: Vec<[u32; 3]> = mesh.faces.clone();
-    rec.log_static("world/scene", &rerun::Mesh3D::new(verts).with_triangle_indices(tris).with_albedo_factor(rerun::Color::from_rgb(180, 180, 190)))?;
+    rec.log_static("world/scene", &rerun::Mesh3D::new(verts).with_triangle_indices(tris).with_albedo_factor(rerun::datatypes::Rgba32::from_rgb(180, 180, 190)))?;
     let faces: Vec<i64> = Vec::try_from(&problem.body.model.faces().reshape([-1]))?;
     let body_faces: Vec<[u32; 3]> = faces.chunks_exact(3).map(|c| [c[0] as u32, c[1] as u32, c[2] as u32]).collect();
     let foot_markers = [lemo_motion::repr::LHEE, lemo_motion::repr::RHEE, lemo_motion::repr::LTOE, lemo_motion::repr::RTOE];
