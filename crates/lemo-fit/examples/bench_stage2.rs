@@ -14,7 +14,7 @@ use lemo_fit::optim::Adam;
 use lemo_fit::temporal::TemporalStage;
 use lemo_fit::{AssetPaths, Preset, Problem};
 use lemo_scene::synth::{synthesize, SceneSource, SynthOptions};
-use tch::{Device, Tensor};
+use tch::Device;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<usize> = std::env::args().skip(1).map(|a| a.parse()).collect::<Result<_, _>>()?;
@@ -62,18 +62,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let script = repo.join("crates/lemo-fit/tests/reference/objective_ref.py");
 
     let rust_once = || -> Result<f64, Box<dyn std::error::Error>> {
-        let mut p = init.copy();
-        let leaf = |t: &Tensor| t.detach().copy().set_requires_grad(true);
-        p.transl = leaf(&p.transl);
-        p.global_orient = leaf(&p.global_orient);
-        p.pose = leaf(&p.pose);
-        p.left_hand_pose = leaf(&p.left_hand_pose);
-        p.right_hand_pose = leaf(&p.right_hand_pose);
-        p.jaw_pose = leaf(&p.jaw_pose);
-        p.leye_pose = leaf(&p.leye_pose);
-        p.reye_pose = leaf(&p.reye_pose);
-        p.expression = leaf(&p.expression);
-        let named = lemo_fit::params::PARAM_NAMES[..9].iter().zip(p.tensors()).map(|(n, t)| (n.to_string(), t.shallow_clone())).collect();
+        let (p, named) = init.with_leaves(|n| n != "betas");
         let mut adam = Adam::new(0.005);
         let mut t0 = Instant::now();
         for it in 0..iters + 2 {

@@ -22,6 +22,7 @@ use crate::config::{AmassPerFrameConfig, AmassTemporalConfig, OptimizerConfig};
 use crate::error::{FitError, Result};
 use crate::infill;
 use crate::optim::Adam;
+use crate::params::flat_f64 as flat;
 use crate::problem::{BodyAssets, InfillPrior, PosePrior};
 
 /// What an AMASS fit needs.
@@ -50,10 +51,6 @@ pub struct AmassResult {
     pub perframe_losses: Vec<f64>,
     pub temporal_losses: Vec<f64>,
     pub finetune_losses: Vec<f64>,
-}
-
-fn flat(t: &Tensor) -> Result<Vec<f64>> {
-    Ok(Vec::try_from(&t.detach().to_kind(Kind::Double).to_device(Device::Cpu).reshape([-1]))?)
 }
 
 /// Per-frame parameters being fitted.

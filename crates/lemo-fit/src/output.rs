@@ -9,15 +9,11 @@ use lemo_body::rotation::cpu::{axis_angle_to_mat3, mat3_to_axis_angle};
 use lemo_body::BodyParams;
 use lemo_io::{Npz, NpzWriter};
 use lemo_motion::{Gender, SmplxMotion, UpAxis};
-use tch::{Device, Kind, Tensor};
+use tch::{Device, Kind};
 
 use crate::error::Result;
-use crate::params::MotionParams;
+use crate::params::{flat_f64 as flat, MotionParams};
 use crate::problem::Problem;
-
-fn flat(t: &Tensor) -> Result<Vec<f64>> {
-    Ok(Vec::try_from(&t.detach().to_kind(Kind::Double).to_device(Device::Cpu).reshape([-1]))?)
-}
 
 /// The motion in the recording's world frame (z-up), AMASS conventions (absolute hand poses).
 /// SMPL-X rotates about the rest pelvis `j0`, so `R_w = R_c2w·R` and `t_w = R_c2w·(j0 + t) + t_c2w − j0`.

@@ -1,6 +1,7 @@
 //! Per-frame SMPL-X parameters of a motion in the camera frame (PROX's convention), as tensors
 //! with time as the batch dimension.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use lemo_io::{Array, Dim, Npz, NpzWriter};
@@ -44,10 +45,14 @@ fn rows(v: &[Vec<f64>], width: usize, device: Device) -> Tensor {
     Tensor::from_slice(&flat).reshape([v.len() as i64, width as i64]).to_device(device)
 }
 
+/// Any tensor's values, flattened, as f64 on the CPU.
+pub(crate) fn flat_f64(t: &Tensor) -> Result<Vec<f64>> {
+    Ok(Vec::try_from(&t.detach().to_kind(Kind::Double).to_device(Device::Cpu).reshape([-1]))?)
+}
+
 fn to_rows(t: &Tensor) -> Result<Vec<Vec<f64>>> {
     let s = t.size();
-    let flat: Vec<f64> = Vec::try_from(&t.detach().to_kind(Kind::Double).to_device(Device::Cpu).reshape([-1]))?;
-    Ok(flat.chunks_exact(s[1].max(1) as usize).map(<[f64]>::to_vec).collect())
+    Ok(flat_f64(t)?.chunks_exact(s[1].max(1) as usize).map(<[f64]>::to_vec).collect())
 }
 
 impl MotionParams {
@@ -88,6 +93,18 @@ impl MotionParams {
     /// A detached deep copy.
     pub fn copy(&self) -> MotionParams {
         self.map(|t| t.detach().copy())
+    }
+
+    /// A detached copy in which the parameters that `free` names are fresh leaves requiring
+    /// gradients, and those leaves by name (what the optimisers update).
+    pub fn with_leaves(&self, free: impl Fn(&str) -> bool) -> (MotionParams, BTreeMap<String, Tensor>) {
+        let t = self.tensors();
+        let p = Self::from_tensors(self.pose_param, std::array::from_fn(|i| {
+            let c = t[i].detach().copy();
+            if free(PARAM_NAMES[i]) { c.set_requires_grad(true) } else { c }
+        }));
+        let named = PARAM_NAMES.iter().zip(p.tensors()).filter(|(n, _)| free(n)).map(|(n, t)| (n.to_string(), t.shallow_clone())).collect();
+        (p, named)
     }
 
     /// Writes `src`'s frames into frames `start..start + src.frames()`.

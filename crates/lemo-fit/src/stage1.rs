@@ -147,16 +147,8 @@ pub fn run(problem: &Problem, init: &MotionParams, cfg: &Stage1Config, progress:
 /// t0_z) adds `λ²·(t_z − t0_z)²`.
 #[allow(clippy::too_many_arguments)]
 fn fit_phase(problem: &Problem, x: &mut MotionParams, kp: &Tensor, w: &Weights, anchor: Option<(f64, f64)>, free_transl: bool, lcfg: &LbfgsConfig, steps: usize) -> Result<f64> {
-    let leaf = |t: &Tensor| t.detach().copy().set_requires_grad(true);
-    let fixed = |t: &Tensor| t.detach().copy();
-    x.transl = if free_transl { leaf(&x.transl) } else { fixed(&x.transl) };
-    x.global_orient = leaf(&x.global_orient);
-    x.pose = leaf(&x.pose);
-    x.left_hand_pose = leaf(&x.left_hand_pose);
-    x.right_hand_pose = leaf(&x.right_hand_pose);
-    x.jaw_pose = leaf(&x.jaw_pose);
-    x.expression = leaf(&x.expression);
-    x.betas = leaf(&x.betas);
+    // the eyes have no term in Stage 1
+    (*x, _) = x.with_leaves(|n| !matches!(n, "leye_pose" | "reye_pose") && (free_transl || n != "transl"));
     let mut params: Vec<Tensor> = vec![
         x.global_orient.shallow_clone(),
         x.pose.shallow_clone(),
@@ -205,14 +197,6 @@ fn fit_phase(problem: &Problem, x: &mut MotionParams, kp: &Tensor, w: &Weights, 
             prev_loss = l;
         }
     }
-    let detach = |t: &Tensor| t.detach();
-    x.transl = detach(&x.transl);
-    x.global_orient = detach(&x.global_orient);
-    x.pose = detach(&x.pose);
-    x.left_hand_pose = detach(&x.left_hand_pose);
-    x.right_hand_pose = detach(&x.right_hand_pose);
-    x.jaw_pose = detach(&x.jaw_pose);
-    x.expression = detach(&x.expression);
-    x.betas = detach(&x.betas);
+    *x = x.copy();
     Ok(last.get())
 }

@@ -10,20 +10,19 @@
 //! Each finished window is written atomically to the stage's folder (see [`WindowStore`]), so an
 //! interrupted run resumes at the first missing window.
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use glam::DVec3;
 use lemo_io::{Array, Npz, NpzWriter};
 use lemo_scene::losses::{FootContactConfig, FrictionConfig as SceneFriction};
-use tch::{Kind, Tensor};
+use tch::Kind;
 
 use crate::config::{FrictionConfig, InfillConfig, KeypointConfig, OptimizerConfig, TemporalWeights, WindowConfig};
 use crate::error::{FitError, Result};
 use crate::infill;
 use crate::objective::{self, keypoint_weights, DataTerm, InfillTargets, Weights};
 use crate::optim::Adam;
-use crate::params::MotionParams;
+use crate::params::{flat_f64, MotionParams};
 use crate::problem::Problem;
 use crate::windows::{plan_windows, Window};
 
@@ -174,17 +173,13 @@ pub fn read_logs(dir: &Path) -> Result<Vec<WindowLog>> {
     paths.iter().map(|p| parse_log(p)).collect()
 }
 
-fn to_f64(t: &Tensor) -> Result<Vec<f64>> {
-    Ok(Vec::try_from(&t.detach().to_kind(Kind::Double).to_device(tch::Device::Cpu).reshape([-1]))?)
-}
-
 /// Stage 3's targets of one window, from its initial parameters.
 fn window_targets(problem: &Problem, stage: &TemporalStage, p: &MotionParams, win: &Window) -> Result<Option<(InfillTargets, Vec<f64>)>> {
     let (Some(cfg), Some(prior)) = (&stage.infill, &problem.infill) else { return Ok(None) };
     let visible = problem.visibility(win.start, win.len);
     let posed = tch::no_grad(|| objective::pose(problem, p))?;
-    let markers = to_f64(&posed.vertices_world.index_select(1, &problem.body.markers67))?;
-    let joints = to_f64(&posed.joints_world.narrow(1, 0, 3))?;
+    let markers = flat_f64(&posed.vertices_world.index_select(1, &problem.body.markers67))?;
+    let joints = flat_f64(&posed.joints_world.narrow(1, 0, 3))?;
     let pelvis: Vec<DVec3> = joints.chunks_exact(9).map(|c| DVec3::new(c[0], c[1], c[2])).collect();
     let hips0 = [DVec3::new(joints[3], joints[4], joints[5]), DVec3::new(joints[6], joints[7], joints[8])];
     Ok(infill::targets(prior, &markers, &pelvis, hips0, &visible, cfg.finetune_steps, cfg.finetune_lr, problem.device)?.map(|(t, log)| (t, log.losses)))
@@ -213,24 +208,13 @@ pub fn run(problem: &Problem, init: &MotionParams, stage: &TemporalStage, store:
             progress(k, *iterations);
             continue;
         }
-        let mut p = like;
-        let targets = window_targets(problem, stage, &p, win)?;
+        let targets = window_targets(problem, stage, &like, win)?;
         let (targets, finetune) = match targets {
             Some((t, f)) => (Some(t), f),
             None => (None, Vec::new()),
         };
-        // leaves: everything but the betas
-        let leaf = |t: &Tensor| t.detach().copy().set_requires_grad(true);
-        p.transl = leaf(&p.transl);
-        p.global_orient = leaf(&p.global_orient);
-        p.pose = leaf(&p.pose);
-        p.left_hand_pose = leaf(&p.left_hand_pose);
-        p.right_hand_pose = leaf(&p.right_hand_pose);
-        p.jaw_pose = leaf(&p.jaw_pose);
-        p.leye_pose = leaf(&p.leye_pose);
-        p.reye_pose = leaf(&p.reye_pose);
-        p.expression = leaf(&p.expression);
-        let named: BTreeMap<String, Tensor> = crate::params::PARAM_NAMES[..9].iter().zip(p.tensors()).map(|(n, t)| (n.to_string(), t.shallow_clone())).collect();
+        // everything but the betas is optimised
+        let (p, named) = like.with_leaves(|n| n != "betas");
         let kp = problem.keypoints.narrow(0, win.start as i64, win.len as i64);
         let mut adam = Adam::new(stage.optimizer.lr_at(0));
         let mut terms: Vec<String> = Vec::new();
@@ -266,7 +250,7 @@ pub fn run(problem: &Problem, init: &MotionParams, stage: &TemporalStage, store:
         let result = p.copy();
         let contacts = match &targets {
             Some(t) => {
-                let c: Vec<f64> = to_f64(&t.contacts)?;
+                let c: Vec<f64> = flat_f64(&t.contacts)?;
                 c.chunks_exact(4).map(|r| [r[0] > 0.5, r[1] > 0.5, r[2] > 0.5, r[3] > 0.5]).collect()
             }
             None => Vec::new(),

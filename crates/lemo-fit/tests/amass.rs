@@ -2,8 +2,9 @@
 //! infilled, fitted per frame, then temporally.
 #![allow(clippy::unwrap_used)]
 
-use std::path::PathBuf;
+mod common;
 
+use common::repo;
 use lemo_fit::amass::MarkerFit;
 use lemo_fit::config::OptimizerConfig;
 use lemo_fit::problem::{BodyAssets, InfillPrior, PosePrior};
@@ -11,22 +12,9 @@ use lemo_fit::{AssetPaths, Preset};
 use lemo_prior::energy::SmoothEnergy;
 use tch::Device;
 
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
 #[test]
 fn amass_mode_fits_the_visible_markers_and_smooths() {
-    let l = std::env::var("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|_| repo().join("../shared/data/lemo"));
-    let paths = AssetPaths {
-        model: repo().join("fixtures/anny/anny_smplx55_tpose.npz"),
-        body_assets: repo().join("fixtures/anny"),
-        smooth_weights: vec![l.join("weights/smooth_prior/Enc_last_model.npz")],
-        smooth_stats: l.join("preprocess_stats/preprocess_stats_smooth_withHand_global_markers.npz"),
-        pose_prior: Some(repo().join("fixtures/priors/pose_prior.safetensors")),
-        infill_weights: None,
-        infill_stats: None,
-    };
+    let paths = AssetPaths { infill_weights: None, infill_stats: None, ..common::assets() };
     let body = BodyAssets::load(&paths, Device::Cpu, None, true).unwrap();
     let smooth = SmoothEnergy::load(&paths.smooth_weights, &paths.smooth_stats, Device::Cpu).unwrap();
     let pose = PosePrior::load(paths.pose_prior.as_ref().unwrap(), Device::Cpu).unwrap();
@@ -46,19 +34,7 @@ fn amass_mode_fits_the_visible_markers_and_smooths() {
     // markers of the fitted body against the targets on visible markers, and the motion's smoothness
     let score = |m: &lemo_motion::SmplxMotion| -> (f64, f64) {
         let n = m.num_frames();
-        let rows = |v: &[f64], w: i64| tch::Tensor::from_slice(v).to_kind(tch::Kind::Float).reshape([n as i64, w]);
-        let out = body
-            .model
-            .forward(&lemo_body::BodyParams {
-                betas: Some(tch::Tensor::from_slice(&m.betas).to_kind(tch::Kind::Float).reshape([1, -1])),
-                global_orient: Some(rows(&m.global_orient, 3)),
-                body_pose: Some(rows(&m.body_pose, 63)),
-                left_hand_pose: Some(rows(&m.left_hand_pose, 45)),
-                right_hand_pose: Some(rows(&m.right_hand_pose, 45)),
-                transl: Some(rows(&m.transl, 3)),
-                ..Default::default()
-            })
-            .unwrap();
+        let out = lemo_motion::posed::forward_motion(&body.model, m).unwrap();
         let mk: Vec<f64> = Vec::try_from(&out.vertices.index_select(1, &body.markers67).to_kind(tch::Kind::Double).reshape([-1])).unwrap();
         let mut err = (0.0, 0usize);
         for t in 0..n {

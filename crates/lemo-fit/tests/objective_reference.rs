@@ -4,49 +4,31 @@
 //! and a Stage 3 window (Stage 2's terms and the infilling terms against given targets).
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
+use common::{lemo_data, repo, synth, synth_options};
 use lemo_fit::objective::{energy, keypoint_weights, DataTerm, InfillTargets, Weights};
 use lemo_fit::params::PARAM_NAMES;
-use lemo_fit::{AssetPaths, MotionParams, Preset, Problem};
+use lemo_fit::{MotionParams, Preset, Problem};
 use lemo_io::Npz;
 use lemo_scene::losses::{FootContactConfig, FrictionConfig};
-use lemo_scene::synth::{synthesize, SceneSource, SynthOptions};
 use tch::{Device, Kind, Tensor};
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn lemo_data() -> PathBuf {
-    std::env::var("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|_| repo().join("../shared/data/lemo"))
-}
 
 #[test]
 fn objective_and_gradient_equal_pytorch() {
     let dir = tempfile::tempdir().unwrap();
-    let mut so = SynthOptions::new(
-        repo().join("fixtures/motion/cmu_131_02_walk.npz"),
-        repo().join("fixtures/anny/anny_smplx55_tpose.npz"),
-        SceneSource::Named("counter".into()),
-        dir.path().join("data"),
-    );
+    let mut so = synth_options("counter", &dir.path().join("data"));
     so.markers = Some(repo().join("fixtures/anny/SSM2.json"));
     so.max_frames = Some(16);
     so.sdf_dim = 48;
     so.frame_dropout = 0.0;
-    let synth = synthesize(&so).unwrap();
+    let synth = synth(&so);
     let l = lemo_data();
-    let assets = AssetPaths {
-        model: repo().join("fixtures/anny/anny_smplx55_tpose.npz"),
-        body_assets: repo().join("fixtures/anny"),
-        smooth_weights: vec![l.join("weights/smooth_prior/Enc_last_model.npz")],
-        smooth_stats: l.join("preprocess_stats/preprocess_stats_smooth_withHand_global_markers.npz"),
-        pose_prior: None,
-        infill_weights: None,
-        infill_stats: None,
-    };
+    // axis-angle body poses (the reference has no pose prior), no infilling prior
+    let assets = lemo_fit::AssetPaths { pose_prior: None, infill_weights: None, infill_stats: None, ..common::assets() };
     let problem = Problem::load(&synth.layout.recording_dir(), &assets, Device::Cpu).unwrap();
     let p0 = lemo_fit::stage1::initial_params(&problem).unwrap();
     let t_n = p0.frames() as i64;

@@ -2,66 +2,17 @@
 //! counter that hides the legs part of the time): each stage must do its job.
 #![allow(clippy::unwrap_used)]
 
-use std::path::{Path, PathBuf};
+mod common;
 
-use lemo_body::{BodyModel, BodyParams, LoadOptions};
+use std::path::Path;
+
+use common::{assets, pose, repo, synth, synth_options};
+use lemo_body::{BodyModel, LoadOptions};
 use lemo_fit::config::{OptimizerConfig, WindowConfig};
 use lemo_fit::pipeline::{self, PipelineOptions};
 use lemo_fit::{AssetPaths, FitError, Preset, Problem};
-use lemo_io::{Dim, Npz};
 use lemo_metrics as m;
-use lemo_scene::synth::{synthesize, SceneSource, SynthOptions};
-use tch::{Device, Kind, Tensor};
-
-fn repo() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn lemo_data() -> PathBuf {
-    std::env::var("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|_| repo().join("../shared/data/lemo"))
-}
-
-fn assets() -> AssetPaths {
-    let l = lemo_data();
-    AssetPaths {
-        model: repo().join("fixtures/anny/anny_smplx55_tpose.npz"),
-        body_assets: repo().join("fixtures/anny"),
-        smooth_weights: vec![l.join("weights/smooth_prior/Enc_last_model.npz")],
-        smooth_stats: l.join("preprocess_stats/preprocess_stats_smooth_withHand_global_markers.npz"),
-        pose_prior: Some(repo().join("fixtures/priors/pose_prior.safetensors")),
-        infill_weights: Some(repo().join("fixtures/priors/infill_prior.safetensors")),
-        infill_stats: Some(repo().join("fixtures/priors/infill_prior_stats.npz")),
-    }
-}
-
-/// Body joints [T, 22, 3] and vertices [T, V, 3] of an AMASS SMPL-X G file.
-fn pose_file(model: &BodyModel, path: &Path) -> (Vec<f64>, Vec<f64>, usize, usize) {
-    let npz = Npz::open(path).unwrap();
-    let (s, poses) = npz.f64("poses", &[Dim::Any, Dim::Is(165)]).unwrap();
-    let (_, trans) = npz.f64("trans", &[Dim::Is(s[0]), Dim::Is(3)]).unwrap();
-    let (_, betas) = npz.f64("betas", &[Dim::Any]).unwrap();
-    let t = s[0] as i64;
-    let p = Tensor::from_slice(&poses).reshape([t, 165]).to_kind(Kind::Float);
-    let nb = betas.len().min(model.num_betas()) as i64;
-    let out = tch::no_grad(|| {
-        model.forward(&BodyParams {
-            betas: Some(Tensor::from_slice(&betas[..nb as usize]).reshape([1, nb]).to_kind(Kind::Float)),
-            global_orient: Some(p.narrow(1, 0, 3)),
-            body_pose: Some(p.narrow(1, 3, 63)),
-            jaw_pose: Some(p.narrow(1, 66, 3)),
-            leye_pose: Some(p.narrow(1, 69, 3)),
-            reye_pose: Some(p.narrow(1, 72, 3)),
-            left_hand_pose: Some(p.narrow(1, 75, 45)),
-            right_hand_pose: Some(p.narrow(1, 120, 45)),
-            transl: Some(Tensor::from_slice(&trans).reshape([t, 3]).to_kind(Kind::Float)),
-            ..Default::default()
-        })
-    })
-    .unwrap();
-    let flat = |x: &Tensor| Vec::<f64>::try_from(&x.to_kind(Kind::Double).reshape([-1])).unwrap();
-    let nv = out.vertices.size()[1] as usize;
-    (flat(&out.joints.narrow(1, 0, 22)), flat(&out.vertices), s[0], nv)
-}
+use tch::{Device, Kind};
 
 struct Scores {
     mpjpe_occluded: f64,
@@ -73,17 +24,12 @@ struct Scores {
 #[test]
 fn each_stage_does_its_job() {
     let dir = tempfile::tempdir().unwrap();
-    let mut so = SynthOptions::new(
-        repo().join("fixtures/motion/cmu_131_02_walk.npz"),
-        repo().join("fixtures/anny/anny_smplx55_tpose.npz"),
-        SceneSource::Named("counter".into()),
-        dir.path().join("data"),
-    );
+    let mut so = synth_options("counter", &dir.path().join("data"));
     so.markers = Some(repo().join("fixtures/anny/SSM2.json"));
     so.max_frames = Some(45);
     so.keypoint_noise_px = 4.0;
     so.sdf_dim = 64;
-    let synth = synthesize(&so).unwrap();
+    let synth = synth(&so);
     assert!(synth.frames_with_occluded_markers > 0.2, "the scene must occlude: {}", synth.frames_with_occluded_markers);
     let rec_dir = synth.layout.recording_dir();
 
@@ -105,13 +51,16 @@ fn each_stage_does_its_job() {
     // scores against the ground truth
     let model = BodyModel::load(repo().join("fixtures/anny/anny_smplx55_tpose.npz"), &LoadOptions { flat_hand_mean: true, ..Default::default() }).unwrap();
     let gt_path = problem.rec.ground_truth().unwrap();
-    let (gj, _, frames, _) = pose_file(&model, &gt_path);
+    let (gj, _) = pose(&model, &lemo_motion::amass::read_amass(&gt_path).unwrap());
+    let frames = problem.frames;
+    assert_eq!(gj.len(), frames * 22 * 3);
     let vis = problem.visibility(0, frames);
     let occluded: Vec<bool> = (0..frames).map(|t| vis[t * 67..(t + 1) * 67].iter().any(|v| !v)).collect();
     let grid = problem.rec.scene_sdf().unwrap();
     let score = |path: &Path| -> Scores {
-        let (pj, pv, n, nv) = pose_file(&model, path);
-        assert_eq!(n, frames);
+        let (pj, pv) = pose(&model, &lemo_motion::amass::read_amass(path).unwrap());
+        let (n, nv) = (frames, model.num_vertices());
+        assert_eq!(pj.len(), n * 22 * 3);
         let p = m::Track::new("fit", &pj, &[n, 22, 3], 3).unwrap();
         let g = m::Track::new("gt", &gj, &[n, 22, 3], 3).unwrap();
         let e = m::mpjpe(&p, &g).unwrap();
@@ -163,15 +112,10 @@ fn bad_inputs_name_the_file() {
     let e = Problem::load(&dir.path().join("recordings/Nope_00001_01"), &assets(), Device::Cpu).unwrap_err();
     assert!(e.to_string().contains("Nope_00001_01"), "{e}");
     // a recording with a body-assets folder that lacks the marker sets
-    let mut so = SynthOptions::new(
-        repo().join("fixtures/motion/cmu_131_02_walk.npz"),
-        repo().join("fixtures/anny/anny_smplx55_tpose.npz"),
-        SceneSource::Named("floor".into()),
-        dir.path().join("data"),
-    );
+    let mut so = synth_options("floor", &dir.path().join("data"));
     so.max_frames = Some(12);
     so.sdf_dim = 16;
-    let synth = synthesize(&so).unwrap();
+    let synth = synth(&so);
     let rec = synth.layout.recording_dir();
     let mut a = assets();
     a.body_assets = dir.path().to_path_buf();

@@ -2,7 +2,7 @@
 //! representations are built from.
 
 use glam::DVec3;
-use lemo_body::{BodyModel, BodyParams, MarkerSet};
+use lemo_body::{BodyModel, BodyOutput, BodyParams, MarkerSet};
 use tch::{Kind, Tensor};
 
 use crate::repr::Points;
@@ -18,10 +18,9 @@ pub struct PosedClip {
     pub hips0: [DVec3; 2],
 }
 
-/// Poses `model` with every frame of `motion` (hands as full axis-angle; as many betas as the
-/// model uses) and reads the markers of `set`.
-pub fn pose_motion(model: &BodyModel, set: &MarkerSet, motion: &SmplxMotion) -> Result<PosedClip> {
-    let n = motion.num_frames();
+/// Poses `model` with every frame of `motion` (without gradients; hands as full axis-angle, so the
+/// model must not use hand PCA; as many betas as the model uses, missing ones zero).
+pub fn forward_motion(model: &BodyModel, motion: &SmplxMotion) -> Result<BodyOutput> {
     let kind = model.kind();
     let t = |v: &[f64], w: i64| Tensor::from_slice(v).to_kind(kind).to_device(model.device()).reshape([-1, w]);
     let betas: Vec<f64> = (0..model.num_betas()).map(|i| motion.betas.get(i).copied().unwrap_or(0.0)).collect();
@@ -38,7 +37,13 @@ pub fn pose_motion(model: &BodyModel, set: &MarkerSet, motion: &SmplxMotion) -> 
         expression: None,
     };
     let body = |e: lemo_body::BodyError| MotionError::Invalid { what: "posing the body model".into(), message: e.to_string() };
-    let out = tch::no_grad(|| model.forward(&params)).map_err(body)?;
+    tch::no_grad(|| model.forward(&params)).map_err(body)
+}
+
+/// [`forward_motion`], then the markers of `set`, the pelvis and the frame-0 hips.
+pub fn pose_motion(model: &BodyModel, set: &MarkerSet, motion: &SmplxMotion) -> Result<PosedClip> {
+    let n = motion.num_frames();
+    let out = forward_motion(model, motion)?;
     let flat = |x: Tensor| -> Result<Vec<f64>> {
         Vec::<f64>::try_from(x.to_kind(Kind::Double).to_device(tch::Device::Cpu).contiguous().reshape([-1]))
             .map_err(|e| MotionError::Invalid { what: "posing the body model".into(), message: e.to_string() })

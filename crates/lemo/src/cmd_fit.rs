@@ -19,17 +19,9 @@ use tch::Device;
 
 use crate::cmd_metrics::{FlatArray, forward_amass, recording_scores};
 
+/// The body model, the configuration and the priors (shared by `fit` and `fit-amass`).
 #[derive(Args, Debug)]
-pub struct FitArgs {
-    /// Recording folder(s) in the PROX layout (`<BASE>/recordings/<rec>`); repeatable.
-    #[arg(long)]
-    pub recording: Vec<PathBuf>,
-    /// A text file listing recording folders, one per line (for cluster job arrays, with --shard).
-    #[arg(long)]
-    pub recording_list: Option<PathBuf>,
-    /// Fit only recordings I, I+N, I+2N, … of the list (0-based `I/N`, e.g. `$SLURM_ARRAY_TASK_ID/8`).
-    #[arg(long)]
-    pub shard: Option<String>,
+pub struct BodyArgs {
     /// SMPL-X-layout body model (.npz).
     #[arg(long)]
     pub model: PathBuf,
@@ -52,6 +44,43 @@ pub struct FitArgs {
     /// Pose prior (VPoser v1 layout, .safetensors/.npz): body pose as its 32-d latent.
     #[arg(long)]
     pub pose_prior: Option<PathBuf>,
+}
+
+impl BodyArgs {
+    /// `--config`, else the preset.
+    fn config(&self) -> anyhow::Result<FitConfig> {
+        Ok(match &self.config {
+            Some(p) => FitConfig::load(p)?,
+            None => Preset::from_name(&self.preset).with_context(|| format!("--preset {}: expected lemo or demo", self.preset))?.config()?,
+        })
+    }
+
+    fn asset_paths(&self, infill_weights: Option<PathBuf>, infill_stats: Option<PathBuf>) -> AssetPaths {
+        AssetPaths {
+            model: self.model.clone(),
+            body_assets: self.body_assets.clone().unwrap_or_else(|| self.model.parent().map(Path::to_path_buf).unwrap_or_default()),
+            smooth_weights: self.smooth_weights.clone(),
+            smooth_stats: self.smooth_stats.clone(),
+            pose_prior: self.pose_prior.clone(),
+            infill_weights,
+            infill_stats,
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct FitArgs {
+    /// Recording folder(s) in the PROX layout (`<BASE>/recordings/<rec>`); repeatable.
+    #[arg(long)]
+    pub recording: Vec<PathBuf>,
+    /// A text file listing recording folders, one per line (for cluster job arrays, with --shard).
+    #[arg(long)]
+    pub recording_list: Option<PathBuf>,
+    /// Fit only recordings I, I+N, I+2N, … of the list (0-based `I/N`, e.g. `$SLURM_ARRAY_TASK_ID/8`).
+    #[arg(long)]
+    pub shard: Option<String>,
+    #[command(flatten)]
+    pub body: BodyArgs,
     /// Infilling prior weights (.safetensors/.npz) and statistics (`_stats.npz`), for Stage 3.
     #[arg(long)]
     pub infill_weights: Option<PathBuf>,
@@ -132,10 +161,7 @@ pub fn run(a: FitArgs) -> anyhow::Result<()> {
     }
     let (recs, several) = recordings(&a)?;
     let stages = parse_stages(&a.stages)?;
-    let cfg = match &a.config {
-        Some(p) => FitConfig::load(p)?,
-        None => Preset::from_name(&a.preset).with_context(|| format!("--preset {}: expected lemo or demo", a.preset))?.config()?,
-    };
+    let cfg = a.body.config()?;
     let device = if a.device == "cuda" {
         if !tch::Cuda::is_available() {
             bail!("--device cuda: libtorch sees no CUDA device");
@@ -144,19 +170,7 @@ pub fn run(a: FitArgs) -> anyhow::Result<()> {
     } else {
         Device::Cpu
     };
-    let body_assets = match &a.body_assets {
-        Some(d) => d.clone(),
-        None => a.model.parent().map(Path::to_path_buf).unwrap_or_default(),
-    };
-    let paths = AssetPaths {
-        model: a.model.clone(),
-        body_assets,
-        smooth_weights: a.smooth_weights.clone(),
-        smooth_stats: a.smooth_stats.clone(),
-        pose_prior: a.pose_prior.clone(),
-        infill_weights: a.infill_weights.clone(),
-        infill_stats: a.infill_stats.clone(),
-    };
+    let paths = a.body.asset_paths(a.infill_weights.clone(), a.infill_stats.clone());
     if stages.contains(&3) && paths.infill_weights.is_none() {
         bail!("stage 3 needs the infilling prior: give --infill-weights and --infill-stats (or --stages 1,2)");
     }
@@ -451,19 +465,20 @@ fn write_report(out: &Path, problem: &Problem, ev: &Evaluator, rows: &[(String, 
         series.push(outline);
     }
     series.push(pelvis_xy("ground truth", &ev.gt_joints));
+    let mut last_joints = None;
     for r in results {
         let (j, _) = forward_amass(&Npz::open(r.dir.join("motion.npz"))?, &r.dir.join("motion.npz"), &ev.model)?;
         series.push(pelvis_xy(&format!("stage {}", r.stage), &j));
+        last_joints = Some((r.stage, j));
     }
     plot_lines(&out.join("top_view.png"), &PlotSpec::new("Top view: scene footprint and pelvis trajectories (world x–y)", "x (m)", "y (m)"), &series)?;
     images.push(("Top view of the scene and the pelvis trajectories".into(), "top_view.png".into()));
-    // camera view of the last stage for three frames
-    if let Some(last) = results.last() {
-        let (j, _) = forward_amass(&Npz::open(last.dir.join("motion.npz"))?, &last.dir.join("motion.npz"), &ev.model)?;
+    // camera views of the last stage for three frames
+    if let Some((stage, j)) = &last_joints {
         for f in sample_frames(problem) {
             let file = format!("camera_frame{f:04}.png");
-            if camera_view(&out.join(&file), problem, &j, f, last.stage)? {
-                images.push((format!("Frame {f}: OpenPose keypoints and the stage-{} body joints, camera view", last.stage), file));
+            if camera_view(&out.join(&file), problem, j, f, *stage)? {
+                images.push((format!("Frame {f}: OpenPose keypoints and the stage-{stage} body joints, camera view"), file));
             }
         }
     }
@@ -572,20 +587,9 @@ pub struct FitAmassArgs {
     /// Fit this many of the motion's LEMO clips (4 s at 30 fps), from the first.
     #[arg(long, default_value_t = 1)]
     pub clips: usize,
-    #[arg(long)]
-    pub model: PathBuf,
-    #[arg(long)]
-    pub body_assets: Option<PathBuf>,
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    #[arg(long, default_value = "lemo")]
-    pub preset: String,
-    #[arg(long, required = true)]
-    pub smooth_weights: Vec<PathBuf>,
-    #[arg(long)]
-    pub smooth_stats: PathBuf,
-    #[arg(long)]
-    pub pose_prior: Option<PathBuf>,
+    #[command(flatten)]
+    pub body: BodyArgs,
+    /// Infilling prior weights (.safetensors/.npz) and statistics (`_stats.npz`).
     #[arg(long)]
     pub infill_weights: PathBuf,
     #[arg(long)]
@@ -641,19 +645,8 @@ fn amass_scores(body: &lemo_fit::problem::BodyAssets, fit: &lemo_motion::SmplxMo
 }
 
 pub fn run_amass(a: FitAmassArgs) -> anyhow::Result<()> {
-    let cfg = match &a.config {
-        Some(p) => FitConfig::load(p)?,
-        None => Preset::from_name(&a.preset).with_context(|| format!("--preset {}: expected lemo or demo", a.preset))?.config()?,
-    };
-    let paths = AssetPaths {
-        model: a.model.clone(),
-        body_assets: a.body_assets.clone().unwrap_or_else(|| a.model.parent().map(Path::to_path_buf).unwrap_or_default()),
-        smooth_weights: a.smooth_weights.clone(),
-        smooth_stats: a.smooth_stats.clone(),
-        pose_prior: a.pose_prior.clone(),
-        infill_weights: Some(a.infill_weights.clone()),
-        infill_stats: Some(a.infill_stats.clone()),
-    };
+    let cfg = a.body.config()?;
+    let paths = a.body.asset_paths(Some(a.infill_weights.clone()), Some(a.infill_stats.clone()));
     let device = Device::Cpu;
     let body = lemo_fit::problem::BodyAssets::load(&paths, device, None, true)?;
     let smooth = lemo_prior::energy::SmoothEnergy::load(&paths.smooth_weights, &paths.smooth_stats, device)?;

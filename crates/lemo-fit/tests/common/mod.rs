@@ -1,0 +1,53 @@
+//! Shared by the integration tests: paths, the assets of the Anny body, short synthetic recordings
+//! and posing a motion file.
+#![allow(clippy::unwrap_used, dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use lemo_body::BodyModel;
+use lemo_fit::AssetPaths;
+use lemo_scene::synth::{synthesize, SceneSource, SynthOptions, SynthRecording};
+use tch::{Kind, Tensor};
+
+pub fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+pub fn lemo_data() -> PathBuf {
+    std::env::var("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|_| repo().join("../shared/data/lemo"))
+}
+
+/// Anny with its assets, LEMO's smoothness prior and the shipped pose and infilling priors.
+pub fn assets() -> AssetPaths {
+    let l = lemo_data();
+    AssetPaths {
+        model: repo().join("fixtures/anny/anny_smplx55_tpose.npz"),
+        body_assets: repo().join("fixtures/anny"),
+        smooth_weights: vec![l.join("weights/smooth_prior/Enc_last_model.npz")],
+        smooth_stats: l.join("preprocess_stats/preprocess_stats_smooth_withHand_global_markers.npz"),
+        pose_prior: Some(repo().join("fixtures/priors/pose_prior.safetensors")),
+        infill_weights: Some(repo().join("fixtures/priors/infill_prior.safetensors")),
+        infill_stats: Some(repo().join("fixtures/priors/infill_prior_stats.npz")),
+    }
+}
+
+/// Options for a synthetic recording of the shipped walk on Anny in `scene`, under `out`.
+pub fn synth_options(scene: &str, out: &Path) -> SynthOptions {
+    SynthOptions::new(
+        repo().join("fixtures/motion/cmu_131_02_walk.npz"),
+        repo().join("fixtures/anny/anny_smplx55_tpose.npz"),
+        SceneSource::Named(scene.into()),
+        out.to_path_buf(),
+    )
+}
+
+pub fn synth(opts: &SynthOptions) -> SynthRecording {
+    synthesize(opts).unwrap()
+}
+
+/// Body joints 0..22 (flat [T, 22, 3]) and vertices (flat [T, V, 3]) of `m`.
+pub fn pose(model: &BodyModel, m: &lemo_motion::SmplxMotion) -> (Vec<f64>, Vec<f64>) {
+    let out = lemo_motion::posed::forward_motion(model, m).unwrap();
+    let flat = |x: &Tensor| Vec::<f64>::try_from(&x.to_kind(Kind::Double).reshape([-1])).unwrap();
+    (flat(&out.joints.narrow(1, 0, 22)), flat(&out.vertices))
+}
