@@ -15,7 +15,12 @@ fn main() {
     let go = (Tensor::randn([b, 3], o) * 0.3).set_requires_grad(true);
     let betas = Tensor::randn([b, 10], o).set_requires_grad(true);
     let run = |grad: bool| {
-        let p = BodyParams { betas: Some(betas.shallow_clone()), body_pose: Some(bp.shallow_clone()), global_orient: Some(go.shallow_clone()), ..Default::default() };
+        let p = BodyParams {
+            betas: Some(betas.shallow_clone()),
+            body_pose: Some(bp.shallow_clone()),
+            global_orient: Some(go.shallow_clone()),
+            ..Default::default()
+        };
         let t0 = Instant::now();
         let out = model.forward(&p).expect("forward");
         let loss = out.vertices.square().sum(Kind::Float) + out.joints.square().sum(Kind::Float);
@@ -42,5 +47,8 @@ fn main() {
     for _ in 0..10 {
         tch::no_grad(|| run(false));
     }
-    println!("forward (no grad) {:.1} ms", t0.elapsed().as_secs_f64() * 100.0);
+    println!(
+        "forward (no grad) {:.1} ms",
+        t0.elapsed().as_secs_f64() * 100.0
+    );
 }

@@ -13,15 +13,30 @@ pub enum BodyError {
     #[error("{path}: unsupported model file extension (expected .npz)")]
     UnsupportedExtension { path: PathBuf },
     #[error("{path}: key `{key}`: {message}")]
-    InvalidModel { path: PathBuf, key: String, message: String },
+    InvalidModel {
+        path: PathBuf,
+        key: String,
+        message: String,
+    },
     #[error("parameter `{name}` has shape {found:?}, expected {expected}")]
-    ParamShape { name: String, expected: String, found: Vec<i64> },
+    ParamShape {
+        name: String,
+        expected: String,
+        found: Vec<i64>,
+    },
     #[error("parameter `{name}` holds NaN or infinite values")]
     ParamNonFinite { name: String },
     #[error("parameters have inconsistent batch sizes: {details}")]
     BatchMismatch { details: String },
-    #[error("{path}: marker `{marker}` has vertex id {id}, but the model has {num_vertices} vertices")]
-    MarkerOutOfRange { path: PathBuf, marker: String, id: i64, num_vertices: usize },
+    #[error(
+        "{path}: marker `{marker}` has vertex id {id}, but the model has {num_vertices} vertices"
+    )]
+    MarkerOutOfRange {
+        path: PathBuf,
+        marker: String,
+        id: i64,
+        num_vertices: usize,
+    },
     #[error("{path}: {message}")]
     MarkerFormat { path: PathBuf, message: String },
     #[error("{what}: {message}")]

@@ -18,17 +18,31 @@ impl MarkerSet {
     /// Reads a marker JSON file and checks every vertex id against `num_vertices`.
     pub fn load(path: impl AsRef<Path>, num_vertices: usize) -> Result<MarkerSet> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|source| lemo_io::IoError::Io { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| lemo_io::IoError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Self::from_json(&text, path, num_vertices)
     }
 
     /// Parses marker JSON; `path` is used in messages.
     pub fn from_json(text: &str, path: &Path, num_vertices: usize) -> Result<MarkerSet> {
-        let fmt = |message: String| BodyError::MarkerFormat { path: path.to_path_buf(), message };
+        let fmt = |message: String| BodyError::MarkerFormat {
+            path: path.to_path_buf(),
+            message,
+        };
         // serde_json's `preserve_order` is not enabled workspace-wide, so read the key order from
         // the token stream: a map visitor sees entries in file order.
-        let root: MarkerFile = serde_json::from_str(text).map_err(|e| fmt(format!("expected {{\"markersets\": [{{\"indices\": {{name: vertex id}}}}]}}: {e}")))?;
-        let first = root.markersets.into_iter().next().ok_or_else(|| fmt("`markersets` is empty".into()))?;
+        let root: MarkerFile = serde_json::from_str(text).map_err(|e| {
+            fmt(format!(
+                "expected {{\"markersets\": [{{\"indices\": {{name: vertex id}}}}]}}: {e}"
+            ))
+        })?;
+        let first = root
+            .markersets
+            .into_iter()
+            .next()
+            .ok_or_else(|| fmt("`markersets` is empty".into()))?;
         if first.indices.0.is_empty() {
             return Err(fmt("`markersets[0].indices` is empty".into()));
         }
@@ -36,7 +50,12 @@ impl MarkerSet {
         let mut vertex_ids = Vec::with_capacity(first.indices.0.len());
         for (name, id) in first.indices.0 {
             if id < 0 || id as usize >= num_vertices {
-                return Err(BodyError::MarkerOutOfRange { path: path.to_path_buf(), marker: name, id, num_vertices });
+                return Err(BodyError::MarkerOutOfRange {
+                    path: path.to_path_buf(),
+                    marker: name,
+                    id,
+                    num_vertices,
+                });
             }
             if names.contains(&name) {
                 return Err(fmt(format!("marker `{name}` appears twice")));
@@ -64,10 +83,19 @@ impl MarkerSet {
     }
     /// Writes the set in the LEMO/SOMA JSON layout.
     pub fn to_json(&self) -> String {
-        let entries: Vec<String> = self.names.iter().zip(&self.vertex_ids).map(|(n, i)| format!("      {}: {i}", serde_json::Value::from(n.as_str()))).collect();
+        let entries: Vec<String> = self
+            .names
+            .iter()
+            .zip(&self.vertex_ids)
+            .map(|(n, i)| format!("      {}: {i}", serde_json::Value::from(n.as_str())))
+            .collect();
         format!(
             "{{\n  \"gender\": \"unknown\",\n  \"markersets\": [\n    {{\n      \"distance_from_skin\": 0.0095,\n      \"indices\": {{\n{}\n      }},\n      \"marker_radius\": 0.0095,\n      \"type\": \"body\"\n    }}\n  ]\n}}\n",
-            entries.iter().map(|e| format!("  {e}")).collect::<Vec<_>>().join(",\n")
+            entries
+                .iter()
+                .map(|e| format!("  {e}"))
+                .collect::<Vec<_>>()
+                .join(",\n")
         )
     }
 }
@@ -93,7 +121,10 @@ impl<'de> serde::Deserialize<'de> for OrderedIndices {
             fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
                 f.write_str("an object of marker name -> integer vertex id")
             }
-            fn visit_map<A: serde::de::MapAccess<'de>>(self, mut m: A) -> std::result::Result<OrderedIndices, A::Error> {
+            fn visit_map<A: serde::de::MapAccess<'de>>(
+                self,
+                mut m: A,
+            ) -> std::result::Result<OrderedIndices, A::Error> {
                 let mut out = Vec::new();
                 while let Some((k, v)) = m.next_entry::<String, i64>()? {
                     out.push((k, v));
@@ -111,7 +142,9 @@ mod tests {
     use std::path::PathBuf;
 
     fn fixture(name: &str) -> PathBuf {
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/smplx").join(name)
+        PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../fixtures/lemo")
+            .join(name)
     }
 
     #[test]
@@ -132,14 +165,29 @@ mod tests {
 
     #[test]
     fn bad_marker_files_are_reported() {
-        let e = MarkerSet::load(fixture("SSM2.json"), 5000).unwrap_err().to_string();
-        assert!(e.contains("SSM2.json") && e.contains("but the model has 5000 vertices"), "{e}");
+        let e = MarkerSet::load(fixture("SSM2.json"), 5000)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("SSM2.json") && e.contains("but the model has 5000 vertices"),
+            "{e}"
+        );
         let p = Path::new("m.json");
-        let e = MarkerSet::from_json("{\"markersets\": []}", p, 10).unwrap_err().to_string();
+        let e = MarkerSet::from_json("{\"markersets\": []}", p, 10)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("m.json") && e.contains("empty"), "{e}");
-        let e = MarkerSet::from_json("{\"markersets\": [{\"indices\": {\"A\": \"x\"}}]}", p, 10).unwrap_err().to_string();
+        let e = MarkerSet::from_json("{\"markersets\": [{\"indices\": {\"A\": \"x\"}}]}", p, 10)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("m.json"), "{e}");
-        let e = MarkerSet::from_json("{\"markersets\": [{\"indices\": {\"A\": 1, \"A\": 2}}]}", p, 10).unwrap_err().to_string();
+        let e = MarkerSet::from_json(
+            "{\"markersets\": [{\"indices\": {\"A\": 1, \"A\": 2}}]}",
+            p,
+            10,
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("appears twice"), "{e}");
     }
 }

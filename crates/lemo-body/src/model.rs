@@ -18,27 +18,95 @@ pub const NUM_HAND_JOINTS: usize = 15;
 
 /// SMPL-X joint names, in model order.
 pub const JOINT_NAMES: [&str; NUM_JOINTS] = [
-    "pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2", "left_ankle", "right_ankle",
-    "spine3", "left_foot", "right_foot", "neck", "left_collar", "right_collar", "head", "left_shoulder",
-    "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist", "jaw", "left_eye_smplhf",
-    "right_eye_smplhf", "left_index1", "left_index2", "left_index3", "left_middle1", "left_middle2",
-    "left_middle3", "left_pinky1", "left_pinky2", "left_pinky3", "left_ring1", "left_ring2", "left_ring3",
-    "left_thumb1", "left_thumb2", "left_thumb3", "right_index1", "right_index2", "right_index3",
-    "right_middle1", "right_middle2", "right_middle3", "right_pinky1", "right_pinky2", "right_pinky3",
-    "right_ring1", "right_ring2", "right_ring3", "right_thumb1", "right_thumb2", "right_thumb3",
+    "pelvis",
+    "left_hip",
+    "right_hip",
+    "spine1",
+    "left_knee",
+    "right_knee",
+    "spine2",
+    "left_ankle",
+    "right_ankle",
+    "spine3",
+    "left_foot",
+    "right_foot",
+    "neck",
+    "left_collar",
+    "right_collar",
+    "head",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "jaw",
+    "left_eye_smplhf",
+    "right_eye_smplhf",
+    "left_index1",
+    "left_index2",
+    "left_index3",
+    "left_middle1",
+    "left_middle2",
+    "left_middle3",
+    "left_pinky1",
+    "left_pinky2",
+    "left_pinky3",
+    "left_ring1",
+    "left_ring2",
+    "left_ring3",
+    "left_thumb1",
+    "left_thumb2",
+    "left_thumb3",
+    "right_index1",
+    "right_index2",
+    "right_index3",
+    "right_middle1",
+    "right_middle2",
+    "right_middle3",
+    "right_pinky1",
+    "right_pinky2",
+    "right_pinky3",
+    "right_ring1",
+    "right_ring2",
+    "right_ring3",
+    "right_thumb1",
+    "right_thumb2",
+    "right_thumb3",
 ];
 
 /// Names of the extra vertex joints, in the order `smplx` appends them after the 55 FK joints:
 /// 5 face keypoints, 6 feet keypoints, 10 fingertips (left then right; thumb, index, middle,
 /// ring, pinky).
 pub const VERTEX_JOINT_NAMES: [&str; 21] = [
-    "nose", "reye", "leye", "rear", "lear", "LBigToe", "LSmallToe", "LHeel", "RBigToe", "RSmallToe", "RHeel",
-    "lthumb", "lindex", "lmiddle", "lring", "lpinky", "rthumb", "rindex", "rmiddle", "rring", "rpinky",
+    "nose",
+    "reye",
+    "leye",
+    "rear",
+    "lear",
+    "LBigToe",
+    "LSmallToe",
+    "LHeel",
+    "RBigToe",
+    "RSmallToe",
+    "RHeel",
+    "lthumb",
+    "lindex",
+    "lmiddle",
+    "lring",
+    "lpinky",
+    "rthumb",
+    "rindex",
+    "rmiddle",
+    "rring",
+    "rpinky",
 ];
 
 /// `smplx`'s vertex ids for [`VERTEX_JOINT_NAMES`] on the official 10,475-vertex SMPL-X mesh.
-pub const SMPLX_VERTEX_JOINT_IDS: [i64; 21] =
-    [9120, 9929, 9448, 616, 6, 5770, 5780, 8846, 8463, 8474, 8635, 5361, 4933, 5058, 5169, 5286, 8079, 7669, 7794, 7905, 8022];
+pub const SMPLX_VERTEX_JOINT_IDS: [i64; 21] = [
+    9120, 9929, 9448, 616, 6, 5770, 5780, 8846, 8463, 8474, 8635, 5361, 4933, 5058, 5169, 5286,
+    8079, 7669, 7794, 7905, 8022,
+];
 
 /// Vertex count of the official SMPL-X topology.
 pub const SMPLX_NUM_VERTICES: usize = 10475;
@@ -62,7 +130,14 @@ pub struct LoadOptions {
 
 impl Default for LoadOptions {
     fn default() -> Self {
-        LoadOptions { kind: Kind::Float, device: Device::Cpu, num_betas: None, num_expression: None, hand_pca: None, flat_hand_mean: false }
+        LoadOptions {
+            kind: Kind::Float,
+            device: Device::Cpu,
+            num_betas: None,
+            num_expression: None,
+            hand_pca: None,
+            flat_hand_mean: false,
+        }
     }
 }
 
@@ -134,18 +209,18 @@ pub struct BodyModel {
     /// The internal vertex order keeps skinning groups contiguous; `inverse[v]` = internal index
     /// of file vertex v.
     inverse: Tensor,
-    v_template: Tensor,       // [3, V, 1] component-major, internal order
-    shape_dirs: Tensor,       // [3·V, S+E] component-major rows (c·V + v), internal order
-    joint_template: Tensor,   // [J,3]
-    joint_dirs: Tensor,       // [S+E, J*3]
+    v_template: Tensor,        // [3, V, 1] component-major, internal order
+    shape_dirs: Tensor,        // [3·V, S+E] component-major rows (c·V + v), internal order
+    joint_template: Tensor,    // [J,3]
+    joint_dirs: Tensor,        // [S+E, J*3]
     pose_dirs: Option<Tensor>, // [3·V, P] component-major rows, internal order; None when all zero
     skin: Vec<SkinGroup>,
     hands_components: Option<(Tensor, Tensor)>, // [k,45] each
-    pose_mean: Tensor,        // [165]
-    faces: Tensor,            // [F,3] int64 file vertex ids
-    v_template_file: Tensor,  // [V,3] file order
-    extra_vertex_ids: Option<Tensor>, // [21] file ids
-    landmarks: Option<(Tensor, Tensor)>, // face vertex ids [L,3] (file ids), bary [L,3]
+    pose_mean: Tensor,                          // [165]
+    faces: Tensor,                              // [F,3] int64 file vertex ids
+    v_template_file: Tensor,                    // [V,3] file order
+    extra_vertex_ids: Option<Tensor>,           // [21] file ids
+    landmarks: Option<(Tensor, Tensor)>,        // face vertex ids [L,3] (file ids), bary [L,3]
     levels: Vec<FkLevel>,
     fk_perm: Tensor, // [J]: slot of each joint in the level-ordered FK output
 }
@@ -162,26 +237,54 @@ impl BodyModel {
     /// Loads an SMPL-X-layout `.npz` model file (official v1.0 / v1.1, or the Anny export).
     pub fn load(path: impl AsRef<Path>, opts: &LoadOptions) -> Result<BodyModel> {
         let path = path.as_ref();
-        match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .as_deref()
+        {
             Some("npz") => {}
-            Some("pkl") => return Err(BodyError::PickleModel { path: path.to_path_buf() }),
-            _ => return Err(BodyError::UnsupportedExtension { path: path.to_path_buf() }),
+            Some("pkl") => {
+                return Err(BodyError::PickleModel {
+                    path: path.to_path_buf(),
+                });
+            }
+            _ => {
+                return Err(BodyError::UnsupportedExtension {
+                    path: path.to_path_buf(),
+                });
+            }
         }
         let npz = Npz::open(path)?;
         let vertex_ids_path = vertex_ids_path(path);
-        let vertex_ids = if vertex_ids_path.exists() { Some(read_vertex_ids(&vertex_ids_path)?) } else { None };
+        let vertex_ids = if vertex_ids_path.exists() {
+            Some(read_vertex_ids(&vertex_ids_path)?)
+        } else {
+            None
+        };
         Self::from_npz(&npz, vertex_ids, opts)
     }
 
     /// Builds the model from already-read arrays. `vertex_joint_ids`: the 21 extra vertex joints
     /// (see [`VERTEX_JOINT_NAMES`]); `None` uses `smplx`'s ids on a 10,475-vertex mesh and no extra
     /// joints otherwise.
-    pub fn from_npz(npz: &Npz, vertex_joint_ids: Option<Vec<i64>>, opts: &LoadOptions) -> Result<BodyModel> {
+    pub fn from_npz(
+        npz: &Npz,
+        vertex_joint_ids: Option<Vec<i64>>,
+        opts: &LoadOptions,
+    ) -> Result<BodyModel> {
         if opts.kind != Kind::Float && opts.kind != Kind::Double {
-            return Err(BodyError::Config { what: "LoadOptions.kind".into(), message: format!("{:?}: expected Float or Double", opts.kind) });
+            return Err(BodyError::Config {
+                what: "LoadOptions.kind".into(),
+                message: format!("{:?}: expected Float or Double", opts.kind),
+            });
         }
         let path = npz.path.clone();
-        let invalid = |key: &str, message: String| BodyError::InvalidModel { path: path.clone(), key: key.to_string(), message };
+        let invalid = |key: &str, message: String| BodyError::InvalidModel {
+            path: path.clone(),
+            key: key.to_string(),
+            message,
+        };
         let (vt_shape, v_template) = npz.f64("v_template", &[Dim::Any, Dim::Is(3)])?;
         let v = vt_shape[0];
         if v == 0 {
@@ -201,35 +304,57 @@ impl BodyModel {
         parents[0] = -1; // as smplx: the root's entry in the file is arbitrary
         for (i, &p) in parents.iter().enumerate().skip(1) {
             if p < 0 || p as usize >= i {
-                return Err(invalid("kintree_table", format!("joint {i} has parent {p}; parents must precede their children")));
+                return Err(invalid(
+                    "kintree_table",
+                    format!("joint {i} has parent {p}; parents must precede their children"),
+                ));
             }
         }
         let (_, f) = npz.i64("f", &[Dim::Any, Dim::Is(3)])?;
         if let Some(bad) = f.iter().find(|&&x| x < 0 || x as usize >= v) {
-            return Err(invalid("f", format!("face vertex index {bad} out of range for {v} vertices")));
+            return Err(invalid(
+                "f",
+                format!("face vertex index {bad} out of range for {v} vertices"),
+            ));
         }
         let (sd_shape, shapedirs) = npz.f64("shapedirs", &[Dim::Is(v), Dim::Is(3), Dim::Any])?;
         let s_total = sd_shape[2];
         let (pd_shape, posedirs) = npz.f64("posedirs", &[Dim::Is(v), Dim::Is(3), Dim::Any])?;
         let p = pd_shape[2];
         if p != 0 && p != 9 * (j - 1) {
-            return Err(invalid("posedirs", format!("has {p} pose blend columns, expected {} or 0", 9 * (j - 1))));
+            return Err(invalid(
+                "posedirs",
+                format!("has {p} pose blend columns, expected {} or 0", 9 * (j - 1)),
+            ));
         }
         let (_, j_regressor) = npz.f64("J_regressor", &[Dim::Is(j), Dim::Is(v)])?;
         let (_, weights) = npz.f64("weights", &[Dim::Is(v), Dim::Is(j)])?;
         if let Some(bad) = weights.iter().position(|&w| w < 0.0) {
-            return Err(invalid("weights", format!("negative skinning weight at vertex {}", bad / j)));
+            return Err(invalid(
+                "weights",
+                format!("negative skinning weight at vertex {}", bad / j),
+            ));
         }
 
         // smplx's shape/expression column rules
-        let (max_betas, expr_start, max_expr) = if s_total >= 400 { (300, 300, 100) } else { (s_total.min(10), 10, s_total.saturating_sub(10).min(10)) };
+        let (max_betas, expr_start, max_expr) = if s_total >= 400 {
+            (300, 300, 100)
+        } else {
+            (s_total.min(10), 10, s_total.saturating_sub(10).min(10))
+        };
         let num_betas = opts.num_betas.unwrap_or(10).min(max_betas);
         let num_expression = opts.num_expression.unwrap_or(10).min(max_expr);
         if let Some(n) = opts.num_betas.filter(|&n| n > max_betas) {
-            return Err(invalid("shapedirs", format!("{n} betas requested, the file provides {max_betas}")));
+            return Err(invalid(
+                "shapedirs",
+                format!("{n} betas requested, the file provides {max_betas}"),
+            ));
         }
         if let Some(n) = opts.num_expression.filter(|&n| n > max_expr) {
-            return Err(invalid("shapedirs", format!("{n} expression coefficients requested, the file provides {max_expr}")));
+            return Err(invalid(
+                "shapedirs",
+                format!("{n} expression coefficients requested, the file provides {max_expr}"),
+            ));
         }
 
         // hands
@@ -238,7 +363,10 @@ impl BodyModel {
             None => None,
             Some(k) => {
                 if k == 0 || k > 45 {
-                    return Err(BodyError::Config { what: "hand_pca".into(), message: format!("{k} components: expected 1..=45") });
+                    return Err(BodyError::Config {
+                        what: "hand_pca".into(),
+                        message: format!("{k} components: expected 1..=45"),
+                    });
                 }
                 let (_, l) = npz.f64("hands_componentsl", &[Dim::Is(45), Dim::Is(45)])?;
                 let (_, r) = npz.f64("hands_componentsr", &[Dim::Is(45), Dim::Is(45)])?;
@@ -262,7 +390,10 @@ impl BodyModel {
             let (_, lb) = npz.f64("lmk_bary_coords", &[Dim::Is(ls[0]), Dim::Is(3)])?;
             let nf = f.len() / 3;
             if let Some(bad) = lf.iter().find(|&&x| x < 0 || x as usize >= nf) {
-                return Err(invalid("lmk_faces_idx", format!("face index {bad} out of range for {nf} faces")));
+                return Err(invalid(
+                    "lmk_faces_idx",
+                    format!("face index {bad} out of range for {nf} faces"),
+                ));
             }
             if lf.is_empty() { None } else { Some((lf, lb)) }
         } else {
@@ -276,7 +407,10 @@ impl BodyModel {
         };
         if let Some(ids) = &extra {
             if let Some(bad) = ids.iter().find(|&&x| x < 0 || x as usize >= v) {
-                return Err(invalid("vertex joint ids", format!("vertex id {bad} out of range for {v} vertices")));
+                return Err(invalid(
+                    "vertex joint ids",
+                    format!("vertex id {bad} out of range for {v} vertices"),
+                ));
             }
         }
 
@@ -308,8 +442,14 @@ impl BodyModel {
         let (kind, device) = (b.opts.kind, b.opts.device);
         let j = NUM_JOINTS;
         let v = b.v;
-        let t64 = |data: &[f64], shape: &[i64]| Tensor::from_slice(data).reshape(shape).to_kind(kind).to_device(device);
-        let ti = |data: &[i64], shape: &[i64]| Tensor::from_slice(data).reshape(shape).to_device(device);
+        let t64 = |data: &[f64], shape: &[i64]| {
+            Tensor::from_slice(data)
+                .reshape(shape)
+                .to_kind(kind)
+                .to_device(device)
+        };
+        let ti =
+            |data: &[i64], shape: &[i64]| Tensor::from_slice(data).reshape(shape).to_device(device);
 
         // --- skinning groups: by each vertex's largest-weight joint ---
         let mut primary = vec![0usize; v];
@@ -358,10 +498,15 @@ impl BodyModel {
         let reorder_rows = |t: Tensor| t.index_select(0, &order_t);
 
         let v_template_file = t64(&b.v_template, &[v as i64, 3]);
-        let v_template = reorder_rows(v_template_file.shallow_clone()).transpose(0, 1).unsqueeze(-1).contiguous();
+        let v_template = reorder_rows(v_template_file.shallow_clone())
+            .transpose(0, 1)
+            .unsqueeze(-1)
+            .contiguous();
 
         // --- shape + expression directions [S+E, V*3] ---
-        let cols: Vec<usize> = (0..b.num_betas).chain(b.expr_start..b.expr_start + b.num_expression).collect();
+        let cols: Vec<usize> = (0..b.num_betas)
+            .chain(b.expr_start..b.expr_start + b.num_expression)
+            .collect();
         let nsd = cols.len();
         let mut dirs = vec![0.0; nsd * v * 3];
         for vi in 0..v {
@@ -374,14 +519,21 @@ impl BodyModel {
         let shape_dirs_file = t64(&dirs, &[nsd as i64, v as i64, 3]);
         let jreg = t64(&b.j_regressor, &[j as i64, v as i64]);
         let joint_template = jreg.matmul(&v_template_file);
-        let joint_dirs = Tensor::einsum("jv,kvc->kjc", &[&jreg, &shape_dirs_file], None::<i64>).reshape([nsd as i64, (j * 3) as i64]);
+        let joint_dirs = Tensor::einsum("jv,kvc->kjc", &[&jreg, &shape_dirs_file], None::<i64>)
+            .reshape([nsd as i64, (j * 3) as i64]);
         // [S+E, V, 3] -> [3, V, S+E] -> [3·V, S+E]
-        let shape_dirs = shape_dirs_file.index_select(1, &order_t).permute([2, 1, 0]).contiguous().reshape([(3 * v) as i64, nsd as i64]);
+        let shape_dirs = shape_dirs_file
+            .index_select(1, &order_t)
+            .permute([2, 1, 0])
+            .contiguous()
+            .reshape([(3 * v) as i64, nsd as i64]);
 
         // --- pose blend shapes [P, V*3] (skipped when all zero, e.g. Anny) ---
         let pose_dirs = if b.p > 0 && b.posedirs.iter().any(|&x| x != 0.0) {
             // file layout [V, 3, P] -> [3, V, P] (internal vertex order) -> [3·V, P]
-            let pd = t64(&b.posedirs, &[v as i64, 3, b.p as i64]).index_select(0, &order_t).permute([1, 0, 2]);
+            let pd = t64(&b.posedirs, &[v as i64, 3, b.p as i64])
+                .index_select(0, &order_t)
+                .permute([1, 0, 2]);
             Some(pd.contiguous().reshape([(3 * v) as i64, b.p as i64]))
         } else {
             None
@@ -397,7 +549,10 @@ impl BodyModel {
         let mut next = 1i64;
         let mut levels = Vec::new();
         for d in 1..=max_depth {
-            let js: Vec<i64> = (0..j).filter(|&i| depth[i] == d).map(|i| i as i64).collect();
+            let js: Vec<i64> = (0..j)
+                .filter(|&i| depth[i] == d)
+                .map(|i| i as i64)
+                .collect();
             let ps: Vec<i64> = js.iter().map(|&i| b.parents[i as usize]).collect();
             let pslots: Vec<i64> = ps.iter().map(|&p| slot[p as usize]).collect();
             for &jj in &js {
@@ -405,7 +560,11 @@ impl BodyModel {
                 next += 1;
             }
             let n = js.len() as i64;
-            levels.push(FkLevel { joints: ti(&js, &[n]), parents: ti(&ps, &[n]), parent_slots: ti(&pslots, &[n]) });
+            levels.push(FkLevel {
+                joints: ti(&js, &[n]),
+                parents: ti(&ps, &[n]),
+                parent_slots: ti(&pslots, &[n]),
+            });
         }
         let fk_perm = ti(&slot, &[j as i64]);
 
@@ -414,8 +573,14 @@ impl BodyModel {
             (t64(l, &[k, 45]), t64(r, &[k, 45]))
         });
         let landmarks = b.landmarks.as_ref().map(|(lf, lb)| {
-            let ids: Vec<i64> = lf.iter().flat_map(|&fi| b.faces[fi as usize * 3..fi as usize * 3 + 3].to_vec()).collect();
-            (ti(&ids, &[lf.len() as i64, 3]), t64(lb, &[lf.len() as i64, 3]))
+            let ids: Vec<i64> = lf
+                .iter()
+                .flat_map(|&fi| b.faces[fi as usize * 3..fi as usize * 3 + 3].to_vec())
+                .collect();
+            (
+                ti(&ids, &[lf.len() as i64, 3]),
+                t64(lb, &[lf.len() as i64, 3]),
+            )
         });
 
         BodyModel {
@@ -471,16 +636,28 @@ impl BodyModel {
     /// each (PCA expanded, the mean hand added), as AMASS stores them.
     pub fn absolute_hand_poses(&self, left: &Tensor, right: &Tensor) -> (Tensor, Tensor) {
         let (l, r) = match &self.hands_components {
-            Some((cl, cr)) => (left.to_kind(self.kind).matmul(cl), right.to_kind(self.kind).matmul(cr)),
+            Some((cl, cr)) => (
+                left.to_kind(self.kind).matmul(cl),
+                right.to_kind(self.kind).matmul(cr),
+            ),
             None => (left.to_kind(self.kind), right.to_kind(self.kind)),
         };
-        (l + self.pose_mean.narrow(0, 75, 45), r + self.pose_mean.narrow(0, 120, 45))
+        (
+            l + self.pose_mean.narrow(0, 75, 45),
+            r + self.pose_mean.narrow(0, 120, 45),
+        )
     }
     /// Number of output joints: 55 + extra vertex joints + landmarks.
     pub fn num_output_joints(&self) -> usize {
         NUM_JOINTS
-            + self.extra_vertex_ids.as_ref().map_or(0, |t| t.size()[0] as usize)
-            + self.landmarks.as_ref().map_or(0, |(f, _)| f.size()[0] as usize)
+            + self
+                .extra_vertex_ids
+                .as_ref()
+                .map_or(0, |t| t.size()[0] as usize)
+            + self
+                .landmarks
+                .as_ref()
+                .map_or(0, |(f, _)| f.size()[0] as usize)
     }
     pub fn parents(&self) -> &[i64] {
         &self.parents
@@ -501,17 +678,34 @@ impl BodyModel {
     /// Shape-dependent terms for `betas` / `expression` (`[Bs, ≤S]`, `[Bs, ≤E]`; either may be
     /// `None` = zeros). Reuse the result across forward passes when the shape is fixed.
     pub fn shape(&self, betas: Option<&Tensor>, expression: Option<&Tensor>) -> Result<Shaped> {
-        let bs = [betas, expression].iter().flatten().map(|t| t.size().first().copied().unwrap_or(1)).max().unwrap_or(1);
+        let bs = [betas, expression]
+            .iter()
+            .flatten()
+            .map(|t| t.size().first().copied().unwrap_or(1))
+            .max()
+            .unwrap_or(1);
         let betas = self.pad_coeffs("betas", betas, self.num_betas, bs)?;
         let expr = self.pad_coeffs("expression", expression, self.num_expression, bs)?;
         let coeffs = Tensor::cat(&[betas, expr], 1); // [bs, S+E]
         let v = self.num_vertices as i64;
         let (v_shaped, joints) = if coeffs.size()[1] == 0 {
-            (self.v_template.expand([3, v, bs], false), self.joint_template.unsqueeze(0).expand([bs, NUM_JOINTS as i64, 3], false))
+            (
+                self.v_template.expand([3, v, bs], false),
+                self.joint_template
+                    .unsqueeze(0)
+                    .expand([bs, NUM_JOINTS as i64, 3], false),
+            )
         } else {
             (
-                &self.v_template + self.shape_dirs.matmul(&coeffs.transpose(0, 1)).view([3, v, bs]),
-                self.joint_template.unsqueeze(0) + coeffs.matmul(&self.joint_dirs).view([bs, NUM_JOINTS as i64, 3]),
+                &self.v_template
+                    + self
+                        .shape_dirs
+                        .matmul(&coeffs.transpose(0, 1))
+                        .view([3, v, bs]),
+                self.joint_template.unsqueeze(0)
+                    + coeffs
+                        .matmul(&self.joint_dirs)
+                        .view([bs, NUM_JOINTS as i64, 3]),
             )
         };
         Ok(Shaped { v_shaped, joints })
@@ -524,12 +718,30 @@ impl BodyModel {
             Some(t) => {
                 let s = t.size();
                 if s.len() != 2 || s[1] > width || (s[0] != bs && s[0] != 1) {
-                    return Err(BodyError::ParamShape { name: name.into(), expected: format!("[{bs} or 1, ≤{width}]"), found: s });
+                    return Err(BodyError::ParamShape {
+                        name: name.into(),
+                        expected: format!("[{bs} or 1, ≤{width}]"),
+                        found: s,
+                    });
                 }
                 check_finite(name, t)?;
                 let t = t.to_kind(self.kind).to_device(self.device);
-                let t = if s[0] != bs { t.expand([bs, s[1]], false) } else { t };
-                Ok(if s[1] < width { Tensor::cat(&[t, Tensor::zeros([bs, width - s[1]], (self.kind, self.device))], 1) } else { t })
+                let t = if s[0] != bs {
+                    t.expand([bs, s[1]], false)
+                } else {
+                    t
+                };
+                Ok(if s[1] < width {
+                    Tensor::cat(
+                        &[
+                            t,
+                            Tensor::zeros([bs, width - s[1]], (self.kind, self.device)),
+                        ],
+                        1,
+                    )
+                } else {
+                    t
+                })
             }
         }
     }
@@ -568,7 +780,11 @@ impl BodyModel {
             if let Some(t) = t {
                 let s = t.size();
                 if s.len() != 2 || s[1] != *width {
-                    return Err(BodyError::ParamShape { name: (*name).into(), expected: format!("[B, {width}]"), found: s });
+                    return Err(BodyError::ParamShape {
+                        name: (*name).into(),
+                        expected: format!("[B, {width}]"),
+                        found: s,
+                    });
                 }
                 if s[0] != b && s[0] != 1 {
                     details.push(format!("{name} {}", s[0]));
@@ -577,26 +793,44 @@ impl BodyModel {
             }
         }
         if !details.is_empty() {
-            return Err(BodyError::BatchMismatch { details: format!("batch {b}, but {}", details.join(", ")) });
+            return Err(BodyError::BatchMismatch {
+                details: format!("batch {b}, but {}", details.join(", ")),
+            });
         }
         let mut parts: Vec<Tensor> = fields
             .iter()
             .map(|(_, t, width)| match t {
                 None => Tensor::zeros([b, *width], (self.kind, self.device)),
-                Some(t) => t.to_kind(self.kind).to_device(self.device).expand([b, *width], false),
+                Some(t) => t
+                    .to_kind(self.kind)
+                    .to_device(self.device)
+                    .expand([b, *width], false),
             })
             .collect();
-        let transl = parts.pop().unwrap_or_else(|| Tensor::zeros([b, 3], (self.kind, self.device)));
+        let transl = parts
+            .pop()
+            .unwrap_or_else(|| Tensor::zeros([b, 3], (self.kind, self.device)));
         let (lh, rh) = match &self.hands_components {
             Some((cl, cr)) => (parts[5].matmul(cl), parts[6].matmul(cr)),
             None => (parts[5].shallow_clone(), parts[6].shallow_clone()),
         };
-        let full_pose = Tensor::cat(&[&parts[0], &parts[1], &parts[2], &parts[3], &parts[4], &lh, &rh], 1) + &self.pose_mean;
+        let full_pose = Tensor::cat(
+            &[
+                &parts[0], &parts[1], &parts[2], &parts[3], &parts[4], &lh, &rh,
+            ],
+            1,
+        ) + &self.pose_mean;
         self.lbs(shaped, &full_pose, &transl, b)
     }
 
     /// Linear blend skinning from a full axis-angle pose `[B, 165]`.
-    fn lbs(&self, shaped: &Shaped, full_pose: &Tensor, transl: &Tensor, b: i64) -> Result<BodyOutput> {
+    fn lbs(
+        &self,
+        shaped: &Shaped,
+        full_pose: &Tensor,
+        transl: &Tensor,
+        b: i64,
+    ) -> Result<BodyOutput> {
         let j = NUM_JOINTS as i64;
         let v = self.num_vertices as i64;
         let rot = axis_angle_to_matrix(&full_pose.reshape([b * j, 3])).reshape([b, j, 3, 3]);
@@ -619,7 +853,8 @@ impl BodyModel {
         for level in &self.levels {
             let pr = r_all.index_select(1, &level.parent_slots); // [B,n,3,3]
             let pt = t_all.index_select(1, &level.parent_slots); // [B,n,3]
-            let rel = rest_joints.index_select(1, &level.joints) - rest_joints.index_select(1, &level.parents);
+            let rel = rest_joints.index_select(1, &level.joints)
+                - rest_joints.index_select(1, &level.parents);
             let wr = pr.matmul(&rot.index_select(1, &level.joints));
             let wt = pr.matmul(&rel.unsqueeze(-1)).squeeze_dim(-1) + pt;
             r_all = Tensor::cat(&[r_all, wr], 1);
@@ -643,9 +878,16 @@ impl BodyModel {
         // would fill a full-size gradient)
         let t = Tensor::cat(&blocks, 0).view([v, 12, b]).unbind(1); // 12 × [V, B]
         let vp = v_posed.unbind(0); // 3 × [V, B]
-        let rows: Vec<Tensor> = (0..3).map(|i| &t[3 * i] * &vp[0] + &t[3 * i + 1] * &vp[1] + &t[3 * i + 2] * &vp[2] + &t[9 + i]).collect();
+        let rows: Vec<Tensor> = (0..3)
+            .map(|i| {
+                &t[3 * i] * &vp[0] + &t[3 * i + 1] * &vp[1] + &t[3 * i + 2] * &vp[2] + &t[9 + i]
+            })
+            .collect();
         let verts_cvb = Tensor::stack(&rows, 0); // [3, V, B], internal vertex order
-        let vertices = verts_cvb.index_select(1, &self.inverse).permute([2, 1, 0]).contiguous(); // [B, V, 3]
+        let vertices = verts_cvb
+            .index_select(1, &self.inverse)
+            .permute([2, 1, 0])
+            .contiguous(); // [B, V, 3]
 
         let mut joints = vec![t_world];
         if let Some(ids) = &self.extra_vertex_ids {
@@ -653,12 +895,21 @@ impl BodyModel {
         }
         if let Some((ids, bary)) = &self.landmarks {
             let l = ids.size()[0];
-            let tri = vertices.index_select(1, &ids.reshape([-1])).view([b, l, 3, 3]);
-            joints.push((tri * bary.unsqueeze(0).unsqueeze(-1)).sum_dim_intlist([2].as_slice(), false, None::<Kind>));
+            let tri = vertices
+                .index_select(1, &ids.reshape([-1]))
+                .view([b, l, 3, 3]);
+            joints.push((tri * bary.unsqueeze(0).unsqueeze(-1)).sum_dim_intlist(
+                [2].as_slice(),
+                false,
+                None::<Kind>,
+            ));
         }
         let joints = Tensor::cat(&joints, 1);
         let tr = transl.unsqueeze(1);
-        Ok(BodyOutput { vertices: vertices + &tr, joints: joints + tr })
+        Ok(BodyOutput {
+            vertices: vertices + &tr,
+            joints: joints + tr,
+        })
     }
 }
 
@@ -694,19 +945,31 @@ fn check_finite(name: &str, t: &Tensor) -> Result<()> {
 
 /// The file that names a model's extra vertex joints: `<model>.vertex_ids.json` beside it.
 pub fn vertex_ids_path(model: &Path) -> PathBuf {
-    let stem = model.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let stem = model
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     model.with_file_name(format!("{stem}.vertex_ids.json"))
 }
 
 /// Reads `{ "nose": id, …, "rpinky": id }` (all 21 names of [`VERTEX_JOINT_NAMES`]).
 pub fn read_vertex_ids(path: &Path) -> Result<Vec<i64>> {
-    let text = std::fs::read_to_string(path).map_err(|source| lemo_io::IoError::Io { path: path.to_path_buf(), source })?;
-    let map: BTreeMap<String, i64> = serde_json::from_str(&text)
-        .map_err(|e| BodyError::MarkerFormat { path: path.to_path_buf(), message: format!("expected an object of vertex joint name -> vertex id: {e}") })?;
+    let text = std::fs::read_to_string(path).map_err(|source| lemo_io::IoError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let map: BTreeMap<String, i64> =
+        serde_json::from_str(&text).map_err(|e| BodyError::MarkerFormat {
+            path: path.to_path_buf(),
+            message: format!("expected an object of vertex joint name -> vertex id: {e}"),
+        })?;
     VERTEX_JOINT_NAMES
         .iter()
         .map(|n| {
-            map.get(*n).copied().ok_or_else(|| BodyError::MarkerFormat { path: path.to_path_buf(), message: format!("missing vertex joint `{n}`") })
+            map.get(*n).copied().ok_or_else(|| BodyError::MarkerFormat {
+                path: path.to_path_buf(),
+                message: format!("missing vertex joint `{n}`"),
+            })
         })
         .collect()
 }

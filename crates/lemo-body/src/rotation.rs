@@ -35,7 +35,11 @@ pub fn skew(v: &Tensor) -> Tensor {
     let y = v.select(-1, 1);
     let z = v.select(-1, 2);
     let zero = x.zeros_like();
-    Tensor::stack(&[&zero, &(-&z), &y, &z, &zero, &(-&x), &(-&y), &x, &zero], -1).reshape([-1, 3, 3])
+    Tensor::stack(
+        &[&zero, &(-&z), &y, &z, &zero, &(-&x), &(-&y), &x, &zero],
+        -1,
+    )
+    .reshape([-1, 3, 3])
 }
 
 /// Gram–Schmidt 6D → matrix (Zhou et al.): columns `b1 = n(c0)`, `b2 = n(c1 − (b1·c1) b1)`,
@@ -85,14 +89,28 @@ pub fn matrix_to_quaternion(r: &Tensor) -> Tensor {
     let tx = &m00 - &m11 - &m22 + 1.0;
     let ty = -&m00 + &m11 - &m22 + 1.0;
     let tz = -&m00 - &m11 + &m22 + 1.0;
-    let qw = Tensor::stack(&[tw.shallow_clone(), &m21 - &m12, &m02 - &m20, &m10 - &m01], -1);
-    let qx = Tensor::stack(&[&m21 - &m12, tx.shallow_clone(), &m10 + &m01, &m02 + &m20], -1);
-    let qy = Tensor::stack(&[&m02 - &m20, &m10 + &m01, ty.shallow_clone(), &m21 + &m12], -1);
-    let qz = Tensor::stack(&[&m10 - &m01, &m02 + &m20, &m21 + &m12, tz.shallow_clone()], -1);
+    let qw = Tensor::stack(
+        &[tw.shallow_clone(), &m21 - &m12, &m02 - &m20, &m10 - &m01],
+        -1,
+    );
+    let qx = Tensor::stack(
+        &[&m21 - &m12, tx.shallow_clone(), &m10 + &m01, &m02 + &m20],
+        -1,
+    );
+    let qy = Tensor::stack(
+        &[&m02 - &m20, &m10 + &m01, ty.shallow_clone(), &m21 + &m12],
+        -1,
+    );
+    let qz = Tensor::stack(
+        &[&m10 - &m01, &m02 + &m20, &m21 + &m12, tz.shallow_clone()],
+        -1,
+    );
     let t = Tensor::stack(&[&tw, &tx, &ty, &tz], -1); // [N,4]
     let best = t.argmax(-1, true); // [N,1]
     let cands = Tensor::stack(&[qw, qx, qy, qz], 1); // [N,4(case),4]
-    let q = cands.gather(1, &best.unsqueeze(-1).expand([-1, 1, 4], false), false).squeeze_dim(1);
+    let q = cands
+        .gather(1, &best.unsqueeze(-1).expand([-1, 1, 4], false), false)
+        .squeeze_dim(1);
     let tbest = t.gather(1, &best, false).clamp_min(1e-30); // [N,1]
     let q = q * (tbest.sqrt().reciprocal() * 0.5);
     let mut out_shape: Vec<i64> = shape[..shape.len() - 2].to_vec();
@@ -112,7 +130,9 @@ pub fn quaternion_to_axis_angle(q: &Tensor) -> Tensor {
     let v = q.narrow(1, 1, 3);
     let sin_half_sq = (&v * &v).sum_dim_intlist([-1].as_slice(), false, None::<Kind>);
     let small = sin_half_sq.lt(1e-12);
-    let sin_half = sin_half_sq.where_self(&small.logical_not(), &sin_half_sq.ones_like()).sqrt();
+    let sin_half = sin_half_sq
+        .where_self(&small.logical_not(), &sin_half_sq.ones_like())
+        .sqrt();
     let angle = sin_half.atan2(&w) * 2.0;
     // factor = angle / sin(angle/2); near 0: 2 / w (first-order series, w ≈ ‖q‖)
     let factor_big = &angle / &sin_half;
@@ -131,7 +151,10 @@ pub fn matrix_to_axis_angle(r: &Tensor) -> Tensor {
 
 /// Axis-angle → unit quaternion `(w, x, y, z)`.
 pub fn axis_angle_to_quaternion(aa: &Tensor) -> Tensor {
-    let angle = (aa * aa).sum_dim_intlist([-1].as_slice(), true, None::<Kind>).clamp_min(1e-24).sqrt();
+    let angle = (aa * aa)
+        .sum_dim_intlist([-1].as_slice(), true, None::<Kind>)
+        .clamp_min(1e-24)
+        .sqrt();
     let half = &angle * 0.5;
     let w = half.cos();
     let s = half.sin() / &angle;
@@ -142,7 +165,12 @@ pub fn axis_angle_to_quaternion(aa: &Tensor) -> Tensor {
 pub fn quaternion_to_matrix(q: &Tensor) -> Tensor {
     let shape = q.size();
     let q = normalize(&q.reshape([-1, 4]));
-    let (w, x, y, z) = (q.select(1, 0), q.select(1, 1), q.select(1, 2), q.select(1, 3));
+    let (w, x, y, z) = (
+        q.select(1, 0),
+        q.select(1, 1),
+        q.select(1, 2),
+        q.select(1, 3),
+    );
     let r = Tensor::stack(
         &[
             (&y * &y + &z * &z) * -2.0 + 1.0,
@@ -164,8 +192,18 @@ pub fn quaternion_to_matrix(q: &Tensor) -> Tensor {
 
 /// Hamilton product `a ⊗ b` of quaternions `(w, x, y, z)`.
 pub fn quaternion_multiply(a: &Tensor, b: &Tensor) -> Tensor {
-    let (aw, ax, ay, az) = (a.select(-1, 0), a.select(-1, 1), a.select(-1, 2), a.select(-1, 3));
-    let (bw, bx, by, bz) = (b.select(-1, 0), b.select(-1, 1), b.select(-1, 2), b.select(-1, 3));
+    let (aw, ax, ay, az) = (
+        a.select(-1, 0),
+        a.select(-1, 1),
+        a.select(-1, 2),
+        a.select(-1, 3),
+    );
+    let (bw, bx, by, bz) = (
+        b.select(-1, 0),
+        b.select(-1, 1),
+        b.select(-1, 2),
+        b.select(-1, 3),
+    );
     Tensor::stack(
         &[
             &aw * &bw - &ax * &bx - &ay * &by - &az * &bz,
@@ -177,7 +215,9 @@ pub fn quaternion_multiply(a: &Tensor, b: &Tensor) -> Tensor {
     )
 }
 
-/// CPU geometry with glam (f64).
+/// CPU geometry with glam (f64), column-vector convention (`p_parent = R · p_child`): the one
+/// rotation module of the project for CPU code (axis-angle, quaternions, Euler channels of mocap
+/// files, slerp, orthonormal frames).
 pub mod cpu {
     use glam::{DMat3, DQuat, DVec3};
 
@@ -214,6 +254,129 @@ pub mod cpu {
             return DQuat::IDENTITY;
         }
         DQuat::from_axis_angle(aa / angle, angle)
+    }
+
+    /// Spherical interpolation between two axis-angle rotations (shortest path), `s` in [0, 1].
+    pub fn slerp_axis_angle(a: DVec3, b: DVec3, s: f64) -> DVec3 {
+        let qa = axis_angle_to_quat(a);
+        let mut qb = axis_angle_to_quat(b);
+        if qa.dot(qb) < 0.0 {
+            qb = -qb;
+        }
+        quat_to_axis_angle(qa.slerp(qb, s))
+    }
+
+    /// A rotation axis of an Euler channel.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub enum Axis {
+        X,
+        Y,
+        Z,
+    }
+
+    impl Axis {
+        pub fn unit(self) -> DVec3 {
+            match self {
+                Axis::X => DVec3::X,
+                Axis::Y => DVec3::Y,
+                Axis::Z => DVec3::Z,
+            }
+        }
+
+        /// Parses `x`/`X`, `y`/`Y`, `z`/`Z`.
+        pub fn from_letter(c: char) -> Option<Axis> {
+            match c.to_ascii_lowercase() {
+                'x' => Some(Axis::X),
+                'y' => Some(Axis::Y),
+                'z' => Some(Axis::Z),
+                _ => None,
+            }
+        }
+    }
+
+    /// How a listed sequence of Euler angles composes into one rotation.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub enum EulerConvention {
+        /// BVH: `R = R(a₁)·R(a₂)·R(a₃)` for channels listed a₁ a₂ a₃ (intrinsic, first listed
+        /// outermost).
+        IntrinsicListed,
+        /// ASF/AMC: the listed order is the order of application about fixed axes:
+        /// `R = R(a₃)·R(a₂)·R(a₁)` (the first listed is applied first).
+        ExtrinsicListed,
+    }
+
+    /// Rotation about one axis by `angle_rad`.
+    pub fn axis_rotation(axis: Axis, angle_rad: f64) -> DMat3 {
+        match axis {
+            Axis::X => DMat3::from_rotation_x(angle_rad),
+            Axis::Y => DMat3::from_rotation_y(angle_rad),
+            Axis::Z => DMat3::from_rotation_z(angle_rad),
+        }
+    }
+
+    /// Composes Euler angles (radians) given with their axes, in `convention`.
+    pub fn euler(axes: &[Axis], angles_rad: &[f64], convention: EulerConvention) -> DMat3 {
+        let mut r = DMat3::IDENTITY;
+        for (&a, &ang) in axes.iter().zip(angles_rad) {
+            let m = axis_rotation(a, ang);
+            r = match convention {
+                EulerConvention::IntrinsicListed => r * m,
+                EulerConvention::ExtrinsicListed => m * r,
+            };
+        }
+        r
+    }
+
+    /// The rotation that maps the orthonormal frame built from (`primary`, `secondary`) of `from`
+    /// onto the one of `to` (Gram–Schmidt; `secondary` only fixes the twist about `primary`).
+    pub fn frame_alignment(from: (DVec3, DVec3), to: (DVec3, DVec3)) -> DMat3 {
+        frame(to.0, to.1) * frame(from.0, from.1).transpose()
+    }
+
+    /// Orthonormal frame with first column along `a` and second column in the plane of `a`, `b`.
+    pub fn frame(a: DVec3, b: DVec3) -> DMat3 {
+        let e1 = a.normalize();
+        let e2 = (b - e1 * e1.dot(b)).normalize();
+        DMat3::from_cols(e1, e2, e1.cross(e2))
+    }
+
+    /// Angle in radians between two rotation matrices.
+    pub fn angle_between(a: DMat3, b: DMat3) -> f64 {
+        let r = a.transpose() * b;
+        let c = ((r.x_axis.x + r.y_axis.y + r.z_axis.z - 1.0) * 0.5).clamp(-1.0, 1.0);
+        c.acos()
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        #[test]
+        fn euler_conventions_compose_in_opposite_orders() {
+            let axes = [Axis::Z, Axis::Y, Axis::X];
+            let ang = [0.3, -0.7, 1.1];
+            let rz = DMat3::from_rotation_z(0.3);
+            let ry = DMat3::from_rotation_y(-0.7);
+            let rx = DMat3::from_rotation_x(1.1);
+            let i = euler(&axes, &ang, EulerConvention::IntrinsicListed);
+            let e = euler(&axes, &ang, EulerConvention::ExtrinsicListed);
+            assert!((i - rz * ry * rx).abs_diff_eq(DMat3::ZERO, 1e-12));
+            assert!((e - rx * ry * rz).abs_diff_eq(DMat3::ZERO, 1e-12));
+        }
+
+        #[test]
+        fn axis_angle_round_trip_slerp_and_frames() {
+            let aa = DVec3::new(0.4, -1.2, 2.0);
+            let back = mat3_to_axis_angle(axis_angle_to_mat3(aa));
+            assert!((aa - back).length() < 1e-12);
+            let mid = slerp_axis_angle(DVec3::ZERO, DVec3::new(0.0, 0.0, 1.0), 0.5);
+            assert!((mid.z - 0.5).abs() < 1e-12);
+            let f = frame_alignment((DVec3::X, DVec3::Y), (DVec3::Y, DVec3::Z));
+            assert!((f * DVec3::X - DVec3::Y).length() < 1e-12);
+            assert!((f * DVec3::Y - DVec3::Z).length() < 1e-12);
+            let r = axis_angle_to_mat3(DVec3::new(0.0, 0.3, 0.0));
+            assert!((angle_between(DMat3::IDENTITY, r) - 0.3).abs() < 1e-12);
+        }
     }
 }
 
@@ -261,7 +424,12 @@ mod tests {
         let eye = Tensor::eye(3, (Kind::Double, Device::Cpu)).unsqueeze(0);
         let aa = matrix_to_axis_angle(&eye);
         assert!(max_abs(&aa) < 1e-12);
-        for axis in [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.6, 0.0, 0.8]] {
+        for axis in [
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [0.6, 0.0, 0.8],
+        ] {
             let a = Tensor::from_slice(&axis).reshape([1, 3]) * std::f64::consts::PI;
             let r = axis_angle_to_matrix(&a);
             let back = matrix_to_axis_angle(&r);
@@ -280,11 +448,13 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::approx_constant)] // LEMO's initial orientation is written with 3.14
     fn lemo_6d_layout() {
-        // aa (0, 1.6, 3.14) has 6D (−0.9277, 0.3326, −0.3326, −0.5304, 0.1695, 0.7798) (lemo-priors §5.1)
+        // aa (0, 1.6, 3.14) has 6D (−0.9277, 0.3326, −0.3326, −0.5304, 0.1695, 0.7798) (docs/method.md §4.3)
         let aa = Tensor::from_slice(&[0.0f64, 1.6, 3.14]).reshape([1, 3]);
         let six = matrix_to_rot6d(&axis_angle_to_matrix(&aa));
-        let want = Tensor::from_slice(&[-0.9277f64, 0.3326, -0.3326, -0.5304, 0.1695, 0.7798]).reshape([1, 6]);
+        let want = Tensor::from_slice(&[-0.9277f64, 0.3326, -0.3326, -0.5304, 0.1695, 0.7798])
+            .reshape([1, 6]);
         assert!(max_abs(&(six - want)) < 1e-4);
     }
 

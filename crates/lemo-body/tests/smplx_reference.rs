@@ -2,6 +2,7 @@
 //! `tests/reference/smplx_ref.py`, run with the set-up venv's Python): vertices, joints and
 //! gradients with respect to every parameter, on random SMPL-X-format models (v1.0 and v1.1
 //! layouts) and on the shipped Anny body.
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 
@@ -12,7 +13,9 @@ use tch::{Kind, Tensor};
 fn tensor(npz: &Npz, key: &str, kind: Kind) -> Tensor {
     let a = npz.get(key).unwrap();
     let shape: Vec<i64> = a.shape.iter().map(|&d| d as i64).collect();
-    Tensor::from_slice(&a.to_f64().unwrap()).reshape(shape).to_kind(kind)
+    Tensor::from_slice(&a.to_f64().unwrap())
+        .reshape(shape)
+        .to_kind(kind)
 }
 
 fn rel_err(a: &Tensor, b: &Tensor) -> f64 {
@@ -25,21 +28,37 @@ fn abs_err(a: &Tensor, b: &Tensor) -> f64 {
 }
 
 const PARAMS: [&str; 10] = [
-    "betas", "expression", "global_orient", "body_pose", "jaw_pose", "leye_pose", "reye_pose", "left_hand_pose", "right_hand_pose", "transl",
+    "betas",
+    "expression",
+    "global_orient",
+    "body_pose",
+    "jaw_pose",
+    "leye_pose",
+    "reye_pose",
+    "left_hand_pose",
+    "right_hand_pose",
+    "transl",
 ];
 
 fn run_reference(dir: &Path) {
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/reference/smplx_ref.py");
-    let anny = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/anny/anny_smplx55_tpose.npz");
-    lemo_io::reference::run_script(&script, &[dir.as_os_str(), "--anny".as_ref(), anny.as_os_str()]).expect("reference script");
+    let anny = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fixtures/anny/anny_smplx55_tpose.npz");
+    lemo_testkit::run_script(
+        &script,
+        &[dir.as_os_str(), "--anny".as_ref(), anny.as_os_str()],
+    )
+    .expect("reference script");
 }
 
 #[test]
-fn forward_and_gradients_match_smplx() {
+fn python_forward_and_gradients_match_smplx() {
     tch::set_num_threads(2);
     let dir = tempfile::tempdir().unwrap();
     run_reference(dir.path());
-    let index: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("index.json")).unwrap()).unwrap();
+    let index: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("index.json")).unwrap())
+            .unwrap();
     let cases = index.as_array().unwrap();
     assert!(cases.len() >= 10, "expected the random and the Anny cases");
     let mut checked_anny = false;
@@ -58,8 +77,12 @@ fn forward_and_gradients_match_smplx() {
             ..LoadOptions::default()
         };
         let model = BodyModel::load(&model_path, &opts).unwrap();
-        checked_anny |= model_path.ends_with("anny_smplx55_tpose.npz") || model_path.ends_with("anny_f32exact.npz");
-        let inputs: Vec<Tensor> = PARAMS.iter().map(|k| tensor(&data, &format!("param_{k}"), kind).set_requires_grad(true)).collect();
+        checked_anny |= model_path.ends_with("anny_smplx55_tpose.npz")
+            || model_path.ends_with("anny_f32exact.npz");
+        let inputs: Vec<Tensor> = PARAMS
+            .iter()
+            .map(|k| tensor(&data, &format!("param_{k}"), kind).set_requires_grad(true))
+            .collect();
         let p = |i: usize| Some(inputs[i].shallow_clone());
         let params = BodyParams {
             betas: p(0),
@@ -76,12 +99,23 @@ fn forward_and_gradients_match_smplx() {
         let out = model.forward(&params).unwrap();
         let want_v = tensor(&data, "vertices", kind);
         let want_j = tensor(&data, "joints", kind);
-        assert_eq!(out.vertices.size(), want_v.size(), "vertices shape, case {cfg}");
+        assert_eq!(
+            out.vertices.size(),
+            want_v.size(),
+            "vertices shape, case {cfg}"
+        );
         assert_eq!(out.joints.size(), want_j.size(), "joints shape, case {cfg}");
         let tol = if f64_mode { 1e-9 } else { 1e-5 };
-        let (ev, ej) = (abs_err(&out.vertices, &want_v), abs_err(&out.joints, &want_j));
-        assert!(ev < tol && ej < tol, "case {cfg}: vertex error {ev:e}, joint error {ej:e} (tolerance {tol:e})");
-        let loss = (&out.vertices * tensor(&data, "w_vertices", kind)).sum(kind) + (&out.joints * tensor(&data, "w_joints", kind)).sum(kind);
+        let (ev, ej) = (
+            abs_err(&out.vertices, &want_v),
+            abs_err(&out.joints, &want_j),
+        );
+        assert!(
+            ev < tol && ej < tol,
+            "case {cfg}: vertex error {ev:e}, joint error {ej:e} (tolerance {tol:e})"
+        );
+        let loss = (&out.vertices * tensor(&data, "w_vertices", kind)).sum(kind)
+            + (&out.joints * tensor(&data, "w_joints", kind)).sum(kind);
         loss.backward();
         for (k, input) in PARAMS.iter().zip(&inputs) {
             let g = input.grad();
@@ -94,5 +128,8 @@ fn forward_and_gradients_match_smplx() {
     // the random v1.1 file keeps its key count; object arrays (joint2num) were skipped, not fatal
     let m = Npz::open(dir.path().join("model_v10.npz")).unwrap();
     assert_eq!(m.skipped, vec!["joint2num".to_string()]);
-    assert!(m.f64("shapedirs", &[Dim::Any, Dim::Is(3), Dim::Is(20)]).is_ok());
+    assert!(
+        m.f64("shapedirs", &[Dim::Any, Dim::Is(3), Dim::Is(20)])
+            .is_ok()
+    );
 }

@@ -6,6 +6,9 @@
 //! usage: bench_stage2 [ITERATIONS=10] [REPETITIONS=3]   (needs $LEMO_PYTHON)
 #![allow(clippy::unwrap_used)]
 
+#[path = "../tests/common/reference.rs"]
+mod reference;
+
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -13,16 +16,21 @@ use lemo_fit::objective::energy;
 use lemo_fit::optim::Adam;
 use lemo_fit::temporal::TemporalStage;
 use lemo_fit::{AssetPaths, Preset, Problem};
-use lemo_scene::synth::{synthesize, SceneSource, SynthOptions};
+use lemo_synth::{SceneSource, SynthOptions, synthesize};
 use tch::Device;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<usize> = std::env::args().skip(1).map(|a| a.parse()).collect::<Result<_, _>>()?;
+    // `cargo xtask bench fit -- 10 3` passes the `--` on
+    let args: Vec<usize> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--")
+        .map(|a| a.parse())
+        .collect::<Result<_, _>>()?;
     let iters = args.first().copied().unwrap_or(10);
     let reps = args.get(1).copied().unwrap_or(3);
     tch::set_num_threads(2);
     let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let lemo = std::env::var("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|_| repo.join("../shared/data/lemo"));
+    let lemo = repo.join("fixtures/lemo");
     let dir = tempfile::tempdir()?;
     let mut so = SynthOptions::new(
         repo.join("fixtures/motion/cmu_131_02_walk.npz"),
@@ -37,8 +45,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let assets = AssetPaths {
         model: repo.join("fixtures/anny/anny_smplx55_tpose.npz"),
         body_assets: repo.join("fixtures/anny"),
-        smooth_weights: vec![lemo.join("weights/smooth_prior/Enc_last_model.npz")],
-        smooth_stats: lemo.join("preprocess_stats/preprocess_stats_smooth_withHand_global_markers.npz"),
+        smooth_weights: vec![lemo.join("smooth_prior/Enc_last_model.safetensors")],
+        smooth_stats: lemo
+            .join("preprocess_stats/preprocess_stats_smooth_withHand_global_markers.npz"),
         pose_prior: None,
         infill_weights: None,
         infill_stats: None,
@@ -58,7 +67,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let weights = stage.objective_weights(&problem);
     let init = lemo_fit::stage1::initial_params(&problem)?;
     let case = dir.path().join("case.npz");
-    lemo_fit::reference::write_case(&problem, &init, &[("stage2", &weights, None)], &lemo.join("weights/smooth_prior"), &assets.smooth_stats, &case)?;
+    reference::write_case(
+        &problem,
+        &init,
+        &[("stage2", &weights, None)],
+        &lemo.join("smooth_prior"),
+        &assets.smooth_stats,
+        &case,
+    )?;
     let script = repo.join("crates/lemo-fit/tests/reference/objective_ref.py");
 
     let rust_once = || -> Result<f64, Box<dyn std::error::Error>> {
@@ -85,7 +101,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let torch_once = || -> Result<f64, Box<dyn std::error::Error>> {
         let out = dir.path().join("bench.npz");
         let n = iters.to_string();
-        lemo_io::reference::run_script(&script, &[case.as_os_str(), out.as_os_str(), "--bench".as_ref(), n.as_ref()])?;
+        lemo_testkit::run_script(
+            &script,
+            &[
+                case.as_os_str(),
+                out.as_os_str(),
+                "--bench".as_ref(),
+                n.as_ref(),
+            ],
+        )?;
         Ok(lemo_io::Npz::open(&out)?.scalar("seconds_per_iteration")?)
     };
     let (mut rs, mut ts) = (Vec::new(), Vec::new());
@@ -100,8 +124,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     let best = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
-    let fmt = |v: &[f64]| v.iter().map(|x| format!("{:.3}", x)).collect::<Vec<_>>().join(", ");
-    println!("Stage 2 Adam iteration, 100-frame window, {} vertices, {iters} timed iterations", problem.body.model.num_vertices());
+    let fmt = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{:.3}", x))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    println!(
+        "Stage 2 Adam iteration, 100-frame window, {} vertices, {iters} timed iterations",
+        problem.body.model.num_vertices()
+    );
     println!("rust    s/iteration: {}", fmt(&rs));
     println!("pytorch s/iteration: {}", fmt(&ts));
     println!("speed-up (best/best): {:.2}x", best(&ts) / best(&rs));

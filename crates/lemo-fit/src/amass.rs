@@ -1,8 +1,8 @@
-//! LEMO's AMASS mode (`lemo-priors.md` §4): body-surface markers as the observations, the 22
+//! LEMO's AMASS mode (docs/method.md §7): body-surface markers as the observations, the 22
 //! lower-body markers (and every contact input) occluded in all frames; the infilling prior,
 //! fine-tuned on the clip's visible markers, fills them in and predicts foot contacts; then a
-//! per-frame fit to the infilled markers (§4.4) and a temporal fit of all frames with the
-//! contact-aware foot term and `E_smooth` (§4.5).
+//! per-frame fit to the infilled markers (§7) and a temporal fit of all frames with the
+//! contact-aware foot term and `E_smooth` (§7).
 //!
 //! Differences from LEMO's scripts, on purpose: the fit runs in the clip's world frame (LEMO fits
 //! in the floor-shifted canonical frame; the infilled markers are mapped back instead), the global
@@ -85,46 +85,71 @@ impl<'a> MarkerFit<'a> {
 
     fn priors(&self, v: &Vars, betas: &Tensor, pose_w: f64, shape_w: f64, hand_w: f64) -> Tensor {
         let hands = Tensor::cat(&[&v.lhand, &v.rhand], 1);
-        v.pose.square().mean(Kind::Float) * pose_w + betas.square().mean(Kind::Float) * shape_w + hands.square().mean(Kind::Float) * hand_w
+        v.pose.square().mean(Kind::Float) * pose_w
+            + betas.square().mean(Kind::Float) * shape_w
+            + hands.square().mean(Kind::Float) * hand_w
     }
 
     /// Fits `gt` (a Z-up world motion of T >= 11 frames, e.g. a 120-frame LEMO clip).
-    pub fn fit(&self, gt: &SmplxMotion, perframe: &AmassPerFrameConfig, temporal: &AmassTemporalConfig) -> Result<AmassResult> {
+    pub fn fit(
+        &self,
+        gt: &SmplxMotion,
+        perframe: &AmassPerFrameConfig,
+        temporal: &AmassTemporalConfig,
+    ) -> Result<AmassResult> {
         if gt.up != UpAxis::Z {
-            return Err(FitError::Config { field: "motion".into(), message: "AMASS motions are Z-up".into() });
+            return Err(FitError::Config {
+                field: "motion".into(),
+                message: "AMASS motions are Z-up".into(),
+            });
         }
         let t_n = gt.num_frames();
         if t_n < 11 {
-            return Err(FitError::Config { field: "motion".into(), message: format!("{t_n} frames: at least 11 are needed") });
+            return Err(FitError::Config {
+                field: "motion".into(),
+                message: format!("{t_n} frames: at least 11 are needed"),
+            });
         }
         let dev = self.device;
         let nb = self.body.model.num_betas();
         let mut betas_v = gt.betas.clone();
         betas_v.resize(nb, 0.0);
-        let betas1 = Tensor::from_slice(&betas_v).to_kind(Kind::Float).reshape([1, nb as i64]).to_device(dev);
+        let betas1 = Tensor::from_slice(&betas_v)
+            .to_kind(Kind::Float)
+            .reshape([1, nb as i64])
+            .to_device(dev);
         // the observations: markers of the ground-truth motion
-        let rows = |v: &[f64], w: i64| Tensor::from_slice(v).to_kind(Kind::Float).reshape([t_n as i64, w]).to_device(dev);
-        let gt_out = tch::no_grad(|| {
-            self.body.model.forward(&BodyParams {
-                betas: Some(betas1.shallow_clone()),
-                global_orient: Some(rows(&gt.global_orient, 3)),
-                body_pose: Some(rows(&gt.body_pose, 63)),
-                transl: Some(rows(&gt.transl, 3)),
-                ..Default::default()
-            })
-        })?;
+        let gt_out = lemo_motion::posed::forward_motion(&self.body.model, gt)?;
         let markers = flat(&gt_out.vertices.index_select(1, &self.body.markers67))?;
         let joints = flat(&gt_out.joints.narrow(1, 0, 3))?;
-        let pelvis: Vec<DVec3> = joints.chunks_exact(9).map(|c| DVec3::new(c[0], c[1], c[2])).collect();
-        let hips0 = [DVec3::new(joints[3], joints[4], joints[5]), DVec3::new(joints[6], joints[7], joints[8])];
+        let pelvis: Vec<DVec3> = joints
+            .chunks_exact(9)
+            .map(|c| DVec3::new(c[0], c[1], c[2]))
+            .collect();
+        let hips0 = [
+            DVec3::new(joints[3], joints[4], joints[5]),
+            DVec3::new(joints[6], joints[7], joints[8]),
+        ];
         let mut visible = vec![true; t_n * N_SSM2];
         for t in 0..t_n {
             for &k in &AMASS_OCCLUDED {
                 visible[t * N_SSM2 + k] = false;
             }
         }
-        let (targets, ft) = infill::targets(self.infill, &markers, &pelvis, hips0, &visible, self.finetune_steps, self.finetune_lr, dev)?
-            .ok_or_else(|| FitError::Config { field: "mask".into(), message: "no marker is occluded".into() })?;
+        let (targets, ft) = infill::targets(
+            self.infill,
+            &markers,
+            &pelvis,
+            hips0,
+            &visible,
+            self.finetune_steps,
+            self.finetune_lr,
+            dev,
+        )?
+        .ok_or_else(|| FitError::Config {
+            field: "mask".into(),
+            message: "no marker is occluded".into(),
+        })?;
         let n = t_n - 1; // the representation's frames
         let tgt = targets.markers.shallow_clone(); // [n, 67, 3]
 
@@ -138,15 +163,33 @@ impl<'a> MarkerFit<'a> {
         let r0 = glam::DMat3::from_cols(-right, up, fwd); // body x = left, y = up, z = forward
         let aa0 = lemo_body::rotation::cpu::mat3_to_axis_angle(r0);
         let centroid = (0..N_SSM2).map(m0).fold(DVec3::ZERO, |a, b| a + b) / N_SSM2 as f64;
-        let rest = tch::no_grad(|| self.body.model.forward(&BodyParams { betas: Some(betas1.shallow_clone()), ..Default::default() }))?;
-        let rest_c = flat(&rest.vertices.index_select(1, &self.body.markers67).mean_dim([1i64].as_slice(), false, Kind::Float))?;
+        let rest = tch::no_grad(|| {
+            self.body.model.forward(&BodyParams {
+                betas: Some(betas1.shallow_clone()),
+                ..Default::default()
+            })
+        })?;
+        let rest_c = flat(
+            &rest
+                .vertices
+                .index_select(1, &self.body.markers67)
+                .mean_dim([1i64].as_slice(), false, Kind::Float),
+        )?;
         let j0 = flat(&rest.joints.get(0).get(0))?;
-        let (rest_c, j0) = (DVec3::new(rest_c[0], rest_c[1], rest_c[2]), DVec3::new(j0[0], j0[1], j0[2]));
+        let (rest_c, j0) = (
+            DVec3::new(rest_c[0], rest_c[1], rest_c[2]),
+            DVec3::new(j0[0], j0[1], j0[2]),
+        );
         // SMPL-X rotates about the rest pelvis: v = R·(v_rest − j0) + j0 + t
         let transl0 = centroid - r0 * (rest_c - j0) - j0;
         let pose_w = if self.pose_prior.is_some() { 32 } else { 63 };
         let hand_w = self.body.hand_dim as i64;
-        let vec1 = |v: [f64; 3]| Tensor::from_slice(&v).to_kind(Kind::Float).reshape([1, 3]).to_device(dev);
+        let vec1 = |v: [f64; 3]| {
+            Tensor::from_slice(&v)
+                .to_kind(Kind::Float)
+                .reshape([1, 3])
+                .to_device(dev)
+        };
         let mut cur = Vars {
             transl: vec1(transl0.to_array()),
             orient: vec1(aa0.to_array()),
@@ -157,13 +200,35 @@ impl<'a> MarkerFit<'a> {
         let mut frames: Vec<Vars> = Vec::with_capacity(n);
         let mut pf_losses = Vec::with_capacity(n);
         for t in 0..n {
-            let opt_cfg = if t == 0 { &perframe.first_frame } else { &perframe.later_frames };
+            let opt_cfg = if t == 0 {
+                &perframe.first_frame
+            } else {
+                &perframe.later_frames
+            };
             let OptimizerConfig::Adam { iterations, .. } = opt_cfg else {
-                return Err(FitError::Config { field: "amass_perframe.first_frame.kind".into(), message: "AMASS fitting runs Adam".into() });
+                return Err(FitError::Config {
+                    field: "amass_perframe.first_frame.kind".into(),
+                    message: "AMASS fitting runs Adam".into(),
+                });
             };
             let leaf = |x: &Tensor| x.detach().copy().set_requires_grad(true);
-            let v = Vars { transl: leaf(&cur.transl), orient: leaf(&cur.orient), pose: leaf(&cur.pose), lhand: leaf(&cur.lhand), rhand: leaf(&cur.rhand) };
-            let named = [("transl", &v.transl), ("orient", &v.orient), ("pose", &v.pose), ("lhand", &v.lhand), ("rhand", &v.rhand)].into_iter().map(|(k, t)| (k.to_string(), t.shallow_clone())).collect();
+            let v = Vars {
+                transl: leaf(&cur.transl),
+                orient: leaf(&cur.orient),
+                pose: leaf(&cur.pose),
+                lhand: leaf(&cur.lhand),
+                rhand: leaf(&cur.rhand),
+            };
+            let named = [
+                ("transl", &v.transl),
+                ("orient", &v.orient),
+                ("pose", &v.pose),
+                ("lhand", &v.lhand),
+                ("rhand", &v.rhand),
+            ]
+            .into_iter()
+            .map(|(k, t)| (k.to_string(), t.shallow_clone()))
+            .collect();
             let target = tgt.get(t as i64).unsqueeze(0);
             let mut adam = Adam::new(opt_cfg.lr_at(0));
             let mut last = f64::NAN;
@@ -171,31 +236,77 @@ impl<'a> MarkerFit<'a> {
                 Adam::zero_grad(&named);
                 let (verts, _) = self.forward(&v, &betas1)?;
                 let m = verts.index_select(1, &self.body.markers67);
-                let e = (m - &target).abs().mean(Kind::Float) * perframe.marker + self.priors(&v, &betas1, perframe.pose, perframe.shape, perframe.hand);
+                let e = (m - &target).abs().mean(Kind::Float) * perframe.marker
+                    + self.priors(&v, &betas1, perframe.pose, perframe.shape, perframe.hand);
                 last = e.double_value(&[]);
                 if !last.is_finite() {
-                    return Err(FitError::NonFinite { what: format!("AMASS per-frame loss, frame {t}, iteration {it}"), value: last });
+                    return Err(FitError::NonFinite {
+                        what: format!("AMASS per-frame loss, frame {t}, iteration {it}"),
+                        value: last,
+                    });
                 }
                 e.backward();
                 adam.lr = opt_cfg.lr_at(it);
                 adam.update(&named);
             }
             pf_losses.push(last);
-            cur = Vars { transl: v.transl.detach(), orient: v.orient.detach(), pose: v.pose.detach(), lhand: v.lhand.detach(), rhand: v.rhand.detach() };
-            frames.push(Vars { transl: cur.transl.copy(), orient: cur.orient.copy(), pose: cur.pose.copy(), lhand: cur.lhand.copy(), rhand: cur.rhand.copy() });
+            cur = Vars {
+                transl: v.transl.detach(),
+                orient: v.orient.detach(),
+                pose: v.pose.detach(),
+                lhand: v.lhand.detach(),
+                rhand: v.rhand.detach(),
+            };
+            frames.push(Vars {
+                transl: cur.transl.copy(),
+                orient: cur.orient.copy(),
+                pose: cur.pose.copy(),
+                lhand: cur.lhand.copy(),
+                rhand: cur.rhand.copy(),
+            });
         }
-        let cat = |f: &dyn Fn(&Vars) -> &Tensor| Tensor::cat(&frames.iter().map(f).collect::<Vec<_>>(), 0);
-        let stacked = Vars { transl: cat(&|v| &v.transl), orient: cat(&|v| &v.orient), pose: cat(&|v| &v.pose), lhand: cat(&|v| &v.lhand), rhand: cat(&|v| &v.rhand) };
+        let cat = |f: &dyn Fn(&Vars) -> &Tensor| {
+            Tensor::cat(&frames.iter().map(f).collect::<Vec<_>>(), 0)
+        };
+        let stacked = Vars {
+            transl: cat(&|v| &v.transl),
+            orient: cat(&|v| &v.orient),
+            pose: cat(&|v| &v.pose),
+            lhand: cat(&|v| &v.lhand),
+            rhand: cat(&|v| &v.rhand),
+        };
         let perframe_motion = self.to_motion(&stacked, &betas_v, gt)?;
 
         // temporal fit of all frames
         let OptimizerConfig::Adam { iterations, .. } = &temporal.optimizer else {
-            return Err(FitError::Config { field: "amass_temporal.optimizer.kind".into(), message: "AMASS fitting runs Adam".into() });
+            return Err(FitError::Config {
+                field: "amass_temporal.optimizer.kind".into(),
+                message: "AMASS fitting runs Adam".into(),
+            });
         };
         let leaf = |x: &Tensor| x.detach().copy().set_requires_grad(true);
-        let v = Vars { transl: leaf(&stacked.transl), orient: leaf(&stacked.orient), pose: leaf(&stacked.pose), lhand: leaf(&stacked.lhand), rhand: leaf(&stacked.rhand) };
-        let named = [("transl", &v.transl), ("orient", &v.orient), ("pose", &v.pose), ("lhand", &v.lhand), ("rhand", &v.rhand)].into_iter().map(|(k, t)| (k.to_string(), t.shallow_clone())).collect();
-        let foot_cfg = lemo_scene::losses::FootContactConfig { weight: temporal.foot, speed_threshold_mps: temporal.foot_speed_threshold_m_per_s, fps: self.fps };
+        let v = Vars {
+            transl: leaf(&stacked.transl),
+            orient: leaf(&stacked.orient),
+            pose: leaf(&stacked.pose),
+            lhand: leaf(&stacked.lhand),
+            rhand: leaf(&stacked.rhand),
+        };
+        let named = [
+            ("transl", &v.transl),
+            ("orient", &v.orient),
+            ("pose", &v.pose),
+            ("lhand", &v.lhand),
+            ("rhand", &v.rhand),
+        ]
+        .into_iter()
+        .map(|(k, t)| (k.to_string(), t.shallow_clone()))
+        .collect();
+        let foot_cfg = lemo_scene::losses::FootContactConfig {
+            weight: temporal.foot,
+            speed_threshold_mps: temporal.foot_speed_threshold_m_per_s,
+            fps: self.fps,
+        };
         // contacts of frames 0..n−1 (the foot term needs n − 1 velocity rows)
         let labels = targets.contacts.narrow(0, 0, n as i64 - 1);
         let mut adam = Adam::new(temporal.optimizer.lr_at(0));
@@ -204,9 +315,15 @@ impl<'a> MarkerFit<'a> {
             Adam::zero_grad(&named);
             let (verts, joints) = self.forward(&v, &betas1)?;
             let m = verts.index_select(1, &self.body.markers67);
-            let mut e = (m - &tgt).abs().mean(Kind::Float) * temporal.marker + self.priors(&v, &betas1, temporal.pose, temporal.shape, temporal.hand);
+            let mut e = (m - &tgt).abs().mean(Kind::Float) * temporal.marker
+                + self.priors(&v, &betas1, temporal.pose, temporal.shape, temporal.hand);
             if temporal.foot > 0.0 {
-                e += lemo_scene::losses::foot_contact(&verts, &self.body.foot_parts, &labels, &foot_cfg)?;
+                e += lemo_scene::losses::foot_contact(
+                    &verts,
+                    &self.body.foot_parts,
+                    &labels,
+                    &foot_cfg,
+                )?;
             }
             if temporal.smooth > 0.0 {
                 let m81 = verts.index_select(1, &self.body.markers81);
@@ -214,21 +331,37 @@ impl<'a> MarkerFit<'a> {
             }
             let val = e.double_value(&[]);
             if !val.is_finite() {
-                return Err(FitError::NonFinite { what: format!("AMASS temporal loss, iteration {it}"), value: val });
+                return Err(FitError::NonFinite {
+                    what: format!("AMASS temporal loss, iteration {it}"),
+                    value: val,
+                });
             }
             t_losses.push(val);
             e.backward();
             adam.lr = temporal.optimizer.lr_at(it);
             adam.update(&named);
         }
-        let temporal_motion = self.to_motion(&Vars { transl: v.transl.detach(), orient: v.orient.detach(), pose: v.pose.detach(), lhand: v.lhand.detach(), rhand: v.rhand.detach() }, &betas_v, gt)?;
+        let temporal_motion = self.to_motion(
+            &Vars {
+                transl: v.transl.detach(),
+                orient: v.orient.detach(),
+                pose: v.pose.detach(),
+                lhand: v.lhand.detach(),
+                rhand: v.rhand.detach(),
+            },
+            &betas_v,
+            gt,
+        )?;
         let c = flat(&targets.contacts)?;
         Ok(AmassResult {
             perframe: perframe_motion,
             temporal: temporal_motion,
             targets: flat(&tgt)?,
             occluded_markers: AMASS_OCCLUDED.to_vec(),
-            contacts: c.chunks_exact(4).map(|r| [r[0] > 0.5, r[1] > 0.5, r[2] > 0.5, r[3] > 0.5]).collect(),
+            contacts: c
+                .chunks_exact(4)
+                .map(|r| [r[0] > 0.5, r[1] > 0.5, r[2] > 0.5, r[3] > 0.5])
+                .collect(),
             perframe_losses: pf_losses,
             temporal_losses: t_losses,
             finetune_losses: ft.losses,
@@ -246,4 +379,42 @@ impl<'a> MarkerFit<'a> {
         m.right_hand_pose = flat(&r)?;
         Ok(m)
     }
+}
+
+/// The metrics of a fitted clip against the ground truth's first `fit.num_frames()` frames: the
+/// 22 body joints, and the 67 SSM2 markers split by `occluded` (the markers occluded in every
+/// frame) — one `lemo_eval::Metrics`, as every evaluation writes.
+pub fn clip_metrics(
+    body: &BodyAssets,
+    fit: &SmplxMotion,
+    gt: &SmplxMotion,
+    occluded: &[usize],
+) -> Result<lemo_eval::Metrics> {
+    use lemo_eval::{EvalMotion, EvalOptions, PointArray};
+    let n = fit.num_frames();
+    if gt.num_frames() < n {
+        return Err(FitError::Config {
+            field: "motion".into(),
+            message: format!("{} ground-truth frames for {n} fitted", gt.num_frames()),
+        });
+    }
+    let pose = |m: &SmplxMotion| -> Result<EvalMotion> {
+        let out = lemo_motion::posed::forward_motion(&body.model, m)?;
+        let joints = PointArray::from_tensor(&out.joints)?;
+        let markers = PointArray::from_tensor(&out.vertices.index_select(1, &body.markers67))?;
+        Ok(EvalMotion::from_points(
+            joints,
+            None,
+            Some(markers),
+            Some(m.fps),
+        ))
+    };
+    let (p, g) = (pose(fit)?, pose(&gt.slice(0, n))?);
+    let mask = lemo_body::MarkerMask::occluding(n, N_SSM2, occluded)?;
+    let opts = EvalOptions {
+        fps: Some(fit.fps),
+        marker_mask: Some(mask),
+        ..EvalOptions::default()
+    };
+    Ok(lemo_eval::evaluate(&p, &g, &opts)?)
 }

@@ -62,24 +62,43 @@ impl OptimizerConfig {
     /// The Adam learning rate at iteration `it` (0-based).
     pub fn lr_at(&self, it: usize) -> f64 {
         match self {
-            OptimizerConfig::Adam { lr, lr_steps, .. } => lr_steps.iter().filter(|s| it > s.after).map(|s| s.lr).last().unwrap_or(*lr),
+            OptimizerConfig::Adam { lr, lr_steps, .. } => lr_steps
+                .iter()
+                .filter(|s| it > s.after)
+                .map(|s| s.lr)
+                .last()
+                .unwrap_or(*lr),
             OptimizerConfig::Lbfgs { lr, .. } => *lr,
         }
     }
 
     fn validate(&self, field: &str) -> Result<()> {
         match self {
-            OptimizerConfig::Adam { lr, iterations, lr_steps } => {
+            OptimizerConfig::Adam {
+                lr,
+                iterations,
+                lr_steps,
+            } => {
                 positive(&format!("{field}.lr"), *lr)?;
                 at_least_one(&format!("{field}.iterations"), *iterations)?;
                 for (i, s) in lr_steps.iter().enumerate() {
                     positive(&format!("{field}.lr_steps[{i}].lr"), s.lr)?;
                     if i > 0 && s.after <= lr_steps[i - 1].after {
-                        return Err(config_err(&format!("{field}.lr_steps[{i}].after"), "must increase"));
+                        return Err(config_err(
+                            &format!("{field}.lr_steps[{i}].after"),
+                            "must increase",
+                        ));
                     }
                 }
             }
-            OptimizerConfig::Lbfgs { lr, max_iter, steps, tolerance_grad, tolerance_change, history_size } => {
+            OptimizerConfig::Lbfgs {
+                lr,
+                max_iter,
+                steps,
+                tolerance_grad,
+                tolerance_change,
+                history_size,
+            } => {
                 positive(&format!("{field}.lr"), *lr)?;
                 at_least_one(&format!("{field}.max_iter"), *max_iter)?;
                 at_least_one(&format!("{field}.steps"), *steps)?;
@@ -283,6 +302,7 @@ pub struct FitConfig {
 
 /// Shipped presets.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 pub enum Preset {
     /// LEMO's PROX Stage 2/3 (`PROXD_temp_S2.yaml`, `S3.yaml`), PROX-D's Stage 1 schedule, and
     /// LEMO's AMASS per-frame and temporal fitting.
@@ -323,20 +343,33 @@ impl Preset {
 impl FitConfig {
     /// Reads a `.toml` or `.json` file, then validates it.
     pub fn load(path: &Path) -> Result<FitConfig> {
-        let text = std::fs::read_to_string(path).map_err(|e| FitError::ConfigFile { path: path.to_path_buf(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| FitError::ConfigFile {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
         match path.extension().and_then(|e| e.to_str()) {
             Some("toml") => Self::from_toml(&text, path),
             Some("json") => {
-                let cfg: FitConfig = serde_json::from_str(&text).map_err(|e| FitError::ConfigFile { path: path.to_path_buf(), message: e.to_string() })?;
+                let cfg: FitConfig =
+                    serde_json::from_str(&text).map_err(|e| FitError::ConfigFile {
+                        path: path.to_path_buf(),
+                        message: e.to_string(),
+                    })?;
                 cfg.validate().map_err(|e| e.in_file(path))?;
                 Ok(cfg)
             }
-            _ => Err(FitError::ConfigFile { path: path.to_path_buf(), message: "expected a .toml or .json file".into() }),
+            _ => Err(FitError::ConfigFile {
+                path: path.to_path_buf(),
+                message: "expected a .toml or .json file".into(),
+            }),
         }
     }
 
     pub fn from_toml(text: &str, path: &Path) -> Result<FitConfig> {
-        let cfg: FitConfig = toml::from_str(text).map_err(|e| FitError::ConfigFile { path: path.to_path_buf(), message: e.to_string() })?;
+        let cfg: FitConfig = toml::from_str(text).map_err(|e| FitError::ConfigFile {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
         cfg.validate().map_err(|e| e.in_file(path))?;
         Ok(cfg)
     }
@@ -354,10 +387,16 @@ impl FitConfig {
         in_range("stage1.contact_angle_deg", s1.contact_angle_deg, 0.0, 180.0)?;
         non_negative("stage1.depth_weight", s1.depth_weight)?;
         if let Some(bad) = s1.ignore_body_keypoints.iter().find(|&&k| k >= 25) {
-            return Err(config_err("stage1.ignore_body_keypoints", &format!("{bad} is not a BODY_25 keypoint (0..=24)")));
+            return Err(config_err(
+                "stage1.ignore_body_keypoints",
+                &format!("{bad} is not a BODY_25 keypoint (0..=24)"),
+            ));
         }
         if s1.phases.is_empty() && s1.source == Stage1Source::Fit {
-            return Err(config_err("stage1.phases", "at least one phase is needed to fit"));
+            return Err(config_err(
+                "stage1.phases",
+                "at least one phase is needed to fit",
+            ));
         }
         for (i, p) in s1.phases.iter().enumerate() {
             let f = format!("stage1.phases[{i}]");
@@ -379,30 +418,69 @@ impl FitConfig {
                 non_negative(&format!("{f}.{name}"), v)?;
             }
         }
-        validate_temporal("stage2", &self.stage2.window, &self.stage2.optimizer, &self.stage2.weights, &self.stage2.friction, &self.stage2.keypoints)?;
+        validate_temporal(
+            "stage2",
+            &self.stage2.window,
+            &self.stage2.optimizer,
+            &self.stage2.weights,
+            &self.stage2.friction,
+            &self.stage2.keypoints,
+        )?;
         let s3 = &self.stage3;
-        validate_temporal("stage3", &s3.window, &s3.optimizer, &s3.weights, &s3.friction, &s3.keypoints)?;
+        validate_temporal(
+            "stage3",
+            &s3.window,
+            &s3.optimizer,
+            &s3.weights,
+            &s3.friction,
+            &s3.keypoints,
+        )?;
         non_negative("stage3.infill.rec_weight", s3.infill.rec_weight)?;
         non_negative("stage3.infill.contact_weight", s3.infill.contact_weight)?;
         positive("stage3.infill.finetune_lr", s3.infill.finetune_lr)?;
-        non_negative("stage3.infill.foot_speed_threshold_m_per_s", s3.infill.foot_speed_threshold_m_per_s)?;
+        non_negative(
+            "stage3.infill.foot_speed_threshold_m_per_s",
+            s3.infill.foot_speed_threshold_m_per_s,
+        )?;
         let a = &self.amass_perframe;
         a.first_frame.validate("amass_perframe.first_frame")?;
         a.later_frames.validate("amass_perframe.later_frames")?;
-        for (name, v) in [("marker", a.marker), ("pose", a.pose), ("shape", a.shape), ("hand", a.hand)] {
+        for (name, v) in [
+            ("marker", a.marker),
+            ("pose", a.pose),
+            ("shape", a.shape),
+            ("hand", a.hand),
+        ] {
             non_negative(&format!("amass_perframe.{name}"), v)?;
         }
         for (i, v) in a.init_transl.iter().chain(&a.init_orient).enumerate() {
             if !v.is_finite() {
-                return Err(config_err(if i < 3 { "amass_perframe.init_transl" } else { "amass_perframe.init_orient" }, "must be finite"));
+                return Err(config_err(
+                    if i < 3 {
+                        "amass_perframe.init_transl"
+                    } else {
+                        "amass_perframe.init_orient"
+                    },
+                    "must be finite",
+                ));
             }
         }
         let t = &self.amass_temporal;
         t.optimizer.validate("amass_temporal.optimizer")?;
-        for (name, v) in [("marker", t.marker), ("pose", t.pose), ("shape", t.shape), ("hand", t.hand), ("foot", t.foot), ("smooth", t.smooth)] {
+        for (name, v) in [
+            ("marker", t.marker),
+            ("pose", t.pose),
+            ("shape", t.shape),
+            ("hand", t.hand),
+            ("foot", t.foot),
+            ("smooth", t.smooth),
+        ] {
             non_negative(&format!("amass_temporal.{name}"), v)?;
         }
-        non_negative("amass_temporal.foot_speed_threshold_m_per_s", t.foot_speed_threshold_m_per_s)?;
+        non_negative(
+            "amass_temporal.foot_speed_threshold_m_per_s",
+            t.foot_speed_threshold_m_per_s,
+        )?;
         Ok(())
     }
 }
@@ -412,24 +490,43 @@ impl KeypointConfig {
         non_negative(&format!("{field}.hand_weight"), self.hand_weight)?;
         non_negative(&format!("{field}.face_weight"), self.face_weight)?;
         if let Some(bad) = self.ignore_body.iter().find(|&&k| k >= 25) {
-            return Err(config_err(&format!("{field}.ignore_body"), &format!("{bad} is not a BODY_25 keypoint (0..=24)")));
+            return Err(config_err(
+                &format!("{field}.ignore_body"),
+                &format!("{bad} is not a BODY_25 keypoint (0..=24)"),
+            ));
         }
         Ok(())
     }
 }
 
-fn validate_temporal(stage: &str, w: &WindowConfig, o: &OptimizerConfig, tw: &TemporalWeights, f: &FrictionConfig, k: &KeypointConfig) -> Result<()> {
+fn validate_temporal(
+    stage: &str,
+    w: &WindowConfig,
+    o: &OptimizerConfig,
+    tw: &TemporalWeights,
+    f: &FrictionConfig,
+    k: &KeypointConfig,
+) -> Result<()> {
     if w.frames < 3 {
-        return Err(config_err(&format!("{stage}.window.frames"), "must be at least 3 (temporal terms need frame differences)"));
+        return Err(config_err(
+            &format!("{stage}.window.frames"),
+            "must be at least 3 (temporal terms need frame differences)",
+        ));
     }
     at_least_one(&format!("{stage}.window.stride"), w.stride)?;
     if w.stride > w.frames {
-        return Err(config_err(&format!("{stage}.window.stride"), &format!("{} exceeds the window length {}", w.stride, w.frames)));
+        return Err(config_err(
+            &format!("{stage}.window.stride"),
+            &format!("{} exceeds the window length {}", w.stride, w.frames),
+        ));
     }
     if w.frozen + w.stride > w.frames {
         return Err(config_err(
             &format!("{stage}.window.frozen"),
-            &format!("{} frozen frames + stride {} exceed the window length {}: frozen frames must lie in the previous window", w.frozen, w.stride, w.frames),
+            &format!(
+                "{} frozen frames + stride {} exceed the window length {}: frozen frames must lie in the previous window",
+                w.frozen, w.stride, w.frames
+            ),
         ));
     }
     o.validate(&format!("{stage}.optimizer"))?;
@@ -447,27 +544,58 @@ fn validate_temporal(stage: &str, w: &WindowConfig, o: &OptimizerConfig, tw: &Te
     ] {
         non_negative(&format!("{stage}.weights.{name}"), v)?;
     }
-    non_negative(&format!("{stage}.friction.contact_distance_m"), f.contact_distance_m)?;
-    non_negative(&format!("{stage}.friction.min_tangent_speed_m_per_frame"), f.min_tangent_speed_m_per_frame)?;
+    non_negative(
+        &format!("{stage}.friction.contact_distance_m"),
+        f.contact_distance_m,
+    )?;
+    non_negative(
+        &format!("{stage}.friction.min_tangent_speed_m_per_frame"),
+        f.min_tangent_speed_m_per_frame,
+    )?;
     k.validate(&format!("{stage}.keypoints"))
 }
 
 fn config_err(field: &str, message: &str) -> FitError {
-    FitError::Config { field: field.to_string(), message: message.to_string() }
+    FitError::Config {
+        field: field.to_string(),
+        message: message.to_string(),
+    }
 }
 
 fn positive(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v > 0.0 { Ok(()) } else { Err(config_err(field, &format!("{v}: must be a positive number"))) }
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(config_err(
+            field,
+            &format!("{v}: must be a positive number"),
+        ))
+    }
 }
 
 fn non_negative(field: &str, v: f64) -> Result<()> {
-    if v.is_finite() && v >= 0.0 { Ok(()) } else { Err(config_err(field, &format!("{v}: must be a finite number ≥ 0"))) }
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(config_err(
+            field,
+            &format!("{v}: must be a finite number ≥ 0"),
+        ))
+    }
 }
 
 fn in_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
-    if v.is_finite() && v >= lo && v <= hi { Ok(()) } else { Err(config_err(field, &format!("{v}: must be in [{lo}, {hi}]"))) }
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        Err(config_err(field, &format!("{v}: must be in [{lo}, {hi}]")))
+    }
 }
 
 fn at_least_one(field: &str, v: usize) -> Result<()> {
-    if v >= 1 { Ok(()) } else { Err(config_err(field, "must be at least 1")) }
+    if v >= 1 {
+        Ok(())
+    } else {
+        Err(config_err(field, "must be at least 1"))
+    }
 }

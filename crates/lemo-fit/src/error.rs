@@ -25,6 +25,11 @@ pub enum FitError {
     Motion(#[from] lemo_motion::MotionError),
     #[error(transparent)]
     Io(#[from] lemo_io::IoError),
+    #[error(transparent)]
+    Eval(#[from] lemo_eval::EvalError),
+    /// A result file could not be serialised.
+    #[error("{path}: {message}")]
+    Json { path: PathBuf, message: String },
     #[error("libtorch: {0}")]
     Tch(#[from] tch::TchError),
 }
@@ -33,14 +38,20 @@ impl FitError {
     /// Attaches the configuration file to a field error.
     pub fn in_file(self, path: &Path) -> FitError {
         match self {
-            FitError::Config { field, message } => FitError::ConfigFile { path: path.to_path_buf(), message: format!("field `{field}`: {message}") },
+            FitError::Config { field, message } => FitError::ConfigFile {
+                path: path.to_path_buf(),
+                message: format!("field `{field}`: {message}"),
+            },
             other => other,
         }
     }
 }
 
 pub(crate) fn input_err(path: &Path, message: impl Into<String>) -> FitError {
-    FitError::Input { path: path.to_path_buf(), message: message.into() }
+    FitError::Input {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
 }
 
 pub type Result<T, E = FitError> = std::result::Result<T, E>;

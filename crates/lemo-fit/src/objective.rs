@@ -1,5 +1,5 @@
-//! The fitting objective: every term of PROX's Stage 1 (`lemo-prox-fitting.md` §2.2) and of
-//! LEMO's temporal stages (§3.3), evaluated on a batch of frames.
+//! The fitting objective: every term of PROX's Stage 1 (docs/method.md §5.2) and of
+//! LEMO's temporal stages (§6.3, §6.4), evaluated on a batch of frames.
 //!
 //! Conventions (as in the references): prior weights are squared (`λ²·‖x‖²`), the 2D term's weight
 //! is squared in the robust (Stage 1) form and not in the L1 (temporal) form, the scene and motion
@@ -51,23 +51,7 @@ pub struct Weights {
     pub infill_contact: Option<FootContactConfig>,
 }
 
-/// The 118 per-keypoint weights: body 1 (0 for `ignore_body`), hands `hand`, face `face`
-/// (SMPLify-X's slices 25..67 / 67..; PROX's 25..76 / 76.. differ only when the two weights do),
-/// 0 where the model has no such joint.
-pub fn keypoint_weights(hand: f64, face: f64, ignore_body: &[usize], valid: &[bool; NUM_KEYPOINTS]) -> Vec<f64> {
-    (0..NUM_KEYPOINTS)
-        .map(|k| {
-            let w = if k < 25 {
-                if ignore_body.contains(&k) { 0.0 } else { 1.0 }
-            } else if k < 67 {
-                hand
-            } else {
-                face
-            };
-            if valid[k] { w } else { 0.0 }
-        })
-        .collect()
-}
+pub use lemo_scene::prox::joint_map::keypoint_weights;
 
 /// Targets of Stage 3's infilling terms for one window of T frames.
 #[derive(Debug)]
@@ -110,7 +94,13 @@ pub fn pose(problem: &Problem, p: &MotionParams) -> Result<Posed> {
     })?;
     let vertices_world = problem.cam2world.apply_tensor(&out.vertices)?;
     let joints_world = problem.cam2world.apply_tensor(&out.joints)?;
-    Ok(Posed { vertices: out.vertices, joints: out.joints, vertices_world, joints_world, body_pose })
+    Ok(Posed {
+        vertices: out.vertices,
+        joints: out.joints,
+        vertices_world,
+        joints_world,
+        body_pose,
+    })
 }
 
 /// One evaluation: the total and every active term (weighted), in a fixed order.
@@ -123,7 +113,10 @@ pub struct Energy {
 impl Energy {
     /// Term values as numbers.
     pub fn values(&self) -> Vec<(&'static str, f64)> {
-        self.terms.iter().map(|(n, t)| (*n, t.double_value(&[]))).collect()
+        self.terms
+            .iter()
+            .map(|(n, t)| (*n, t.double_value(&[])))
+            .collect()
     }
 }
 
@@ -132,20 +125,39 @@ fn sq_sum(x: &Tensor) -> Tensor {
 }
 
 /// The objective of `p` against `keypoints` `[T, 118, 3]` (the frames of `p`).
-pub fn energy(problem: &Problem, p: &MotionParams, keypoints: &Tensor, w: &Weights, infill: Option<&InfillTargets>) -> Result<Energy> {
+pub fn energy(
+    problem: &Problem,
+    p: &MotionParams,
+    keypoints: &Tensor,
+    w: &Weights,
+    infill: Option<&InfillTargets>,
+) -> Result<Energy> {
     let posed = pose(problem, p)?;
     energy_posed(problem, p, &posed, keypoints, w, infill)
 }
 
 /// [`energy`] for an already posed batch.
-pub fn energy_posed(problem: &Problem, p: &MotionParams, posed: &Posed, keypoints: &Tensor, w: &Weights, infill: Option<&InfillTargets>) -> Result<Energy> {
+pub fn energy_posed(
+    problem: &Problem,
+    p: &MotionParams,
+    posed: &Posed,
+    keypoints: &Tensor,
+    w: &Weights,
+    infill: Option<&InfillTargets>,
+) -> Result<Energy> {
     let dev = problem.device;
     let t_n = p.frames() as i64;
     let mut terms: Vec<(&'static str, Tensor)> = Vec::new();
 
     // 2D keypoints (only the slots with a weight: the others may be unfillable by the model,
     // whose zeros would project to NaN and poison the gradient)
-    let used: Vec<i64> = w.keypoint_weights.iter().enumerate().filter(|(_, x)| **x > 0.0).map(|(k, _)| k as i64).collect();
+    let used: Vec<i64> = w
+        .keypoint_weights
+        .iter()
+        .enumerate()
+        .filter(|(_, x)| **x > 0.0)
+        .map(|(k, _)| k as i64)
+        .collect();
     if w.data > 0.0 && !used.is_empty() {
         let idx = Tensor::from_slice(&used).to_device(dev);
         let mapped = problem.mapper.map(&posed.joints)?.index_select(1, &idx);
@@ -153,8 +165,14 @@ pub fn energy_posed(problem: &Problem, p: &MotionParams, posed: &Posed, keypoint
         let kps = keypoints.index_select(1, &idx);
         let xy = kps.narrow(2, 0, 2);
         let conf = kps.select(2, 2);
-        let kw: Vec<f64> = used.iter().map(|&k| w.keypoint_weights[k as usize]).collect();
-        let kw = Tensor::from_slice(&kw).to_kind(Kind::Float).to_device(dev).reshape([1, -1]);
+        let kw: Vec<f64> = used
+            .iter()
+            .map(|&k| w.keypoint_weights[k as usize])
+            .collect();
+        let kw = Tensor::from_slice(&kw)
+            .to_kind(Kind::Float)
+            .to_device(dev)
+            .reshape([1, -1]);
         let wc2 = (kw * conf).square().unsqueeze(2); // [T,K,1]
         let r = &xy - &proj;
         let e = match w.data_term {
@@ -164,7 +182,9 @@ pub fn energy_posed(problem: &Problem, p: &MotionParams, posed: &Posed, keypoint
                 (&wc2 * (&r2 * rho2) / (&r2 + rho2)).sum(Kind::Float) * (w.data * w.data)
             }
             // the mean runs over all 118 slots, as LEMO's
-            DataTerm::L1Mean => (&wc2 * r.abs()).sum(Kind::Float) / (t_n * NUM_KEYPOINTS as i64 * 2) as f64 * w.data,
+            DataTerm::L1Mean => {
+                (&wc2 * r.abs()).sum(Kind::Float) / (t_n * NUM_KEYPOINTS as i64 * 2) as f64 * w.data
+            }
         };
         terms.push(("data_2d", e));
     }
@@ -176,58 +196,111 @@ pub fn energy_posed(problem: &Problem, p: &MotionParams, posed: &Posed, keypoint
         terms.push(("shape_prior", sq_sum(&p.betas) * (w.shape * w.shape)));
     }
     if w.hand > 0.0 {
-        terms.push(("hand_prior", (sq_sum(&p.left_hand_pose) + sq_sum(&p.right_hand_pose)) * (w.hand * w.hand)));
+        terms.push((
+            "hand_prior",
+            (sq_sum(&p.left_hand_pose) + sq_sum(&p.right_hand_pose)) * (w.hand * w.hand),
+        ));
     }
     if w.expression > 0.0 {
-        terms.push(("expression_prior", sq_sum(&p.expression) * (w.expression * w.expression)));
+        terms.push((
+            "expression_prior",
+            sq_sum(&p.expression) * (w.expression * w.expression),
+        ));
     }
     if w.jaw.iter().any(|&x| x > 0.0) {
-        let jw = Tensor::from_slice(&w.jaw).to_kind(Kind::Float).to_device(dev).reshape([1, 3]);
+        let jw = Tensor::from_slice(&w.jaw)
+            .to_kind(Kind::Float)
+            .to_device(dev)
+            .reshape([1, 3]);
         terms.push(("jaw_prior", sq_sum(&(&p.jaw_pose * jw))));
     }
     if w.bend > 0.0 {
         let idx = Tensor::from_slice(&BEND_INDEX).to_device(dev);
-        let sign = Tensor::from_slice(&BEND_SIGN).to_kind(Kind::Float).to_device(dev).reshape([1, 4]);
-        let e = (posed.body_pose.index_select(1, &idx) * sign).exp().sum(Kind::Float) * (w.bend * w.bend);
+        let sign = Tensor::from_slice(&BEND_SIGN)
+            .to_kind(Kind::Float)
+            .to_device(dev)
+            .reshape([1, 4]);
+        let e = (posed.body_pose.index_select(1, &idx) * sign)
+            .exp()
+            .sum(Kind::Float)
+            * (w.bend * w.bend);
         terms.push(("bend_prior", e));
     }
     // scene
     if w.penetration > 0.0 {
-        terms.push(("penetration", problem.sdf.penetration_sum(&posed.vertices_world)? * w.penetration));
+        terms.push((
+            "penetration",
+            problem.sdf.penetration_sum(&posed.vertices_world)? * w.penetration,
+        ));
     }
     if let Some(c) = &w.contact
         && c.weight > 0.0
     {
         let faces = problem.body.model.faces().to_device(dev);
-        terms.push(("contact", losses::contact(&posed.vertices_world, &faces, &problem.body.contact, problem.contact_scene()?, c)?));
+        terms.push((
+            "contact",
+            losses::contact(
+                &posed.vertices_world,
+                &faces,
+                &problem.body.contact,
+                problem.contact_scene()?,
+                c,
+            )?,
+        ));
     }
     if let Some(f) = &w.friction
         && t_n >= 2
         && (f.normal_weight > 0.0 || f.tangent_weight > 0.0)
     {
-        let fr = losses::friction(&problem.sdf, &posed.vertices_world, &problem.body.friction, f)?;
+        let fr = losses::friction(
+            &problem.sdf,
+            &posed.vertices_world,
+            &problem.body.friction,
+            f,
+        )?;
         terms.push(("friction_normal", fr.normal));
         terms.push(("friction_tangent", fr.tangent));
     }
     // motion priors
     if w.smooth > 0.0 {
-        let markers = posed.vertices_world.index_select(1, &problem.body.markers81);
-        terms.push(("smooth", problem.smooth.energy(&markers, &posed.joints_world)? * w.smooth));
+        let markers = posed
+            .vertices_world
+            .index_select(1, &problem.body.markers81);
+        terms.push((
+            "smooth",
+            problem.smooth.energy(&markers, &posed.joints_world)? * w.smooth,
+        ));
     }
     if let Some(inf) = infill {
         let n = t_n - 1;
         if w.infill_rec > 0.0 {
-            let markers = posed.vertices_world.index_select(1, &problem.body.markers67).narrow(0, 0, n);
+            let markers = posed
+                .vertices_world
+                .index_select(1, &problem.body.markers67)
+                .narrow(0, 0, n);
             let diff = (&inf.markers - markers).abs();
-            let mask = inf.occluded.unsqueeze(2).expand_as(&diff).logical_and(&diff.gt(0.0));
+            let mask = inf
+                .occluded
+                .unsqueeze(2)
+                .expand_as(&diff)
+                .logical_and(&diff.gt(0.0));
             let count = mask.to_kind(Kind::Float).sum(Kind::Float).clamp_min(1.0);
-            let e = diff.where_self(&mask, &diff.zeros_like()).sum(Kind::Float) / count * w.infill_rec;
+            let e =
+                diff.where_self(&mask, &diff.zeros_like()).sum(Kind::Float) / count * w.infill_rec;
             terms.push(("infill_rec", e));
         }
         if let Some(fc) = &w.infill_contact
             && fc.weight > 0.0
         {
-            terms.push(("infill_contact", losses::foot_contact(&posed.vertices_world, &problem.body.foot_parts, &inf.contacts, fc)?));
+            terms.push((
+                "infill_contact",
+                losses::foot_contact(
+                    &posed.vertices_world,
+                    &problem.body.foot_parts,
+                    &inf.contacts,
+                    fc,
+                )?,
+            ));
         }
     }
     let mut total = Tensor::zeros([0i64; 0], (Kind::Float, dev));

@@ -30,7 +30,15 @@ pub struct LbfgsConfig {
 
 impl Default for LbfgsConfig {
     fn default() -> Self {
-        LbfgsConfig { lr: 1.0, max_iter: 20, max_eval: None, tolerance_grad: 1e-7, tolerance_change: 1e-9, history_size: 100, line_search: true }
+        LbfgsConfig {
+            lr: 1.0,
+            max_iter: 20,
+            max_eval: None,
+            tolerance_grad: 1e-7,
+            tolerance_change: 1e-9,
+            history_size: 100,
+            line_search: true,
+        }
     }
 }
 
@@ -52,13 +60,25 @@ pub struct Lbfgs {
 
 impl Lbfgs {
     pub fn new(cfg: LbfgsConfig) -> Lbfgs {
-        Lbfgs { cfg, history: VecDeque::new(), prev: None, prev_grad: None, h_diag: 1.0, n_iter: 0, evals: 0 }
+        Lbfgs {
+            cfg,
+            history: VecDeque::new(),
+            prev: None,
+            prev_grad: None,
+            h_diag: 1.0,
+            n_iter: 0,
+            evals: 0,
+        }
     }
 
     /// Runs up to `max_iter` iterations. `closure` must zero the gradients of `params`, compute
     /// the loss, call `backward` and return the loss value. Returns the loss at the start of the
     /// step (as torch does) — the final loss is the closure's last value.
-    pub fn step(&mut self, params: &[Tensor], closure: &mut dyn FnMut() -> Result<f64>) -> Result<f64> {
+    pub fn step(
+        &mut self,
+        params: &[Tensor],
+        closure: &mut dyn FnMut() -> Result<f64>,
+    ) -> Result<f64> {
         let max_eval = self.cfg.max_eval.unwrap_or(self.cfg.max_iter * 5 / 4);
         let kind = params.first().map(Tensor::kind).unwrap_or(Kind::Float);
         let mut loss = eval(closure)?;
@@ -91,7 +111,11 @@ impl Lbfgs {
             };
             self.prev_grad = Some(g.copy());
             let prev_loss = loss;
-            let t0 = if self.n_iter == 1 { (1.0 / g.abs().sum(kind).double_value(&[])).min(1.0) * self.cfg.lr } else { self.cfg.lr };
+            let t0 = if self.n_iter == 1 {
+                (1.0 / g.abs().sum(kind).double_value(&[])).min(1.0) * self.cfg.lr
+            } else {
+                self.cfg.lr
+            };
             let gtd = dot(&g, &d);
             if gtd > -self.cfg.tolerance_change {
                 break;
@@ -103,7 +127,16 @@ impl Lbfgs {
                     let l = eval(closure)?;
                     Ok((l, flat_grad(params, kind)))
                 };
-                let (t, l, gg, n) = strong_wolfe(&mut phi, t0, &d, loss, &g, gtd, self.cfg.tolerance_change, 25)?;
+                let (t, l, gg, n) = strong_wolfe(
+                    &mut phi,
+                    t0,
+                    &d,
+                    loss,
+                    &g,
+                    gtd,
+                    self.cfg.tolerance_change,
+                    25,
+                )?;
                 set_flat(params, &(&x0 + &d * t));
                 (t, l, gg, n)
             } else {
@@ -151,7 +184,10 @@ impl Lbfgs {
 fn eval(closure: &mut dyn FnMut() -> Result<f64>) -> Result<f64> {
     let l = closure()?;
     if !l.is_finite() {
-        return Err(FitError::NonFinite { what: "L-BFGS objective".into(), value: l });
+        return Err(FitError::NonFinite {
+            what: "L-BFGS objective".into(),
+            value: l,
+        });
     }
     Ok(l)
 }
@@ -161,7 +197,11 @@ fn dot(a: &Tensor, b: &Tensor) -> f64 {
 }
 
 fn max_abs(t: &Tensor) -> f64 {
-    if t.numel() == 0 { 0.0 } else { t.abs().max().double_value(&[]) }
+    if t.numel() == 0 {
+        0.0
+    } else {
+        t.abs().max().double_value(&[])
+    }
 }
 
 /// All gradients, flattened and concatenated (zeros where undefined).
@@ -170,7 +210,11 @@ pub fn flat_grad(params: &[Tensor], kind: Kind) -> Tensor {
         .iter()
         .map(|p| {
             let g = p.grad();
-            if g.defined() { g.reshape([-1]).to_kind(kind) } else { Tensor::zeros([p.numel() as i64], (kind, p.device())) }
+            if g.defined() {
+                g.reshape([-1]).to_kind(kind)
+            } else {
+                Tensor::zeros([p.numel() as i64], (kind, p.device()))
+            }
         })
         .collect();
     Tensor::cat(&parts, 0)
@@ -178,7 +222,15 @@ pub fn flat_grad(params: &[Tensor], kind: Kind) -> Tensor {
 
 /// All parameters, flattened and concatenated (a copy).
 pub fn flat_params(params: &[Tensor]) -> Tensor {
-    tch::no_grad(|| Tensor::cat(&params.iter().map(|p| p.detach().reshape([-1])).collect::<Vec<_>>(), 0))
+    tch::no_grad(|| {
+        Tensor::cat(
+            &params
+                .iter()
+                .map(|p| p.detach().reshape([-1]))
+                .collect::<Vec<_>>(),
+            0,
+        )
+    })
 }
 
 /// Writes a flat vector back into the parameters.
@@ -195,13 +247,25 @@ pub fn set_flat(params: &[Tensor], flat: &Tensor) {
 }
 
 /// Minimiser of the cubic interpolating (x1, f1, g1), (x2, f2, g2), clamped to the bounds.
-fn cubic_interpolate(x1: f64, f1: f64, g1: f64, x2: f64, f2: f64, g2: f64, bounds: Option<(f64, f64)>) -> f64 {
+fn cubic_interpolate(
+    x1: f64,
+    f1: f64,
+    g1: f64,
+    x2: f64,
+    f2: f64,
+    g2: f64,
+    bounds: Option<(f64, f64)>,
+) -> f64 {
     let (lo, hi) = bounds.unwrap_or(if x1 <= x2 { (x1, x2) } else { (x2, x1) });
     let d1 = g1 + g2 - 3.0 * (f1 - f2) / (x1 - x2);
     let d2_sq = d1 * d1 - g1 * g2;
     if d2_sq >= 0.0 {
         let d2 = d2_sq.sqrt();
-        let x = if x1 <= x2 { x2 - (x2 - x1) * ((g2 + d2 - d1) / (g2 - g1 + 2.0 * d2)) } else { x1 - (x1 - x2) * ((g1 + d2 - d1) / (g1 - g2 + 2.0 * d2)) };
+        let x = if x1 <= x2 {
+            x2 - (x2 - x1) * ((g2 + d2 - d1) / (g2 - g1 + 2.0 * d2))
+        } else {
+            x1 - (x1 - x2) * ((g1 + d2 - d1) / (g1 - g2 + 2.0 * d2))
+        };
         if x.is_finite() {
             return x.clamp(lo, hi);
         }
@@ -241,7 +305,10 @@ fn strong_wolfe(
     let mut bracket: Vec<(f64, f64, Tensor, f64)>; // (t, f, g, gtd)
     loop {
         if f_new > f0 + C1 * t * gtd0 || (iters > 1 && f_new >= f_prev) {
-            bracket = vec![(t_prev, f_prev, g_prev, gtd_prev), (t, f_new, g_new.copy(), gtd_new)];
+            bracket = vec![
+                (t_prev, f_prev, g_prev, gtd_prev),
+                (t, f_new, g_new.copy(), gtd_new),
+            ];
             break;
         }
         if gtd_new.abs() <= -C2 * gtd0 {
@@ -250,13 +317,24 @@ fn strong_wolfe(
             break;
         }
         if gtd_new >= 0.0 {
-            bracket = vec![(t_prev, f_prev, g_prev, gtd_prev), (t, f_new, g_new.copy(), gtd_new)];
+            bracket = vec![
+                (t_prev, f_prev, g_prev, gtd_prev),
+                (t, f_new, g_new.copy(), gtd_new),
+            ];
             break;
         }
         let min_step = t + 0.01 * (t - t_prev);
         let max_step = t * 10.0;
         let tmp = t;
-        t = cubic_interpolate(t_prev, f_prev, gtd_prev, t, f_new, gtd_new, Some((min_step, max_step)));
+        t = cubic_interpolate(
+            t_prev,
+            f_prev,
+            gtd_prev,
+            t,
+            f_new,
+            gtd_new,
+            Some((min_step, max_step)),
+        );
         t_prev = tmp;
         f_prev = f_new;
         g_prev = g_new.copy();
@@ -264,24 +342,46 @@ fn strong_wolfe(
         (f_new, g_new, gtd_new) = eval_at(t, &mut evals)?;
         iters += 1;
         if iters == max_ls {
-            bracket = vec![(0.0, f0, g0.copy(), gtd0), (t, f_new, g_new.copy(), gtd_new)];
+            bracket = vec![
+                (0.0, f0, g0.copy(), gtd0),
+                (t, f_new, g_new.copy(), gtd_new),
+            ];
             break;
         }
     }
     // zoom phase
     let mut insuf_progress = false;
     while !done && iters < max_ls && bracket.len() == 2 {
-        let (lo_i, hi_i) = if bracket[0].1 <= bracket[1].1 { (0, 1) } else { (1, 0) };
+        let (lo_i, hi_i) = if bracket[0].1 <= bracket[1].1 {
+            (0, 1)
+        } else {
+            (1, 0)
+        };
         if (bracket[1].0 - bracket[0].0).abs() * d_norm < tolerance_change {
             break;
         }
-        t = cubic_interpolate(bracket[0].0, bracket[0].1, bracket[0].3, bracket[1].0, bracket[1].1, bracket[1].3, None);
+        t = cubic_interpolate(
+            bracket[0].0,
+            bracket[0].1,
+            bracket[0].3,
+            bracket[1].0,
+            bracket[1].1,
+            bracket[1].3,
+            None,
+        );
         // keep t away from the bracket ends
-        let (bmin, bmax) = (bracket[0].0.min(bracket[1].0), bracket[0].0.max(bracket[1].0));
+        let (bmin, bmax) = (
+            bracket[0].0.min(bracket[1].0),
+            bracket[0].0.max(bracket[1].0),
+        );
         let eps = 0.1 * (bmax - bmin);
         if (bmax - t).min(t - bmin) < eps {
             if insuf_progress || t >= bmax || t <= bmin {
-                t = if (t - bmax).abs() < (t - bmin).abs() { bmax - eps } else { bmin + eps };
+                t = if (t - bmax).abs() < (t - bmin).abs() {
+                    bmax - eps
+                } else {
+                    bmin + eps
+                };
                 insuf_progress = false;
             } else {
                 insuf_progress = true;
@@ -297,12 +397,23 @@ fn strong_wolfe(
             if gtd_new.abs() <= -C2 * gtd0 {
                 done = true;
             } else if gtd_new * (bracket[hi_i].0 - bracket[lo_i].0) >= 0.0 {
-                bracket[hi_i] = (bracket[lo_i].0, bracket[lo_i].1, bracket[lo_i].2.copy(), bracket[lo_i].3);
+                bracket[hi_i] = (
+                    bracket[lo_i].0,
+                    bracket[lo_i].1,
+                    bracket[lo_i].2.copy(),
+                    bracket[lo_i].3,
+                );
             }
             bracket[lo_i] = (t, f_new, g_new.copy(), gtd_new);
         }
     }
-    let best = if bracket.len() == 1 { 0 } else if bracket[0].1 <= bracket[1].1 { 0 } else { 1 };
+    let best = if bracket.len() == 1 {
+        0
+    } else if bracket[0].1 <= bracket[1].1 {
+        0
+    } else {
+        1
+    };
     let (t, f, g, _) = bracket.swap_remove(best);
     // the parameters must be at the returned step: the caller sets them from `t`
     Ok((t, f, g, evals))

@@ -5,14 +5,14 @@
 use std::path::Path;
 
 use glam::{DMat3, DVec3};
-use lemo_body::rotation::cpu::{axis_angle_to_mat3, mat3_to_axis_angle};
 use lemo_body::BodyParams;
+use lemo_body::rotation::cpu::{axis_angle_to_mat3, mat3_to_axis_angle};
 use lemo_io::{Npz, NpzWriter};
 use lemo_motion::{Gender, SmplxMotion, UpAxis};
 use tch::{Device, Kind};
 
 use crate::error::Result;
-use crate::params::{flat_f64 as flat, MotionParams};
+use crate::params::{MotionParams, flat_f64 as flat};
 use crate::problem::Problem;
 
 /// The motion in the recording's world frame (z-up), AMASS conventions (absolute hand poses).
@@ -20,7 +20,12 @@ use crate::problem::Problem;
 pub fn world_motion(problem: &Problem, p: &MotionParams) -> Result<SmplxMotion> {
     let n = p.frames();
     let betas_mean = p.betas.mean_dim([0i64].as_slice(), true, Kind::Float);
-    let rest = tch::no_grad(|| problem.body.model.forward(&BodyParams { betas: Some(betas_mean.shallow_clone()), ..Default::default() }))?;
+    let rest = tch::no_grad(|| {
+        problem.body.model.forward(&BodyParams {
+            betas: Some(betas_mean.shallow_clone()),
+            ..Default::default()
+        })
+    })?;
     let j0 = flat(&rest.joints.get(0).get(0))?;
     let j0 = DVec3::new(j0[0], j0[1], j0[2]);
     let c = &problem.cam2world;
@@ -28,15 +33,29 @@ pub fn world_motion(problem: &Problem, p: &MotionParams) -> Result<SmplxMotion> 
     let tc = DVec3::from_array(c.t);
     let orient = flat(&p.global_orient)?;
     let transl = flat(&p.transl)?;
-    let mut m = SmplxMotion::zeros(n, problem.fps, Gender::Neutral, flat(&betas_mean)?, UpAxis::Z);
+    let mut m = SmplxMotion::zeros(
+        n,
+        problem.fps,
+        Gender::Neutral,
+        flat(&betas_mean)?,
+        UpAxis::Z,
+    );
     for t in 0..n {
-        let ro = r * axis_angle_to_mat3(DVec3::new(orient[3 * t], orient[3 * t + 1], orient[3 * t + 2]));
+        let ro = r * axis_angle_to_mat3(DVec3::new(
+            orient[3 * t],
+            orient[3 * t + 1],
+            orient[3 * t + 2],
+        ));
         m.global_orient[3 * t..3 * t + 3].copy_from_slice(&mat3_to_axis_angle(ro).to_array());
-        let tw = r * (j0 + DVec3::new(transl[3 * t], transl[3 * t + 1], transl[3 * t + 2])) + tc - j0;
+        let tw =
+            r * (j0 + DVec3::new(transl[3 * t], transl[3 * t + 1], transl[3 * t + 2])) + tc - j0;
         m.transl[3 * t..3 * t + 3].copy_from_slice(&tw.to_array());
     }
     m.body_pose = flat(&tch::no_grad(|| p.body_pose(problem.pose_prior.as_ref()))?)?;
-    let (lh, rh) = problem.body.model.absolute_hand_poses(&p.left_hand_pose, &p.right_hand_pose);
+    let (lh, rh) = problem
+        .body
+        .model
+        .absolute_hand_poses(&p.left_hand_pose, &p.right_hand_pose);
     m.left_hand_pose = flat(&lh)?;
     m.right_hand_pose = flat(&rh)?;
     m.jaw_pose = flat(&p.jaw_pose)?;
@@ -47,7 +66,10 @@ pub fn world_motion(problem: &Problem, p: &MotionParams) -> Result<SmplxMotion> 
 
 /// Writes `<dir>/motion.npz` (AMASS SMPL-X G, world) and `<dir>/params.npz` (camera frame).
 pub fn write_stage(dir: &Path, problem: &Problem, p: &MotionParams) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| lemo_io::IoError::Io { path: dir.to_path_buf(), source: e })?;
+    std::fs::create_dir_all(dir).map_err(|e| lemo_io::IoError::Io {
+        path: dir.to_path_buf(),
+        source: e,
+    })?;
     lemo_motion::amass::write_smplx_g(&dir.join("motion.npz"), &world_motion(problem, p)?)?;
     let mut w = NpzWriter::new();
     p.add_to(&mut w)?;
@@ -56,12 +78,22 @@ pub fn write_stage(dir: &Path, problem: &Problem, p: &MotionParams) -> Result<()
 }
 
 /// Reads `<dir>/params.npz` if present.
-pub fn read_stage(dir: &Path, problem: &Problem, like: &MotionParams) -> Result<Option<MotionParams>> {
+pub fn read_stage(
+    dir: &Path,
+    problem: &Problem,
+    like: &MotionParams,
+) -> Result<Option<MotionParams>> {
     let path = dir.join("params.npz");
     if !path.exists() {
         return Ok(None);
     }
-    Ok(Some(MotionParams::read(&Npz::open(&path)?, &path, like, problem.frames, problem.device)?))
+    Ok(Some(MotionParams::read(
+        &Npz::open(&path)?,
+        &path,
+        like,
+        problem.frames,
+        problem.device,
+    )?))
 }
 
 /// Writes a CSV (header + rows) atomically.
@@ -88,7 +120,10 @@ pub fn fnv1a64(bytes: &[u8]) -> String {
 
 /// [`fnv1a64`] of a file.
 pub fn file_checksum(path: &Path) -> Result<String> {
-    let b = std::fs::read(path).map_err(|e| lemo_io::IoError::Io { path: path.to_path_buf(), source: e })?;
+    let b = std::fs::read(path).map_err(|e| lemo_io::IoError::Io {
+        path: path.to_path_buf(),
+        source: e,
+    })?;
     Ok(fnv1a64(&b))
 }
 
@@ -96,7 +131,12 @@ pub fn file_checksum(path: &Path) -> Result<String> {
 pub fn params_checksum(p: &MotionParams) -> Result<String> {
     let mut bytes = Vec::new();
     for t in p.tensors() {
-        let v: Vec<f32> = Vec::try_from(&t.detach().to_kind(Kind::Float).to_device(Device::Cpu).reshape([-1]))?;
+        let v: Vec<f32> = Vec::try_from(
+            &t.detach()
+                .to_kind(Kind::Float)
+                .to_device(Device::Cpu)
+                .reshape([-1]),
+        )?;
         bytes.extend(v.iter().flat_map(|x| x.to_le_bytes()));
     }
     Ok(fnv1a64(&bytes))

@@ -8,7 +8,7 @@ use lemo_io::{Array, Dim, Npz, NpzWriter};
 use lemo_scene::prox::ProxFit;
 use tch::{Device, Kind, Tensor};
 
-use crate::error::{input_err, FitError, Result};
+use crate::error::{FitError, Result, input_err};
 use crate::problem::PosePrior;
 
 /// How the body pose is parameterised.
@@ -21,7 +21,18 @@ pub enum PoseParam {
 }
 
 /// Parameter names, in [`MotionParams::tensors`] order.
-pub const PARAM_NAMES: [&str; 10] = ["transl", "global_orient", "pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "leye_pose", "reye_pose", "expression", "betas"];
+pub const PARAM_NAMES: [&str; 10] = [
+    "transl",
+    "global_orient",
+    "pose",
+    "left_hand_pose",
+    "right_hand_pose",
+    "jaw_pose",
+    "leye_pose",
+    "reye_pose",
+    "expression",
+    "betas",
+];
 
 /// `[T, k]` f32 tensors, camera frame.
 #[derive(Debug)]
@@ -41,18 +52,31 @@ pub struct MotionParams {
 }
 
 fn rows(v: &[Vec<f64>], width: usize, device: Device) -> Tensor {
-    let flat: Vec<f32> = v.iter().flat_map(|r| (0..width).map(move |k| r.get(k).copied().unwrap_or(0.0) as f32)).collect();
-    Tensor::from_slice(&flat).reshape([v.len() as i64, width as i64]).to_device(device)
+    let flat: Vec<f32> = v
+        .iter()
+        .flat_map(|r| (0..width).map(move |k| r.get(k).copied().unwrap_or(0.0) as f32))
+        .collect();
+    Tensor::from_slice(&flat)
+        .reshape([v.len() as i64, width as i64])
+        .to_device(device)
 }
 
 /// Any tensor's values, flattened, as f64 on the CPU.
 pub(crate) fn flat_f64(t: &Tensor) -> Result<Vec<f64>> {
-    Ok(Vec::try_from(&t.detach().to_kind(Kind::Double).to_device(Device::Cpu).reshape([-1]))?)
+    Ok(Vec::try_from(
+        &t.detach()
+            .to_kind(Kind::Double)
+            .to_device(Device::Cpu)
+            .reshape([-1]),
+    )?)
 }
 
 fn to_rows(t: &Tensor) -> Result<Vec<Vec<f64>>> {
     let s = t.size();
-    Ok(flat_f64(t)?.chunks_exact(s[1].max(1) as usize).map(<[f64]>::to_vec).collect())
+    Ok(flat_f64(t)?
+        .chunks_exact(s[1].max(1) as usize)
+        .map(<[f64]>::to_vec)
+        .collect())
 }
 
 impl MotionParams {
@@ -76,8 +100,31 @@ impl MotionParams {
     }
 
     fn from_tensors(pose_param: PoseParam, t: [Tensor; 10]) -> MotionParams {
-        let [transl, global_orient, pose, left_hand_pose, right_hand_pose, jaw_pose, leye_pose, reye_pose, expression, betas] = t;
-        MotionParams { pose_param, transl, global_orient, pose, left_hand_pose, right_hand_pose, jaw_pose, leye_pose, reye_pose, expression, betas }
+        let [
+            transl,
+            global_orient,
+            pose,
+            left_hand_pose,
+            right_hand_pose,
+            jaw_pose,
+            leye_pose,
+            reye_pose,
+            expression,
+            betas,
+        ] = t;
+        MotionParams {
+            pose_param,
+            transl,
+            global_orient,
+            pose,
+            left_hand_pose,
+            right_hand_pose,
+            jaw_pose,
+            leye_pose,
+            reye_pose,
+            expression,
+            betas,
+        }
     }
 
     fn map(&self, f: impl Fn(&Tensor) -> Tensor) -> MotionParams {
@@ -97,13 +144,28 @@ impl MotionParams {
 
     /// A detached copy in which the parameters that `free` names are fresh leaves requiring
     /// gradients, and those leaves by name (what the optimisers update).
-    pub fn with_leaves(&self, free: impl Fn(&str) -> bool) -> (MotionParams, BTreeMap<String, Tensor>) {
+    pub fn with_leaves(
+        &self,
+        free: impl Fn(&str) -> bool,
+    ) -> (MotionParams, BTreeMap<String, Tensor>) {
         let t = self.tensors();
-        let p = Self::from_tensors(self.pose_param, std::array::from_fn(|i| {
-            let c = t[i].detach().copy();
-            if free(PARAM_NAMES[i]) { c.set_requires_grad(true) } else { c }
-        }));
-        let named = PARAM_NAMES.iter().zip(p.tensors()).filter(|(n, _)| free(n)).map(|(n, t)| (n.to_string(), t.shallow_clone())).collect();
+        let p = Self::from_tensors(
+            self.pose_param,
+            std::array::from_fn(|i| {
+                let c = t[i].detach().copy();
+                if free(PARAM_NAMES[i]) {
+                    c.set_requires_grad(true)
+                } else {
+                    c
+                }
+            }),
+        );
+        let named = PARAM_NAMES
+            .iter()
+            .zip(p.tensors())
+            .filter(|(n, _)| free(n))
+            .map(|(n, t)| (n.to_string(), t.shallow_clone()))
+            .collect();
         (p, named)
     }
 
@@ -122,17 +184,35 @@ impl MotionParams {
     /// Per-frame fits → parameters. Frames without a fit take the nearest earlier fit (or the
     /// first one). With a pose prior, the latent comes from `pose_embedding` when every fit has
     /// one of the right size, otherwise from encoding `body_pose`.
-    pub fn from_fits(fits: &[ProxFit], prior: Option<&PosePrior>, hand_dim: usize, num_betas: usize, num_expression: usize, device: Device) -> Result<MotionParams> {
+    pub fn from_fits(
+        fits: &[ProxFit],
+        prior: Option<&PosePrior>,
+        hand_dim: usize,
+        num_betas: usize,
+        num_expression: usize,
+        device: Device,
+    ) -> Result<MotionParams> {
         if fits.is_empty() {
-            return Err(FitError::Config { field: "recording".into(), message: "no frames".into() });
+            return Err(FitError::Config {
+                field: "recording".into(),
+                message: "no frames".into(),
+            });
         }
-        let col = |f: &dyn Fn(&ProxFit) -> Vec<f64>, w: usize| rows(&fits.iter().map(f).collect::<Vec<_>>(), w, device);
+        let col = |f: &dyn Fn(&ProxFit) -> Vec<f64>, w: usize| {
+            rows(&fits.iter().map(f).collect::<Vec<_>>(), w, device)
+        };
         let body = col(&|f| f.body_pose.clone(), 63);
         let (pose_param, pose) = match prior {
             None => (PoseParam::AxisAngle, body),
             Some(p) => {
-                let have = fits.iter().all(|f| f.pose_embedding.as_ref().is_some_and(|z| z.len() == 32));
-                let z = if have { col(&|f| f.pose_embedding.clone().unwrap_or_default(), 32) } else { p.encode(&body)? };
+                let have = fits
+                    .iter()
+                    .all(|f| f.pose_embedding.as_ref().is_some_and(|z| z.len() == 32));
+                let z = if have {
+                    col(&|f| f.pose_embedding.clone().unwrap_or_default(), 32)
+                } else {
+                    p.encode(&body)?
+                };
                 (PoseParam::Latent, z)
             }
         };
@@ -156,7 +236,10 @@ impl MotionParams {
         match (self.pose_param, prior) {
             (PoseParam::AxisAngle, _) => Ok(self.pose.shallow_clone()),
             (PoseParam::Latent, Some(p)) => Ok(p.net.decode(&self.pose)?.body_pose),
-            (PoseParam::Latent, None) => Err(FitError::Config { field: "pose prior".into(), message: "latent pose parameters need the pose prior".into() }),
+            (PoseParam::Latent, None) => Err(FitError::Config {
+                field: "pose prior".into(),
+                message: "latent pose parameters need the pose prior".into(),
+            }),
         }
     }
 
@@ -191,33 +274,65 @@ impl MotionParams {
     pub fn add_to(&self, w: &mut NpzWriter) -> Result<()> {
         for (name, t) in PARAM_NAMES.iter().zip(self.tensors()) {
             let s = t.size();
-            let v: Vec<f32> = Vec::try_from(&t.detach().to_kind(Kind::Float).to_device(Device::Cpu).reshape([-1]))?;
+            let v: Vec<f32> = Vec::try_from(
+                &t.detach()
+                    .to_kind(Kind::Float)
+                    .to_device(Device::Cpu)
+                    .reshape([-1]),
+            )?;
             w.add(name, Array::f32(&[s[0] as usize, s[1] as usize], v));
         }
-        w.add("pose_param", Array::string(match self.pose_param {
-            PoseParam::Latent => "latent",
-            PoseParam::AxisAngle => "axis_angle",
-        }));
+        w.add(
+            "pose_param",
+            Array::string(match self.pose_param {
+                PoseParam::Latent => "latent",
+                PoseParam::AxisAngle => "axis_angle",
+            }),
+        );
         Ok(())
     }
 
     /// Reads what [`MotionParams::add_to`] wrote; `like` gives the expected widths.
-    pub fn read(npz: &Npz, path: &Path, like: &MotionParams, frames: usize, device: Device) -> Result<MotionParams> {
+    pub fn read(
+        npz: &Npz,
+        path: &Path,
+        like: &MotionParams,
+        frames: usize,
+        device: Device,
+    ) -> Result<MotionParams> {
         let kind = match npz.string("pose_param")?.as_str() {
             "latent" => PoseParam::Latent,
             "axis_angle" => PoseParam::AxisAngle,
-            other => return Err(input_err(path, format!("`pose_param` is `{other}`, expected `latent` or `axis_angle`"))),
+            other => {
+                return Err(input_err(
+                    path,
+                    format!("`pose_param` is `{other}`, expected `latent` or `axis_angle`"),
+                ));
+            }
         };
         if kind != like.pose_param {
-            return Err(input_err(path, format!("stored with pose parameters {kind:?}, this fit uses {:?}", like.pose_param)));
+            return Err(input_err(
+                path,
+                format!(
+                    "stored with pose parameters {kind:?}, this fit uses {:?}",
+                    like.pose_param
+                ),
+            ));
         }
         let mut out = Vec::with_capacity(10);
         for (name, t) in PARAM_NAMES.iter().zip(like.tensors()) {
             let w = t.size()[1] as usize;
             let (_, v) = npz.f64(name, &[Dim::Is(frames), Dim::Is(w)])?;
-            out.push(Tensor::from_slice(&v).to_kind(Kind::Float).reshape([frames as i64, w as i64]).to_device(device));
+            out.push(
+                Tensor::from_slice(&v)
+                    .to_kind(Kind::Float)
+                    .reshape([frames as i64, w as i64])
+                    .to_device(device),
+            );
         }
-        let arr: [Tensor; 10] = out.try_into().map_err(|_| input_err(path, "parameter count"))?;
+        let arr: [Tensor; 10] = out
+            .try_into()
+            .map_err(|_| input_err(path, "parameter count"))?;
         Ok(Self::from_tensors(kind, arr))
     }
 }

@@ -5,9 +5,13 @@
 //! A stage that is not requested but whose result another stage needs is read from
 //! `<out>/stageN/params.npz` (e.g. `--stages 3` after a run of 1 and 2).
 
+use std::fmt;
 use std::path::{Path, PathBuf};
+use std::str::FromStr;
 
-use crate::config::{FitConfig, Stage3Init};
+use serde::{Deserialize, Serialize};
+
+use crate::config::{FitConfig, OptimizerConfig, Stage3Init};
 use crate::error::{FitError, Result};
 use crate::output::{self, params_checksum};
 use crate::params::MotionParams;
@@ -15,19 +19,75 @@ use crate::problem::Problem;
 use crate::stage1;
 use crate::temporal::{self, TemporalStage, WindowLog, WindowStore};
 
+/// One stage of the pipeline (docs/method.md §5, §6).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum Stage {
+    /// Per-frame fitting (PROX-D).
+    #[cfg_attr(feature = "clap", value(name = "1"))]
+    One,
+    /// Temporal fitting with the smoothness prior and friction.
+    #[cfg_attr(feature = "clap", value(name = "2"))]
+    Two,
+    /// Temporal fitting with the infilling prior.
+    #[cfg_attr(feature = "clap", value(name = "3"))]
+    Three,
+}
+
+impl Stage {
+    pub const ALL: [Stage; 3] = [Stage::One, Stage::Two, Stage::Three];
+
+    /// 1, 2 or 3.
+    pub fn number(self) -> u8 {
+        match self {
+            Stage::One => 1,
+            Stage::Two => 2,
+            Stage::Three => 3,
+        }
+    }
+
+    /// The stage's output folder name, `stageN`.
+    pub fn dir_name(self) -> String {
+        format!("stage{}", self.number())
+    }
+}
+
+impl fmt::Display for Stage {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "stage {}", self.number())
+    }
+}
+
+impl FromStr for Stage {
+    type Err = FitError;
+
+    /// `1`, `2` or `3`.
+    fn from_str(s: &str) -> Result<Stage> {
+        match s.trim() {
+            "1" => Ok(Stage::One),
+            "2" => Ok(Stage::Two),
+            "3" => Ok(Stage::Three),
+            o => Err(FitError::Config {
+                field: "stages".into(),
+                message: format!("`{o}` is not a stage (1, 2 or 3)"),
+            }),
+        }
+    }
+}
+
 /// Options of [`run`].
 #[derive(Clone, Debug)]
 pub struct PipelineOptions {
     pub out: PathBuf,
-    /// Stages to run, ascending (1, 2, 3).
-    pub stages: Vec<u8>,
+    /// Stages to run (run in ascending order).
+    pub stages: Vec<Stage>,
     pub resume: bool,
 }
 
 /// One stage's result.
 #[derive(Debug)]
 pub struct StageResult {
-    pub stage: u8,
+    pub stage: Stage,
     pub dir: PathBuf,
     pub params: MotionParams,
     /// Stage 1: per frame, the final loss of each phase.
@@ -44,19 +104,33 @@ pub enum Progress {
     /// Stage 1 finished a frame (of `frames`).
     Frame { frame: usize, frames: usize },
     /// A temporal stage's window `window` (of `windows`) is at `step` of `steps`.
-    Step { stage: u8, window: usize, windows: usize, step: usize, steps: usize },
-    /// A stage's result is written (or was reused) in `dir`.
-    StageDone { stage: u8, reused: bool },
+    Step {
+        stage: Stage,
+        window: usize,
+        windows: usize,
+        step: usize,
+        steps: usize,
+    },
+    /// A stage's result is written (or was reused).
+    StageDone { stage: Stage, reused: bool },
 }
 
-pub fn stage_dir(out: &Path, stage: u8) -> PathBuf {
-    out.join(format!("stage{stage}"))
+pub fn stage_dir(out: &Path, stage: Stage) -> PathBuf {
+    out.join(stage.dir_name())
 }
 
-fn temporal_stage(cfg: &FitConfig, stage: u8) -> TemporalStage {
-    if stage == 2 {
+fn temporal_stage(cfg: &FitConfig, stage: Stage) -> TemporalStage {
+    if stage == Stage::Two {
         let s = &cfg.stage2;
-        TemporalStage { name: "stage2".into(), window: s.window.clone(), optimizer: s.optimizer.clone(), weights: s.weights.clone(), friction: s.friction.clone(), keypoints: s.keypoints.clone(), infill: None }
+        TemporalStage {
+            name: "stage2".into(),
+            window: s.window.clone(),
+            optimizer: s.optimizer.clone(),
+            weights: s.weights.clone(),
+            friction: s.friction.clone(),
+            keypoints: s.keypoints.clone(),
+            infill: None,
+        }
     } else {
         let s = &cfg.stage3;
         TemporalStage {
@@ -72,9 +146,14 @@ fn temporal_stage(cfg: &FitConfig, stage: u8) -> TemporalStage {
 }
 
 /// What a stage's result depends on.
-fn signature(problem: &Problem, stage: u8, stage_cfg: &str, start: &MotionParams) -> Result<String> {
+fn signature(
+    problem: &Problem,
+    stage: Stage,
+    stage_cfg: &str,
+    start: &MotionParams,
+) -> Result<String> {
     Ok(serde_json::json!({
-        "stage": stage,
+        "stage": stage.number(),
         "recording": problem.recording_dir.display().to_string(),
         "frames": problem.frames,
         "model": problem.body.model.path().display().to_string(),
@@ -84,79 +163,184 @@ fn signature(problem: &Problem, stage: u8, stage_cfg: &str, start: &MotionParams
     .to_string())
 }
 
-fn stage_config_text(cfg: &FitConfig, stage: u8) -> String {
+fn stage_config_text(cfg: &FitConfig, stage: Stage) -> String {
     match stage {
-        1 => serde_json::to_string(&cfg.stage1),
-        2 => serde_json::to_string(&cfg.stage2),
-        _ => serde_json::to_string(&cfg.stage3),
+        Stage::One => serde_json::to_string(&cfg.stage1),
+        Stage::Two => serde_json::to_string(&cfg.stage2),
+        Stage::Three => serde_json::to_string(&cfg.stage3),
     }
     .unwrap_or_default()
 }
 
-/// Runs the requested stages.
-pub fn run(problem: &Problem, cfg: &FitConfig, opts: &PipelineOptions, progress: &mut dyn FnMut(Progress)) -> Result<Vec<StageResult>> {
-    cfg.validate()?;
+/// The stages to run, ascending, each once.
+fn plan(opts: &PipelineOptions) -> Result<Vec<Stage>> {
     let mut stages = opts.stages.clone();
     stages.sort_unstable();
     stages.dedup();
-    if stages.is_empty() || stages.iter().any(|s| !(1..=3).contains(s)) {
-        return Err(FitError::Config { field: "--stages".into(), message: format!("{:?}: give stages among 1, 2, 3", opts.stages) });
+    if stages.is_empty() {
+        return Err(FitError::Config {
+            field: "--stages".into(),
+            message: "give stages among 1, 2, 3".into(),
+        });
     }
-    let init = stage1::initial_params(problem)?;
-    let mut results: Vec<StageResult> = Vec::new();
-    let previous = |results: &[StageResult], stage: u8| -> Result<MotionParams> {
-        if let Some(r) = results.iter().find(|r| r.stage == stage) {
+    Ok(stages)
+}
+
+/// The pipeline's state between stages: the initial parameters and the results so far.
+struct Run<'a> {
+    problem: &'a Problem,
+    cfg: &'a FitConfig,
+    opts: &'a PipelineOptions,
+    init: MotionParams,
+    results: Vec<StageResult>,
+}
+
+impl Run<'_> {
+    /// A stage's result: from this run, else from an earlier run's `params.npz`.
+    fn previous(&self, stage: Stage) -> Result<MotionParams> {
+        if let Some(r) = self.results.iter().find(|r| r.stage == stage) {
             return Ok(r.params.copy());
         }
-        let dir = stage_dir(&opts.out, stage);
-        output::read_stage(&dir, problem, &init)?.ok_or_else(|| FitError::Input {
+        let dir = stage_dir(&self.opts.out, stage);
+        output::read_stage(&dir, self.problem, &self.init)?.ok_or_else(|| FitError::Input {
             path: dir.join("params.npz"),
-            message: format!("needed as the start of a later stage: run stage {stage} first (or include it in --stages)"),
+            message: format!(
+                "needed as the start of a later stage: run {stage} first (or include it in --stages)"
+            ),
         })
-    };
-    for &stage in &stages {
-        let dir = stage_dir(&opts.out, stage);
-        let start = match stage {
-            1 => init.copy(),
-            2 => previous(&results, 1)?,
-            _ => match cfg.stage3.init {
-                Stage3Init::Stage2 => previous(&results, 2)?,
-                Stage3Init::Stage1 => previous(&results, 1)?,
+    }
+
+    /// Where `stage` starts.
+    fn start(&self, stage: Stage) -> Result<MotionParams> {
+        match stage {
+            Stage::One => Ok(self.init.copy()),
+            Stage::Two => self.previous(Stage::One),
+            Stage::Three => match self.cfg.stage3.init {
+                Stage3Init::Stage2 => self.previous(Stage::Two),
+                Stage3Init::Stage1 => self.previous(Stage::One),
             },
-        };
+        }
+    }
+}
+
+/// A finished stage of the same fit (same signature), when `resume` allows reusing it.
+fn reuse(
+    problem: &Problem,
+    stage: Stage,
+    dir: &Path,
+    sig: &str,
+    start: &MotionParams,
+) -> Result<Option<StageResult>> {
+    let sig_path = dir.join("signature.json");
+    if !std::fs::read_to_string(&sig_path).is_ok_and(|s| s == sig) {
+        return Ok(None);
+    }
+    let Some(params) = output::read_stage(dir, problem, start)? else {
+        return Ok(None);
+    };
+    let windows = if stage == Stage::One {
+        Vec::new()
+    } else {
+        temporal::read_logs(&dir.join("windows"))?
+    };
+    Ok(Some(StageResult {
+        stage,
+        dir: dir.to_path_buf(),
+        params,
+        frame_losses: Vec::new(),
+        windows,
+        reused: true,
+    }))
+}
+
+/// Runs one stage from `start`: (parameters, Stage 1 losses, window logs).
+fn compute(
+    run: &Run<'_>,
+    stage: Stage,
+    dir: &Path,
+    sig: &str,
+    start: &MotionParams,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<(MotionParams, Vec<Vec<f64>>, Vec<WindowLog>)> {
+    let (problem, cfg) = (run.problem, run.cfg);
+    if stage == Stage::One {
+        let frames = problem.frames;
+        let r = stage1::run(problem, start, &cfg.stage1, &mut |frame| {
+            progress(Progress::Frame { frame, frames })
+        })?;
+        return Ok((r.params, r.losses, Vec::new()));
+    }
+    let ts = temporal_stage(cfg, stage);
+    let store = WindowStore::open(&dir.join("windows"), sig, run.opts.resume)?;
+    let windows = crate::windows::plan_windows(problem.frames, &ts.window)?.len();
+    let steps = match &ts.optimizer {
+        OptimizerConfig::Adam { iterations, .. } => *iterations,
+        OptimizerConfig::Lbfgs { .. } => 0,
+    };
+    let (p, logs) = temporal::run(problem, start, &ts, &store, &mut |window, step| {
+        progress(Progress::Step {
+            stage,
+            window,
+            windows,
+            step,
+            steps,
+        })
+    })?;
+    Ok((p, Vec::new(), logs))
+}
+
+/// Runs the requested stages.
+pub fn run(
+    problem: &Problem,
+    cfg: &FitConfig,
+    opts: &PipelineOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Vec<StageResult>> {
+    cfg.validate()?;
+    let stages = plan(opts)?;
+    let mut run = Run {
+        problem,
+        cfg,
+        opts,
+        init: stage1::initial_params(problem)?,
+        results: Vec::new(),
+    };
+    for stage in stages {
+        let dir = stage_dir(&opts.out, stage);
+        let start = run.start(stage)?;
         let sig = signature(problem, stage, &stage_config_text(cfg, stage), &start)?;
-        let sig_path = dir.join("signature.json");
-        // a finished stage of the same fit is reused with --resume
         if opts.resume
-            && std::fs::read_to_string(&sig_path).is_ok_and(|s| s == sig)
-            && let Some(p) = output::read_stage(&dir, problem, &start)?
+            && let Some(r) = reuse(problem, stage, &dir, &sig, &start)?
         {
-            let windows = if stage == 1 { Vec::new() } else { temporal::read_logs(&dir.join("windows"))? };
-            results.push(StageResult { stage, dir, params: p, frame_losses: Vec::new(), windows, reused: true });
-            progress(Progress::StageDone { stage, reused: true });
+            run.results.push(r);
+            progress(Progress::StageDone {
+                stage,
+                reused: true,
+            });
             continue;
         }
+        let sig_path = dir.join("signature.json");
         let _ = std::fs::remove_file(&sig_path);
-        tracing::info!(stage, frames = problem.frames, "running stage");
-        let (params, frame_losses, windows) = if stage == 1 {
-            let frames = problem.frames;
-            let r = stage1::run(problem, &start, &cfg.stage1, &mut |frame| progress(Progress::Frame { frame, frames }))?;
-            (r.params, r.losses, Vec::new())
-        } else {
-            let ts = temporal_stage(cfg, stage);
-            let store = WindowStore::open(&dir.join("windows"), &sig, opts.resume)?;
-            let n_win = crate::windows::plan_windows(problem.frames, &ts.window)?.len();
-            let steps = match &ts.optimizer {
-                crate::config::OptimizerConfig::Adam { iterations, .. } => *iterations,
-                crate::config::OptimizerConfig::Lbfgs { .. } => 0,
-            };
-            let (p, logs) = temporal::run(problem, &start, &ts, &store, &mut |window, step| progress(Progress::Step { stage, window, windows: n_win, step, steps }))?;
-            (p, Vec::new(), logs)
-        };
+        tracing::info!(
+            stage = stage.number(),
+            frames = problem.frames,
+            "running stage"
+        );
+        let (params, frame_losses, windows) = compute(&run, stage, &dir, &sig, &start, progress)?;
         output::write_stage(&dir, problem, &params)?;
         lemo_io::write_atomic_bytes(&sig_path, sig.as_bytes())?;
-        results.push(StageResult { stage, dir, params, frame_losses, windows, reused: false });
-        progress(Progress::StageDone { stage, reused: false });
+        run.results.push(StageResult {
+            stage,
+            dir,
+            params,
+            frame_losses,
+            windows,
+            reused: false,
+        });
+        progress(Progress::StageDone {
+            stage,
+            reused: false,
+        });
     }
-    Ok(results)
+    Ok(run.results)
 }

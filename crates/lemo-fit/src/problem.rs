@@ -9,15 +9,15 @@ use lemo_motion::repr::LocalMarkerStats;
 use lemo_prior::checkpoint::NamedTensors;
 use lemo_prior::energy::SmoothEnergy;
 use lemo_prior::nets::VPoserV1;
+use lemo_scene::SdfTensor;
 use lemo_scene::losses::ContactScene;
 use lemo_scene::prox::openpose::NUM_KEYPOINTS;
 use lemo_scene::prox::{CamToWorld, Intrinsics, JointMapper, ProxRecording};
 use lemo_scene::segments::ContactVertexSets;
-use lemo_scene::SdfTensor;
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
-use crate::error::{input_err, Result};
+use crate::error::{Result, input_err};
 
 /// Where the body assets and the priors are.
 #[derive(Clone, Debug)]
@@ -54,7 +54,11 @@ impl PosePrior {
         let net = VPoserV1::new(&vs.root());
         NamedTensors::read(path)?.load_into(&mut vs, "pose prior (VPoser v1)", |_| false)?;
         vs.freeze();
-        Ok(PosePrior { vs, net, path: path.to_path_buf() })
+        Ok(PosePrior {
+            vs,
+            net,
+            path: path.to_path_buf(),
+        })
     }
 
     /// Axis-angle body pose `[B, 63]` → the latent mean `[B, 32]` (the starting point of a fit
@@ -91,18 +95,39 @@ pub struct BodyAssets {
 
 impl BodyAssets {
     /// The model (f32 on `device`) and the vertex sets from `paths.body_assets`.
-    pub fn load(paths: &AssetPaths, device: Device, hand_pca: Option<usize>, flat_hand_mean: bool) -> Result<BodyAssets> {
-        let model = BodyModel::load(&paths.model, &LoadOptions { kind: Kind::Float, device, hand_pca, flat_hand_mean, ..LoadOptions::default() })?;
+    pub fn load(
+        paths: &AssetPaths,
+        device: Device,
+        hand_pca: Option<usize>,
+        flat_hand_mean: bool,
+    ) -> Result<BodyAssets> {
+        let model = BodyModel::load(
+            &paths.model,
+            &LoadOptions {
+                kind: Kind::Float,
+                device,
+                hand_pca,
+                flat_hand_mean,
+                ..LoadOptions::default()
+            },
+        )?;
         let nv = model.num_vertices();
         let m81 = MarkerSet::load(asset(&paths.body_assets, "SSM2_withhand.json")?, nv)?;
         let m67 = MarkerSet::load(asset(&paths.body_assets, "SSM2.json")?, nv)?;
         for (set, want, name) in [(&m81, 81, "SSM2_withhand.json"), (&m67, 67, "SSM2.json")] {
             if set.len() != want {
-                return Err(input_err(&paths.body_assets.join(name), format!("{} markers, expected {want}", set.len())));
+                return Err(input_err(
+                    &paths.body_assets.join(name),
+                    format!("{} markers, expected {want}", set.len()),
+                ));
             }
         }
         let foot = paths.body_assets.join("foot_verts");
-        let sets = ContactVertexSets::load(&asset(&paths.body_assets, "body_segments")?, foot.is_dir().then_some(foot.as_path()), nv)?;
+        let sets = ContactVertexSets::load(
+            &asset(&paths.body_assets, "body_segments")?,
+            foot.is_dir().then_some(foot.as_path()),
+            nv,
+        )?;
         Ok(BodyAssets {
             hand_dim: model.hand_pose_dim(),
             markers81: ids(&m81.vertex_ids, device),
@@ -123,7 +148,11 @@ impl InfillPrior {
         let mut vs = VarStore::new(Device::Cpu);
         let _net = lemo_prior::nets::InfillAe::new(&vs.root());
         nt.load_into(&mut vs, "infilling prior", |_| false)?;
-        Ok(InfillPrior { weights: nt, stats: LocalMarkerStats::load(stats)?, path: weights.to_path_buf() })
+        Ok(InfillPrior {
+            weights: nt,
+            stats: LocalMarkerStats::load(stats)?,
+            path: weights.to_path_buf(),
+        })
     }
 }
 
@@ -159,7 +188,12 @@ fn asset(dir: &Path, name: &str) -> Result<PathBuf> {
     if p.exists() {
         Ok(p)
     } else {
-        Err(input_err(&p, format!("missing body asset `{name}` (the body-assets folder holds SSM2.json, SSM2_withhand.json, body_segments/ and foot_verts/)")))
+        Err(input_err(
+            &p,
+            format!(
+                "missing body asset `{name}` (the body-assets folder holds SSM2.json, SSM2_withhand.json, body_segments/ and foot_verts/)"
+            ),
+        ))
     }
 }
 
@@ -169,7 +203,13 @@ impl Problem {
         let rec = ProxRecording::open(recording_dir)?;
         let frames = rec.frames.len();
         // hands: PROX-D stores 12 PCA coefficients (with the mean hand); other fits full axis-angle
-        let hand_len = rec.fits.iter().flatten().map(|f| f.left_hand_pose.len()).next().unwrap_or(0);
+        let hand_len = rec
+            .fits
+            .iter()
+            .flatten()
+            .map(|f| f.left_hand_pose.len())
+            .next()
+            .unwrap_or(0);
         let (hand_pca, flat_hand_mean) = match hand_len {
             0 | 45 => (None, true),
             n => (Some(n), false),
@@ -178,9 +218,15 @@ impl Problem {
         let hand_dim = body.hand_dim;
         for (stem, f) in rec.frames.iter().zip(&rec.fits) {
             if let Some(f) = f {
-                for (key, len) in [("left_hand_pose", f.left_hand_pose.len()), ("right_hand_pose", f.right_hand_pose.len())] {
+                for (key, len) in [
+                    ("left_hand_pose", f.left_hand_pose.len()),
+                    ("right_hand_pose", f.right_hand_pose.len()),
+                ] {
                     if len != 0 && len != hand_dim {
-                        return Err(input_err(&rec.layout.fit_file(stem), format!("`{key}` has {len} values, the other fits {hand_dim}")));
+                        return Err(input_err(
+                            &rec.layout.fit_file(stem),
+                            format!("`{key}` has {len} values, the other fits {hand_dim}"),
+                        ));
                     }
                 }
             }
@@ -198,18 +244,34 @@ impl Problem {
             }
         }
         if !observed.iter().any(|&o| o) {
-            return Err(input_err(&rec.layout.keypoints_dir(), "no frame has OpenPose keypoints"));
+            return Err(input_err(
+                &rec.layout.keypoints_dir(),
+                "no frame has OpenPose keypoints",
+            ));
         }
-        let keypoints = Tensor::from_slice(&kp).reshape([frames as i64, NUM_KEYPOINTS as i64, 3]).to_device(device);
+        let keypoints = Tensor::from_slice(&kp)
+            .reshape([frames as i64, NUM_KEYPOINTS as i64, 3])
+            .to_device(device);
         let sdf = rec.scene_sdf()?.to_tensor(device, Kind::Float);
         let smooth = SmoothEnergy::load(&paths.smooth_weights, &paths.smooth_stats, device)?;
-        let pose_prior = paths.pose_prior.as_ref().map(|p| PosePrior::load(p, device)).transpose()?;
+        let pose_prior = paths
+            .pose_prior
+            .as_ref()
+            .map(|p| PosePrior::load(p, device))
+            .transpose()?;
         let infill = match (&paths.infill_weights, &paths.infill_stats) {
             // the tensors are checked against the network now, not in Stage 3
             (Some(w), Some(s)) => Some(InfillPrior::load(w, s)?),
             (None, None) => None,
-            (Some(w), None) => return Err(input_err(w, "infilling weights given without their statistics (`_stats.npz`)")),
-            (None, Some(s)) => return Err(input_err(s, "infilling statistics given without weights")),
+            (Some(w), None) => {
+                return Err(input_err(
+                    w,
+                    "infilling weights given without their statistics (`_stats.npz`)",
+                ));
+            }
+            (None, Some(s)) => {
+                return Err(input_err(s, "infilling statistics given without weights"));
+            }
         };
         Ok(Problem {
             recording_dir: recording_dir.to_path_buf(),
@@ -245,7 +307,10 @@ impl Problem {
     /// visible when the recording has no mask.
     pub fn visibility(&self, start: usize, len: usize) -> Vec<bool> {
         match &self.rec.marker_mask {
-            Some(m) => (start..start + len).flat_map(|t| (0..67).map(move |k| (t, k))).map(|(t, k)| m.is_visible(t, k)).collect(),
+            Some(m) => (start..start + len)
+                .flat_map(|t| (0..67).map(move |k| (t, k)))
+                .map(|(t, k)| m.is_visible(t, k))
+                .collect(),
             None => vec![true; len * 67],
         }
     }

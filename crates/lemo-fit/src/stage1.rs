@@ -1,4 +1,4 @@
-//! Stage 1: per-frame fitting to the 2D keypoints (PROX-D-like, §2), warm-started from the
+//! Stage 1: per-frame fitting to the 2D keypoints (PROX-D-like, docs/method.md §5), warm-started from the
 //! previous frame, with L-BFGS and a strong-Wolfe line search over a schedule of phases; or the
 //! recording's own per-frame fits taken as they are.
 
@@ -7,8 +7,8 @@ use lemo_scene::prox::ProxFit;
 use tch::Tensor;
 
 use crate::config::{OptimizerConfig, Stage1Config, Stage1Phase, Stage1Source};
-use crate::error::{input_err, FitError, Result};
-use crate::objective::{energy, keypoint_weights, DataTerm, Weights};
+use crate::error::{FitError, Result, input_err};
+use crate::objective::{DataTerm, Weights, energy, keypoint_weights};
 use crate::optim::{Lbfgs, LbfgsConfig};
 use crate::params::MotionParams;
 use crate::problem::Problem;
@@ -34,21 +34,50 @@ pub fn initial_params(problem: &Problem) -> Result<MotionParams> {
             last.clone()
         })
         .collect();
-    MotionParams::from_fits(&fits, problem.pose_prior.as_ref(), problem.body.hand_dim, m.num_betas(), m.num_expression(), problem.device)
+    MotionParams::from_fits(
+        &fits,
+        problem.pose_prior.as_ref(),
+        problem.body.hand_dim,
+        m.num_betas(),
+        m.num_expression(),
+        problem.device,
+    )
 }
 
 /// PROX's `guess_init` in small: depth from similar triangles on the torso (neck → mid-hip, taken
 /// as 0.5 m), the body upright facing the camera, mean pose.
 fn guess_fit(problem: &Problem) -> Result<ProxFit> {
     let intr = &problem.intrinsics;
-    let kp = problem.rec.keypoints.iter().find_map(|k| k.keypoints()).ok_or_else(|| input_err(&problem.rec.layout.keypoints_dir(), "no frame has keypoints"))?;
+    let kp = problem
+        .rec
+        .keypoints
+        .iter()
+        .find_map(|k| k.keypoints())
+        .ok_or_else(|| {
+            input_err(
+                &problem.rec.layout.keypoints_dir(),
+                "no frame has keypoints",
+            )
+        })?;
     let (neck, hip) = (kp.points[1], kp.points[8]);
     let len = ((neck[0] - hip[0]).powi(2) + (neck[1] - hip[1]).powi(2)).sqrt();
-    let depth = if neck[2] > 0.0 && hip[2] > 0.0 && len > 1.0 { (intr.fx * 0.5 / len).clamp(0.5, 15.0) } else { 3.0 };
-    let (u, v) = if hip[2] > 0.0 { (hip[0], hip[1]) } else { (intr.cx, intr.cy) };
+    let depth = if neck[2] > 0.0 && hip[2] > 0.0 && len > 1.0 {
+        (intr.fx * 0.5 / len).clamp(0.5, 15.0)
+    } else {
+        3.0
+    };
+    let (u, v) = if hip[2] > 0.0 {
+        (hip[0], hip[1])
+    } else {
+        (intr.cx, intr.cy)
+    };
     let m = &problem.body.model;
     Ok(ProxFit {
-        transl: [(u - intr.cx) * depth / intr.fx, (v - intr.cy) * depth / intr.fy, depth],
+        transl: [
+            (u - intr.cx) * depth / intr.fx,
+            (v - intr.cy) * depth / intr.fy,
+            depth,
+        ],
         global_orient: [std::f64::consts::PI, 0.0, 0.0],
         betas: vec![0.0; m.num_betas()],
         body_pose: vec![0.0; 63],
@@ -67,7 +96,12 @@ pub fn phase_weights(problem: &Problem, cfg: &Stage1Config, ph: &Stage1Phase) ->
     Weights {
         data: ph.data,
         data_term: DataTerm::Gmof { rho_px: cfg.rho_px },
-        keypoint_weights: keypoint_weights(ph.hand_keypoints, ph.face_keypoints, &cfg.ignore_body_keypoints, &problem.body.keypoint_valid),
+        keypoint_weights: keypoint_weights(
+            ph.hand_keypoints,
+            ph.face_keypoints,
+            &cfg.ignore_body_keypoints,
+            &problem.body.keypoint_valid,
+        ),
         pose: ph.pose,
         shape: ph.shape,
         hand: ph.hand,
@@ -75,7 +109,12 @@ pub fn phase_weights(problem: &Problem, cfg: &Stage1Config, ph: &Stage1Phase) ->
         jaw: ph.jaw,
         bend: ph.bend,
         penetration: ph.penetration,
-        contact: (ph.contact > 0.0).then_some(ContactConfig { weight: ph.contact, rho_m: cfg.contact_rho_m, angle_deg: cfg.contact_angle_deg, max_distance_m: f64::INFINITY }),
+        contact: (ph.contact > 0.0).then_some(ContactConfig {
+            weight: ph.contact,
+            rho_m: cfg.contact_rho_m,
+            angle_deg: cfg.contact_angle_deg,
+            max_distance_m: f64::INFINITY,
+        }),
         friction: None,
         smooth: 0.0,
         infill_rec: 0.0,
@@ -85,11 +124,29 @@ pub fn phase_weights(problem: &Problem, cfg: &Stage1Config, ph: &Stage1Phase) ->
 
 fn lbfgs_config(o: &OptimizerConfig) -> Result<(LbfgsConfig, usize)> {
     match o {
-        OptimizerConfig::Lbfgs { lr, max_iter, steps, tolerance_grad, tolerance_change, history_size } => Ok((
-            LbfgsConfig { lr: *lr, max_iter: *max_iter, max_eval: None, tolerance_grad: *tolerance_grad, tolerance_change: *tolerance_change, history_size: *history_size, line_search: true },
+        OptimizerConfig::Lbfgs {
+            lr,
+            max_iter,
+            steps,
+            tolerance_grad,
+            tolerance_change,
+            history_size,
+        } => Ok((
+            LbfgsConfig {
+                lr: *lr,
+                max_iter: *max_iter,
+                max_eval: None,
+                tolerance_grad: *tolerance_grad,
+                tolerance_change: *tolerance_change,
+                history_size: *history_size,
+                line_search: true,
+            },
             *steps,
         )),
-        OptimizerConfig::Adam { .. } => Err(FitError::Config { field: "stage1.optimizer.kind".into(), message: "Stage 1 runs L-BFGS (`lbfgs`)".into() }),
+        OptimizerConfig::Adam { .. } => Err(FitError::Config {
+            field: "stage1.optimizer.kind".into(),
+            message: "Stage 1 runs L-BFGS (`lbfgs`)".into(),
+        }),
     }
 }
 
@@ -102,7 +159,12 @@ pub struct Stage1Result {
 }
 
 /// Runs Stage 1. `progress(frame)` is called after each frame.
-pub fn run(problem: &Problem, init: &MotionParams, cfg: &Stage1Config, progress: &mut dyn FnMut(usize)) -> Result<Stage1Result> {
+pub fn run(
+    problem: &Problem,
+    init: &MotionParams,
+    cfg: &Stage1Config,
+    progress: &mut dyn FnMut(usize),
+) -> Result<Stage1Result> {
     if cfg.source == Stage1Source::Import {
         if let Some(i) = problem.rec.fits.iter().position(Option::is_none) {
             return Err(input_err(
@@ -110,10 +172,17 @@ pub fn run(problem: &Problem, init: &MotionParams, cfg: &Stage1Config, progress:
                 "stage1.source = \"import\" needs a per-frame fit for every frame (this one is missing); use source = \"fit\"",
             ));
         }
-        return Ok(Stage1Result { params: init.copy(), losses: Vec::new() });
+        return Ok(Stage1Result {
+            params: init.copy(),
+            losses: Vec::new(),
+        });
     }
     let (lcfg, steps) = lbfgs_config(&cfg.optimizer)?;
-    let weights: Vec<Weights> = cfg.phases.iter().map(|ph| phase_weights(problem, cfg, ph)).collect();
+    let weights: Vec<Weights> = cfg
+        .phases
+        .iter()
+        .map(|ph| phase_weights(problem, cfg, ph))
+        .collect();
     let mut out = init.copy();
     let mut losses = Vec::with_capacity(problem.frames);
     let mut prev: Option<MotionParams> = None;
@@ -125,13 +194,28 @@ pub fn run(problem: &Problem, init: &MotionParams, cfg: &Stage1Config, progress:
         let mut frame_losses = Vec::new();
         if problem.observed[t] {
             let kp = problem.keypoints.narrow(0, t as i64, 1);
-            let anchor = problem.rec.fits[t].as_ref().filter(|_| cfg.depth_weight > 0.0).map(|f| (cfg.depth_weight, f.transl[2]));
+            let anchor = problem.rec.fits[t]
+                .as_ref()
+                .filter(|_| cfg.depth_weight > 0.0)
+                .map(|f| (cfg.depth_weight, f.transl[2]));
             for (ph, w) in cfg.phases.iter().zip(&weights) {
-                let loss = fit_phase(problem, &mut x, &kp, w, anchor, ph.optimize_translation, &lcfg, steps)
-                    .map_err(|e| match e {
-                        FitError::NonFinite { what, value } => FitError::NonFinite { what: format!("stage 1, frame {t} ({}): {what}", problem.rec.frames[t]), value },
-                        other => other,
-                    })?;
+                let loss = fit_phase(
+                    problem,
+                    &mut x,
+                    &kp,
+                    w,
+                    anchor,
+                    ph.optimize_translation,
+                    &lcfg,
+                    steps,
+                )
+                .map_err(|e| match e {
+                    FitError::NonFinite { what, value } => FitError::NonFinite {
+                        what: format!("stage 1, frame {t} ({}): {what}", problem.rec.frames[t]),
+                        value,
+                    },
+                    other => other,
+                })?;
                 frame_losses.push(loss);
             }
         }
@@ -140,15 +224,28 @@ pub fn run(problem: &Problem, init: &MotionParams, cfg: &Stage1Config, progress:
         prev = Some(x);
         progress(t);
     }
-    Ok(Stage1Result { params: out, losses })
+    Ok(Stage1Result {
+        params: out,
+        losses,
+    })
 }
 
 /// One phase on one frame: returns the final loss. `x` is updated in place. `anchor` = (λ_depth,
 /// t0_z) adds `λ²·(t_z − t0_z)²`.
 #[allow(clippy::too_many_arguments)]
-fn fit_phase(problem: &Problem, x: &mut MotionParams, kp: &Tensor, w: &Weights, anchor: Option<(f64, f64)>, free_transl: bool, lcfg: &LbfgsConfig, steps: usize) -> Result<f64> {
+fn fit_phase(
+    problem: &Problem,
+    x: &mut MotionParams,
+    kp: &Tensor,
+    w: &Weights,
+    anchor: Option<(f64, f64)>,
+    free_transl: bool,
+    lcfg: &LbfgsConfig,
+    steps: usize,
+) -> Result<f64> {
     // the eyes have no term in Stage 1
-    (*x, _) = x.with_leaves(|n| !matches!(n, "leye_pose" | "reye_pose") && (free_transl || n != "transl"));
+    (*x, _) = x
+        .with_leaves(|n| !matches!(n, "leye_pose" | "reye_pose") && (free_transl || n != "transl"));
     let mut params: Vec<Tensor> = vec![
         x.global_orient.shallow_clone(),
         x.pose.shallow_clone(),
@@ -176,12 +273,19 @@ fn fit_phase(problem: &Problem, x: &mut MotionParams, kp: &Tensor, w: &Weights, 
             }
             let e = energy(problem, xr, kp, w, None)?;
             let total = match anchor {
-                Some((lambda, z0)) => e.total + (xr.transl.select(1, 2) - z0).square().sum(tch::Kind::Float) * (lambda * lambda),
+                Some((lambda, z0)) => {
+                    e.total
+                        + (xr.transl.select(1, 2) - z0).square().sum(tch::Kind::Float)
+                            * (lambda * lambda)
+                }
                 None => e.total,
             };
             let v = total.double_value(&[]);
             if !v.is_finite() {
-                return Err(FitError::NonFinite { what: "loss".into(), value: v });
+                return Err(FitError::NonFinite {
+                    what: "loss".into(),
+                    value: v,
+                });
             }
             total.backward();
             last.set(v);

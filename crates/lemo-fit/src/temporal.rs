@@ -1,11 +1,11 @@
-//! Stages 2 and 3: temporal fitting in sliding windows with Adam (§3).
+//! Stages 2 and 3: temporal fitting in sliding windows with Adam (docs/method.md §6).
 //!
 //! Per window: the betas are fixed (one mean over the whole sequence — LEMO takes a mean per
 //! window, which makes the shape jump a little between windows); every other parameter is
 //! optimised; in every window but the first, the leading frozen frames keep the previous window's
 //! result (their gradients are zeroed after each backward pass, as LEMO does, so that they act as
 //! boundary conditions of the temporal terms). Stage 3 adds the infilling prior's terms, whose
-//! targets are computed once per window from its initial motion (§3.3(f)).
+//! targets are computed once per window from its initial motion (§6.4).
 //!
 //! Each finished window is written atomically to the stage's folder (see [`WindowStore`]), so an
 //! interrupted run resumes at the first missing window.
@@ -17,14 +17,16 @@ use lemo_io::{Array, Npz, NpzWriter};
 use lemo_scene::losses::{FootContactConfig, FrictionConfig as SceneFriction};
 use tch::Kind;
 
-use crate::config::{FrictionConfig, InfillConfig, KeypointConfig, OptimizerConfig, TemporalWeights, WindowConfig};
+use crate::config::{
+    FrictionConfig, InfillConfig, KeypointConfig, OptimizerConfig, TemporalWeights, WindowConfig,
+};
 use crate::error::{FitError, Result};
 use crate::infill;
-use crate::objective::{self, keypoint_weights, DataTerm, InfillTargets, Weights};
+use crate::objective::{self, DataTerm, InfillTargets, Weights, keypoint_weights};
 use crate::optim::Adam;
-use crate::params::{flat_f64, MotionParams};
+use crate::params::{MotionParams, flat_f64};
 use crate::problem::Problem;
-use crate::windows::{plan_windows, Window};
+use crate::windows::{Window, plan_windows};
 
 /// One temporal stage's settings (Stage 2: no infilling).
 #[derive(Clone, Debug)]
@@ -45,7 +47,12 @@ impl TemporalStage {
         Weights {
             data: w.data,
             data_term: DataTerm::L1Mean,
-            keypoint_weights: keypoint_weights(self.keypoints.hand_weight, self.keypoints.face_weight, &self.keypoints.ignore_body, &problem.body.keypoint_valid),
+            keypoint_weights: keypoint_weights(
+                self.keypoints.hand_weight,
+                self.keypoints.face_weight,
+                &self.keypoints.ignore_body,
+                &problem.body.keypoint_valid,
+            ),
             pose: w.pose,
             shape: 0.0,
             hand: w.hand,
@@ -62,10 +69,11 @@ impl TemporalStage {
             }),
             smooth: w.smooth,
             infill_rec: self.infill.as_ref().map_or(0.0, |i| i.rec_weight),
-            infill_contact: self
-                .infill
-                .as_ref()
-                .map(|i| FootContactConfig { weight: i.contact_weight, speed_threshold_mps: i.foot_speed_threshold_m_per_s, fps: problem.fps }),
+            infill_contact: self.infill.as_ref().map(|i| FootContactConfig {
+                weight: i.contact_weight,
+                speed_threshold_mps: i.foot_speed_threshold_m_per_s,
+                fps: problem.fps,
+            }),
         }
     }
 }
@@ -99,9 +107,14 @@ impl WindowStore {
     /// it old results are removed.
     pub fn open(dir: &Path, signature: &str, resume: bool) -> Result<WindowStore> {
         let plan = dir.join("plan.json");
-        let io = |e: std::io::Error| lemo_io::IoError::Io { path: dir.to_path_buf(), source: e };
+        let io = |e: std::io::Error| lemo_io::IoError::Io {
+            path: dir.to_path_buf(),
+            source: e,
+        };
         if dir.exists() {
-            let same = std::fs::read_to_string(&plan).map(|s| s == signature).unwrap_or(false);
+            let same = std::fs::read_to_string(&plan)
+                .map(|s| s == signature)
+                .unwrap_or(false);
             if resume && !same && plan.exists() {
                 return Err(FitError::Resume {
                     path: plan,
@@ -114,11 +127,16 @@ impl WindowStore {
         }
         std::fs::create_dir_all(dir).map_err(io)?;
         lemo_io::write_atomic_bytes(&plan, signature.as_bytes())?;
-        Ok(WindowStore { dir: dir.to_path_buf() })
+        Ok(WindowStore {
+            dir: dir.to_path_buf(),
+        })
     }
 
     fn paths(&self, k: usize) -> (PathBuf, PathBuf) {
-        (self.dir.join(format!("w{k:04}.npz")), self.dir.join(format!("w{k:04}.json")))
+        (
+            self.dir.join(format!("w{k:04}.npz")),
+            self.dir.join(format!("w{k:04}.json")),
+        )
     }
 
     fn save(&self, log: &WindowLog, params: &MotionParams) -> Result<()> {
@@ -136,14 +154,27 @@ impl WindowStore {
         Ok(())
     }
 
-    fn load(&self, k: usize, win: Window, like: &MotionParams, problem: &Problem) -> Result<Option<(WindowLog, MotionParams)>> {
+    fn load(
+        &self,
+        k: usize,
+        win: Window,
+        like: &MotionParams,
+        problem: &Problem,
+    ) -> Result<Option<(WindowLog, MotionParams)>> {
         let (npz, json) = self.paths(k);
         if !json.exists() || !npz.exists() {
             return Ok(None);
         }
         let log = parse_log(&json)?;
         if log.window.start != win.start || log.window.len != win.len {
-            return Err(FitError::Resume { path: json, message: format!("window {k} covers other frames than this plan's {}..{}", win.start, win.end()) });
+            return Err(FitError::Resume {
+                path: json,
+                message: format!(
+                    "window {k} covers other frames than this plan's {}..{}",
+                    win.start,
+                    win.end()
+                ),
+            });
         }
         let params = MotionParams::read(&Npz::open(&npz)?, &npz, like, win.len, problem.device)?;
         Ok(Some((log, params)))
@@ -151,22 +182,58 @@ impl WindowStore {
 }
 
 fn parse_log(json: &Path) -> Result<WindowLog> {
-    let bad = |m: String| FitError::Resume { path: json.to_path_buf(), message: m };
-    let text = std::fs::read_to_string(json).map_err(|e| lemo_io::IoError::Io { path: json.to_path_buf(), source: e })?;
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
-    let num = |key: &str| v[key].as_u64().map(|x| x as usize).ok_or_else(|| bad(format!("`{key}` missing")));
-    let window = Window { start: num("start")?, len: num("len")?, frozen: num("frozen")? };
-    let terms: Vec<String> = serde_json::from_value(v["terms"].clone()).map_err(|e| bad(format!("`terms`: {e}")))?;
-    let iterations: Vec<Vec<f64>> = serde_json::from_value(v["iterations"].clone()).map_err(|e| bad(format!("`iterations`: {e}")))?;
-    let finetune: Vec<f64> = serde_json::from_value(v["finetune"].clone()).map_err(|e| bad(format!("`finetune`: {e}")))?;
-    let contacts: Vec<[u8; 4]> = serde_json::from_value(v["contacts"].clone()).map_err(|e| bad(format!("`contacts`: {e}")))?;
-    Ok(WindowLog { index: num("index")?, window, terms, iterations, finetune, contacts: contacts.iter().map(|c| c.map(|x| x != 0)).collect(), resumed: true })
+    let bad = |m: String| FitError::Resume {
+        path: json.to_path_buf(),
+        message: m,
+    };
+    let text = std::fs::read_to_string(json).map_err(|e| lemo_io::IoError::Io {
+        path: json.to_path_buf(),
+        source: e,
+    })?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
+    let num = |key: &str| {
+        v[key]
+            .as_u64()
+            .map(|x| x as usize)
+            .ok_or_else(|| bad(format!("`{key}` missing")))
+    };
+    let window = Window {
+        start: num("start")?,
+        len: num("len")?,
+        frozen: num("frozen")?,
+    };
+    let terms: Vec<String> =
+        serde_json::from_value(v["terms"].clone()).map_err(|e| bad(format!("`terms`: {e}")))?;
+    let iterations: Vec<Vec<f64>> = serde_json::from_value(v["iterations"].clone())
+        .map_err(|e| bad(format!("`iterations`: {e}")))?;
+    let finetune: Vec<f64> = serde_json::from_value(v["finetune"].clone())
+        .map_err(|e| bad(format!("`finetune`: {e}")))?;
+    let contacts: Vec<[u8; 4]> = serde_json::from_value(v["contacts"].clone())
+        .map_err(|e| bad(format!("`contacts`: {e}")))?;
+    Ok(WindowLog {
+        index: num("index")?,
+        window,
+        terms,
+        iterations,
+        finetune,
+        contacts: contacts.iter().map(|c| c.map(|x| x != 0)).collect(),
+        resumed: true,
+    })
 }
 
 /// The window logs in a stage's `windows/` folder, in window order.
 pub fn read_logs(dir: &Path) -> Result<Vec<WindowLog>> {
     let mut paths: Vec<PathBuf> = match std::fs::read_dir(dir) {
-        Ok(rd) => rd.flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "json") && p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('w'))).collect(),
+        Ok(rd) => rd
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| {
+                p.extension().is_some_and(|x| x == "json")
+                    && p.file_name()
+                        .is_some_and(|n| n.to_string_lossy().starts_with('w'))
+            })
+            .collect(),
         Err(_) => return Ok(Vec::new()),
     };
     paths.sort();
@@ -174,25 +241,64 @@ pub fn read_logs(dir: &Path) -> Result<Vec<WindowLog>> {
 }
 
 /// Stage 3's targets of one window, from its initial parameters.
-fn window_targets(problem: &Problem, stage: &TemporalStage, p: &MotionParams, win: &Window) -> Result<Option<(InfillTargets, Vec<f64>)>> {
-    let (Some(cfg), Some(prior)) = (&stage.infill, &problem.infill) else { return Ok(None) };
+fn window_targets(
+    problem: &Problem,
+    stage: &TemporalStage,
+    p: &MotionParams,
+    win: &Window,
+) -> Result<Option<(InfillTargets, Vec<f64>)>> {
+    let (Some(cfg), Some(prior)) = (&stage.infill, &problem.infill) else {
+        return Ok(None);
+    };
     let visible = problem.visibility(win.start, win.len);
     let posed = tch::no_grad(|| objective::pose(problem, p))?;
-    let markers = flat_f64(&posed.vertices_world.index_select(1, &problem.body.markers67))?;
+    let markers = flat_f64(
+        &posed
+            .vertices_world
+            .index_select(1, &problem.body.markers67),
+    )?;
     let joints = flat_f64(&posed.joints_world.narrow(1, 0, 3))?;
-    let pelvis: Vec<DVec3> = joints.chunks_exact(9).map(|c| DVec3::new(c[0], c[1], c[2])).collect();
-    let hips0 = [DVec3::new(joints[3], joints[4], joints[5]), DVec3::new(joints[6], joints[7], joints[8])];
-    Ok(infill::targets(prior, &markers, &pelvis, hips0, &visible, cfg.finetune_steps, cfg.finetune_lr, problem.device)?.map(|(t, log)| (t, log.losses)))
+    let pelvis: Vec<DVec3> = joints
+        .chunks_exact(9)
+        .map(|c| DVec3::new(c[0], c[1], c[2]))
+        .collect();
+    let hips0 = [
+        DVec3::new(joints[3], joints[4], joints[5]),
+        DVec3::new(joints[6], joints[7], joints[8]),
+    ];
+    Ok(infill::targets(
+        prior,
+        &markers,
+        &pelvis,
+        hips0,
+        &visible,
+        cfg.finetune_steps,
+        cfg.finetune_lr,
+        problem.device,
+    )?
+    .map(|(t, log)| (t, log.losses)))
 }
 
 /// Runs a temporal stage from `init` (all frames). `progress(window, iteration)` after every step.
-pub fn run(problem: &Problem, init: &MotionParams, stage: &TemporalStage, store: &WindowStore, progress: &mut dyn FnMut(usize, usize)) -> Result<(MotionParams, Vec<WindowLog>)> {
+pub fn run(
+    problem: &Problem,
+    init: &MotionParams,
+    stage: &TemporalStage,
+    store: &WindowStore,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<(MotionParams, Vec<WindowLog>)> {
     if stage.infill.is_some() && problem.infill.is_none() {
-        return Err(FitError::Config { field: format!("{}.infill", stage.name), message: "Stage 3 needs the infilling prior (weights and statistics)".into() });
+        return Err(FitError::Config {
+            field: format!("{}.infill", stage.name),
+            message: "Stage 3 needs the infilling prior (weights and statistics)".into(),
+        });
     }
     let windows = plan_windows(problem.frames, &stage.window)?;
     let OptimizerConfig::Adam { iterations, .. } = &stage.optimizer else {
-        return Err(FitError::Config { field: format!("{}.optimizer.kind", stage.name), message: "the temporal stages run Adam (`adam`)".into() });
+        return Err(FitError::Config {
+            field: format!("{}.optimizer.kind", stage.name),
+            message: "the temporal stages run Adam (`adam`)".into(),
+        });
     };
     let weights = stage.objective_weights(problem);
     let mut cur = init.copy();
@@ -215,7 +321,9 @@ pub fn run(problem: &Problem, init: &MotionParams, stage: &TemporalStage, store:
         };
         // everything but the betas is optimised
         let (p, named) = like.with_leaves(|n| n != "betas");
-        let kp = problem.keypoints.narrow(0, win.start as i64, win.len as i64);
+        let kp = problem
+            .keypoints
+            .narrow(0, win.start as i64, win.len as i64);
         let mut adam = Adam::new(stage.optimizer.lr_at(0));
         let mut terms: Vec<String> = Vec::new();
         let mut rows = Vec::with_capacity(*iterations);
@@ -224,10 +332,23 @@ pub fn run(problem: &Problem, init: &MotionParams, stage: &TemporalStage, store:
             let e = objective::energy(problem, &p, &kp, &weights, targets.as_ref())?;
             let total = e.total.double_value(&[]);
             if !total.is_finite() {
-                return Err(FitError::NonFinite { what: format!("{} loss, window {k} (frames {}..{}), iteration {it}", stage.name, win.start, win.end()), value: total });
+                return Err(FitError::NonFinite {
+                    what: format!(
+                        "{} loss, window {k} (frames {}..{}), iteration {it}",
+                        stage.name,
+                        win.start,
+                        win.end()
+                    ),
+                    value: total,
+                });
             }
             if terms.is_empty() {
-                terms = e.terms.iter().map(|(n, _)| n.to_string()).chain(["total".to_string()]).collect();
+                terms = e
+                    .terms
+                    .iter()
+                    .map(|(n, _)| n.to_string())
+                    .chain(["total".to_string()])
+                    .collect();
             }
             let mut row: Vec<f64> = e.values().into_iter().map(|(_, v)| v).collect();
             row.push(total);
@@ -251,11 +372,21 @@ pub fn run(problem: &Problem, init: &MotionParams, stage: &TemporalStage, store:
         let contacts = match &targets {
             Some(t) => {
                 let c: Vec<f64> = flat_f64(&t.contacts)?;
-                c.chunks_exact(4).map(|r| [r[0] > 0.5, r[1] > 0.5, r[2] > 0.5, r[3] > 0.5]).collect()
+                c.chunks_exact(4)
+                    .map(|r| [r[0] > 0.5, r[1] > 0.5, r[2] > 0.5, r[3] > 0.5])
+                    .collect()
             }
             None => Vec::new(),
         };
-        let log = WindowLog { index: k, window: *win, terms, iterations: rows, finetune, contacts, resumed: false };
+        let log = WindowLog {
+            index: k,
+            window: *win,
+            terms,
+            iterations: rows,
+            finetune,
+            contacts,
+            resumed: false,
+        };
         store.save(&log, &result)?;
         cur.assign(win.start, &result);
         logs.push(log);

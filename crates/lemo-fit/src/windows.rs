@@ -26,17 +26,36 @@ impl Window {
 /// The windows covering `num_frames` frames.
 pub fn plan_windows(num_frames: usize, cfg: &WindowConfig) -> Result<Vec<Window>> {
     if num_frames < 3 {
-        return Err(FitError::Config { field: "recording".into(), message: format!("{num_frames} frames: the temporal stages need at least 3") });
+        return Err(FitError::Config {
+            field: "recording".into(),
+            message: format!("{num_frames} frames: the temporal stages need at least 3"),
+        });
     }
     if num_frames <= cfg.frames {
-        return Ok(vec![Window { start: 0, len: num_frames, frozen: 0 }]);
+        return Ok(vec![Window {
+            start: 0,
+            len: num_frames,
+            frozen: 0,
+        }]);
     }
-    let mut out = vec![Window { start: 0, len: cfg.frames, frozen: 0 }];
+    let mut out = vec![Window {
+        start: 0,
+        len: cfg.frames,
+        frozen: 0,
+    }];
     loop {
-        let prev = *out.last().unwrap_or(&Window { start: 0, len: 0, frozen: 0 });
+        let prev = *out.last().unwrap_or(&Window {
+            start: 0,
+            len: 0,
+            frozen: 0,
+        });
         let start = prev.start + cfg.stride;
         if start + cfg.frames < num_frames {
-            out.push(Window { start, len: cfg.frames, frozen: cfg.frozen });
+            out.push(Window {
+                start,
+                len: cfg.frames,
+                frozen: cfg.frozen,
+            });
             continue;
         }
         // the last window ends on the last frame; the frames re-optimised from the previous
@@ -44,7 +63,11 @@ pub fn plan_windows(num_frames: usize, cfg: &WindowConfig) -> Result<Vec<Window>
         let last_start = num_frames - cfg.frames;
         let overlap = prev.end() - last_start;
         let free_overlap = cfg.frames - cfg.stride - cfg.frozen;
-        out.push(Window { start: last_start, len: cfg.frames, frozen: overlap.saturating_sub(free_overlap) });
+        out.push(Window {
+            start: last_start,
+            len: cfg.frames,
+            frozen: overlap.saturating_sub(free_overlap),
+        });
         break;
     }
     Ok(out)
@@ -55,7 +78,11 @@ mod tests {
     use super::*;
 
     fn lemo() -> WindowConfig {
-        WindowConfig { frames: 100, stride: 70, frozen: 15 }
+        WindowConfig {
+            frames: 100,
+            stride: 70,
+            frozen: 15,
+        }
     }
 
     #[test]
@@ -81,10 +108,31 @@ mod tests {
     #[test]
     fn lemo_layout_and_shifted_tail() {
         let w = plan_windows(996, &lemo()).unwrap();
-        assert_eq!(w[1], Window { start: 70, len: 100, frozen: 15 });
-        assert_eq!(w[12], Window { start: 840, len: 100, frozen: 15 });
+        assert_eq!(
+            w[1],
+            Window {
+                start: 70,
+                len: 100,
+                frozen: 15
+            }
+        );
+        assert_eq!(
+            w[12],
+            Window {
+                start: 840,
+                len: 100,
+                frozen: 15
+            }
+        );
         // 910 + 100 > 996: the tail window is [896, 996) and freezes 15 + 14 frames
-        assert_eq!(*w.last().unwrap(), Window { start: 896, len: 100, frozen: 29 });
+        assert_eq!(
+            *w.last().unwrap(),
+            Window {
+                start: 896,
+                len: 100,
+                frozen: 29
+            }
+        );
         assert_eq!(w.len(), 14);
         assert!(plan_windows(2, &lemo()).is_err());
     }

@@ -1,5 +1,6 @@
 //! Stage configurations: presets parse, the `lemo` preset reproduces LEMO's PROX Stage 2/3 YAML
 //! files, and bad files are reported with the file and the field.
+#![allow(clippy::unwrap_used)]
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -26,7 +27,10 @@ fn read_yaml(path: &Path) -> BTreeMap<String, String> {
         if let Some((k, v)) = l.split_once(':') {
             let k = k.trim().to_string();
             if !v.trim().is_empty() {
-                out.insert(k.clone(), v.trim().trim_matches('\'').trim_matches('"').to_string());
+                out.insert(
+                    k.clone(),
+                    v.trim().trim_matches('\'').trim_matches('"').to_string(),
+                );
             }
             last_key = Some(k);
         }
@@ -35,7 +39,10 @@ fn read_yaml(path: &Path) -> BTreeMap<String, String> {
 }
 
 fn num(m: &BTreeMap<String, String>, k: &str) -> f64 {
-    m.get(k).unwrap_or_else(|| panic!("yaml key {k}")).parse().unwrap_or_else(|_| panic!("yaml {k}"))
+    m.get(k)
+        .unwrap_or_else(|| panic!("yaml key {k}"))
+        .parse()
+        .unwrap_or_else(|_| panic!("yaml {k}"))
 }
 
 #[test]
@@ -43,7 +50,7 @@ fn presets_parse_and_lemo_matches_the_reference_yaml() {
     let demo = Preset::Demo.config().unwrap();
     assert!(demo.stage2.optimizer != Preset::Lemo.config().unwrap().stage2.optimizer);
     let cfg = Preset::Lemo.config().unwrap();
-    let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lemo");
+    let shared = lemo_testkit::lemo_fixtures();
     let s2 = read_yaml(&shared.join("PROXD_temp_S2.yaml"));
     let s3 = read_yaml(&shared.join("PROXD_temp_S3.yaml"));
     for (stage, y) in [(&cfg.stage2.weights, &s2), (&cfg.stage3.weights, &s3)] {
@@ -59,21 +66,44 @@ fn presets_parse_and_lemo_matches_the_reference_yaml() {
         assert!((stage.bend - 3.17 * stage.pose).abs() < 1e-9);
     }
     for (opt, kp, win, y) in [
-        (&cfg.stage2.optimizer, &cfg.stage2.keypoints, &cfg.stage2.window, &s2),
-        (&cfg.stage3.optimizer, &cfg.stage3.keypoints, &cfg.stage3.window, &s3),
+        (
+            &cfg.stage2.optimizer,
+            &cfg.stage2.keypoints,
+            &cfg.stage2.window,
+            &s2,
+        ),
+        (
+            &cfg.stage3.optimizer,
+            &cfg.stage3.keypoints,
+            &cfg.stage3.window,
+            &s3,
+        ),
     ] {
-        assert_eq!(*opt, OptimizerConfig::Adam { lr: num(y, "lr"), iterations: num(y, "maxiters") as usize, lr_steps: vec![] });
+        assert_eq!(
+            *opt,
+            OptimizerConfig::Adam {
+                lr: num(y, "lr"),
+                iterations: num(y, "maxiters") as usize,
+                lr_steps: vec![]
+            }
+        );
         assert_eq!(kp.hand_weight, num(y, "hand_joints_weights"));
         assert_eq!(kp.face_weight, num(y, "face_joints_weights"));
         assert_eq!(kp.ignore_body, vec![1, 9, 12]);
         assert_eq!(win.frames, num(y, "batch_size") as usize);
         assert_eq!((win.stride, win.frozen), (70, 15));
     }
-    assert_eq!(cfg.stage3.infill.rec_weight, num(&s3, "motion_infill_rec_weights"));
-    assert_eq!(cfg.stage3.infill.contact_weight, num(&s3, "motion_infill_contact_weights"));
+    assert_eq!(
+        cfg.stage3.infill.rec_weight,
+        num(&s3, "motion_infill_rec_weights")
+    );
+    assert_eq!(
+        cfg.stage3.infill.contact_weight,
+        num(&s3, "motion_infill_contact_weights")
+    );
     assert_eq!(cfg.stage3.init, Stage3Init::Stage2);
     assert_eq!(cfg.stage1.rho_px, num(&s2, "rho"));
-    // PROX-D's 7-phase schedule; AMASS schedules of lemo-priors.md §4.4–4.5
+    // PROX-D's 7-phase schedule; AMASS schedules of docs/method.md §7
     assert_eq!(cfg.stage1.phases.len(), 7);
     assert_eq!(cfg.stage1.phases[6].contact, 1e4);
     assert_eq!(cfg.amass_perframe.first_frame.lr_at(0), 0.1);
@@ -81,7 +111,10 @@ fn presets_parse_and_lemo_matches_the_reference_yaml() {
     assert_eq!(cfg.amass_perframe.first_frame.lr_at(61), 0.01);
     assert_eq!(cfg.amass_perframe.later_frames.lr_at(99), 0.003);
     assert_eq!(cfg.amass_temporal.optimizer.lr_at(61), 0.005);
-    assert_eq!((cfg.amass_temporal.foot, cfg.amass_temporal.smooth), (0.03, 1e6));
+    assert_eq!(
+        (cfg.amass_temporal.foot, cfg.amass_temporal.smooth),
+        (0.03, 1e6)
+    );
 }
 
 #[test]
@@ -106,27 +139,68 @@ fn bad_configurations_name_the_file_and_field() {
         p
     };
     // unknown key
-    let p = write("typo.toml", base.replacen("friction_normal = 10", "friction_normall = 10", 1));
+    let p = write(
+        "typo.toml",
+        base.replacen("friction_normal = 10", "friction_normall = 10", 1),
+    );
     let e = FitConfig::load(&p).unwrap_err().to_string();
-    assert!(e.contains("typo.toml") && e.contains("friction_normall"), "{e}");
+    assert!(
+        e.contains("typo.toml") && e.contains("friction_normall"),
+        "{e}"
+    );
     // negative weight
-    let p = write("neg.toml", base.replacen("penetration = 0.003", "penetration = -0.003", 1));
+    let p = write(
+        "neg.toml",
+        base.replacen("penetration = 0.003", "penetration = -0.003", 1),
+    );
     let e = FitConfig::load(&p).unwrap_err().to_string();
-    assert!(e.contains("neg.toml") && e.contains("stage2.weights.penetration"), "{e}");
+    assert!(
+        e.contains("neg.toml") && e.contains("stage2.weights.penetration"),
+        "{e}"
+    );
     // frozen frames outside the previous window
     let p = write("win.toml", base.replacen("frozen = 15", "frozen = 40", 1));
     let e = FitConfig::load(&p).unwrap_err().to_string();
-    assert!(e.contains("stage2.window.frozen") && e.contains("40"), "{e}");
+    assert!(
+        e.contains("stage2.window.frozen") && e.contains("40"),
+        "{e}"
+    );
     // learning-rate schedule must increase
-    let p = write("lr.toml", base.replacen("{ after = 80, lr = 0.003 }", "{ after = 10, lr = 0.003 }", 1));
+    let p = write(
+        "lr.toml",
+        base.replacen(
+            "{ after = 80, lr = 0.003 }",
+            "{ after = 10, lr = 0.003 }",
+            1,
+        ),
+    );
     let e = FitConfig::load(&p).unwrap_err().to_string();
-    assert!(e.contains("amass_perframe.first_frame.lr_steps[1].after"), "{e}");
+    assert!(
+        e.contains("amass_perframe.first_frame.lr_steps[1].after"),
+        "{e}"
+    );
     // wrong type, missing section, unknown extension
-    let p = write("type.toml", base.replacen("iterations = 900", "iterations = \"many\"", 1));
-    assert!(FitConfig::load(&p).unwrap_err().to_string().contains("type.toml"));
+    let p = write(
+        "type.toml",
+        base.replacen("iterations = 900", "iterations = \"many\"", 1),
+    );
+    assert!(
+        FitConfig::load(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("type.toml")
+    );
     let p = write("json.json", "{\"stage1\": {}}".into());
     let e = FitConfig::load(&p).unwrap_err().to_string();
-    assert!(e.contains("json.json") && e.contains("missing field"), "{e}");
+    assert!(
+        e.contains("json.json") && e.contains("missing field"),
+        "{e}"
+    );
     let p = write("c.yaml", "x: 1".into());
-    assert!(FitConfig::load(&p).unwrap_err().to_string().contains("expected a .toml or .json"));
+    assert!(
+        FitConfig::load(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("expected a .toml or .json")
+    );
 }

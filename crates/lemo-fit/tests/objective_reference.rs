@@ -5,12 +5,14 @@
 #![allow(clippy::unwrap_used)]
 
 mod common;
+#[path = "common/reference.rs"]
+mod reference;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use common::{lemo_data, repo, synth, synth_options};
-use lemo_fit::objective::{energy, keypoint_weights, DataTerm, InfillTargets, Weights};
+use lemo_fit::objective::{DataTerm, InfillTargets, Weights, energy, keypoint_weights};
 use lemo_fit::params::PARAM_NAMES;
 use lemo_fit::{MotionParams, Preset, Problem};
 use lemo_io::Npz;
@@ -18,7 +20,7 @@ use lemo_scene::losses::{FootContactConfig, FrictionConfig};
 use tch::{Device, Kind, Tensor};
 
 #[test]
-fn objective_and_gradient_equal_pytorch() {
+fn python_objective_and_gradient_equal_pytorch() {
     let dir = tempfile::tempdir().unwrap();
     let mut so = synth_options("counter", &dir.path().join("data"));
     so.markers = Some(repo().join("fixtures/anny/SSM2.json"));
@@ -28,7 +30,12 @@ fn objective_and_gradient_equal_pytorch() {
     let synth = synth(&so);
     let l = lemo_data();
     // axis-angle body poses (the reference has no pose prior), no infilling prior
-    let assets = lemo_fit::AssetPaths { pose_prior: None, infill_weights: None, infill_stats: None, ..common::assets() };
+    let assets = lemo_fit::AssetPaths {
+        pose_prior: None,
+        infill_weights: None,
+        infill_stats: None,
+        ..common::assets()
+    };
     let problem = Problem::load(&synth.layout.recording_dir(), &assets, Device::Cpu).unwrap();
     let p0 = lemo_fit::stage1::initial_params(&problem).unwrap();
     let t_n = p0.frames() as i64;
@@ -38,8 +45,10 @@ fn objective_and_gradient_equal_pytorch() {
         transl: &p0.transl + Tensor::randn([t_n, 3], (Kind::Float, Device::Cpu)) * 0.01,
         pose: &p0.pose + Tensor::randn([t_n, 63], (Kind::Float, Device::Cpu)) * 0.05,
         expression: Tensor::randn([t_n, 10], (Kind::Float, Device::Cpu)) * 0.1,
-        left_hand_pose: &p0.left_hand_pose + Tensor::randn([t_n, 45], (Kind::Float, Device::Cpu)) * 0.1,
-        right_hand_pose: &p0.right_hand_pose + Tensor::randn([t_n, 45], (Kind::Float, Device::Cpu)) * 0.1,
+        left_hand_pose: &p0.left_hand_pose
+            + Tensor::randn([t_n, 45], (Kind::Float, Device::Cpu)) * 0.1,
+        right_hand_pose: &p0.right_hand_pose
+            + Tensor::randn([t_n, 45], (Kind::Float, Device::Cpu)) * 0.1,
         jaw_pose: &p0.jaw_pose + Tensor::randn([t_n, 3], (Kind::Float, Device::Cpu)) * 0.05,
         ..p0.copy()
     };
@@ -65,55 +74,127 @@ fn objective_and_gradient_equal_pytorch() {
         infill_rec: 0.0,
         infill_contact: None,
     };
-    let s2 = temporal(FrictionConfig { contact_threshold_m: 0.05, ..FrictionConfig::lemo_s2() });
-    let mut s3 = temporal(FrictionConfig { contact_threshold_m: 0.05, ..FrictionConfig::lemo_s3() });
+    let s2 = temporal(FrictionConfig {
+        contact_threshold_m: 0.05,
+        ..FrictionConfig::lemo_s2()
+    });
+    let mut s3 = temporal(FrictionConfig {
+        contact_threshold_m: 0.05,
+        ..FrictionConfig::lemo_s3()
+    });
     s3.infill_rec = 2.0;
-    s3.infill_contact = Some(FootContactConfig { weight: 0.1, speed_threshold_mps: 0.1, fps: 30.0 });
+    s3.infill_contact = Some(FootContactConfig {
+        weight: 0.1,
+        speed_threshold_mps: 0.1,
+        fps: 30.0,
+    });
     // infilling targets: the current markers moved by noise, a random occlusion, random contacts
     let posed = tch::no_grad(|| lemo_fit::objective::pose(&problem, &p0)).unwrap();
-    let m67 = posed.vertices_world.index_select(1, &problem.body.markers67).narrow(0, 0, t_n - 1);
+    let m67 = posed
+        .vertices_world
+        .index_select(1, &problem.body.markers67)
+        .narrow(0, 0, t_n - 1);
     let targets = InfillTargets {
         markers: &m67 + Tensor::randn(m67.size(), (Kind::Float, Device::Cpu)) * 0.03,
         occluded: Tensor::rand([t_n - 1, 67], (Kind::Float, Device::Cpu)).lt(0.3),
-        contacts: Tensor::rand([t_n - 1, 4], (Kind::Float, Device::Cpu)).lt(0.5).to_kind(Kind::Float),
+        contacts: Tensor::rand([t_n - 1, 4], (Kind::Float, Device::Cpu))
+            .lt(0.5)
+            .to_kind(Kind::Float),
     };
 
-    let cases: Vec<(&str, &Weights, Option<&InfillTargets>)> = vec![("stage1", &s1, None), ("stage2", &s2, None), ("stage3", &s3, Some(&targets))];
-    let mut rust: BTreeMap<String, (f64, Vec<(&'static str, f64)>, Vec<Vec<f64>>)> = BTreeMap::new();
+    let cases: Vec<(&str, &Weights, Option<&InfillTargets>)> = vec![
+        ("stage1", &s1, None),
+        ("stage2", &s2, None),
+        ("stage3", &s3, Some(&targets)),
+    ];
+    let mut rust: BTreeMap<String, (f64, Vec<(&'static str, f64)>, Vec<Vec<f64>>)> =
+        BTreeMap::new();
     for (name, w, inf) in &cases {
-        let leaves: Vec<Tensor> = p0.tensors().iter().map(|t| t.detach().copy().set_requires_grad(true)).collect();
-        let [tr, go, po, lh, rh, ja, le, re, ex, be] = <[Tensor; 10]>::try_from(leaves.iter().map(Tensor::shallow_clone).collect::<Vec<_>>()).unwrap();
-        let p = MotionParams { pose_param: p0.pose_param, transl: tr, global_orient: go, pose: po, left_hand_pose: lh, right_hand_pose: rh, jaw_pose: ja, leye_pose: le, reye_pose: re, expression: ex, betas: be };
+        let leaves: Vec<Tensor> = p0
+            .tensors()
+            .iter()
+            .map(|t| t.detach().copy().set_requires_grad(true))
+            .collect();
+        let [tr, go, po, lh, rh, ja, le, re, ex, be] =
+            <[Tensor; 10]>::try_from(leaves.iter().map(Tensor::shallow_clone).collect::<Vec<_>>())
+                .unwrap();
+        let p = MotionParams {
+            pose_param: p0.pose_param,
+            transl: tr,
+            global_orient: go,
+            pose: po,
+            left_hand_pose: lh,
+            right_hand_pose: rh,
+            jaw_pose: ja,
+            leye_pose: le,
+            reye_pose: re,
+            expression: ex,
+            betas: be,
+        };
         let kp = problem.keypoints.shallow_clone();
         let e = energy(&problem, &p, &kp, w, *inf).unwrap();
         e.total.backward();
-        let grads = leaves.iter().map(|l| Vec::<f64>::try_from(&l.grad().to_kind(Kind::Double).reshape([-1])).unwrap()).collect();
-        rust.insert(name.to_string(), (e.total.double_value(&[]), e.values(), grads));
+        let grads = leaves
+            .iter()
+            .map(|l| Vec::<f64>::try_from(&l.grad().to_kind(Kind::Double).reshape([-1])).unwrap())
+            .collect();
+        rust.insert(
+            name.to_string(),
+            (e.total.double_value(&[]), e.values(), grads),
+        );
     }
 
     let case = dir.path().join("case.npz");
-    lemo_fit::reference::write_case(&problem, &p0, &cases, &l.join("weights/smooth_prior"), &assets.smooth_stats, &case).unwrap();
+    reference::write_case(
+        &problem,
+        &p0,
+        &cases,
+        &l.join("smooth_prior"),
+        &assets.smooth_stats,
+        &case,
+    )
+    .unwrap();
     let out = dir.path().join("ref.npz");
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/reference/objective_ref.py");
-    lemo_io::reference::run_script(&script, &[case.as_os_str(), out.as_os_str()]).expect("reference script");
+    lemo_testkit::run_script(&script, &[case.as_os_str(), out.as_os_str()])
+        .expect("reference script");
     let r = Npz::open(&out).unwrap();
 
     let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-12);
     for (name, (total, terms, grads)) in &rust {
         let want = r.scalar(&format!("{name}.total")).unwrap();
-        assert!(rel(*total, want) < 1e-4, "{name}: total {total} vs PyTorch {want}");
+        assert!(
+            rel(*total, want) < 1e-4,
+            "{name}: total {total} vs PyTorch {want}"
+        );
         for (term, v) in terms {
             let key = format!("{name}.term.{term}");
             let want = r.scalar(&key).unwrap_or_else(|e| panic!("{key}: {e}"));
-            assert!((v - want).abs() <= 1e-4 * want.abs().max(1e-6 * total.abs()), "{key}: {v} vs PyTorch {want}");
+            assert!(
+                (v - want).abs() <= 1e-4 * want.abs().max(1e-6 * total.abs()),
+                "{key}: {v} vs PyTorch {want}"
+            );
             // every term must be active, or the comparison proves nothing
-            assert!(want.abs() > 0.0, "{key} is zero: the case does not exercise it");
+            assert!(
+                want.abs() > 0.0,
+                "{key} is zero: the case does not exercise it"
+            );
         }
         for (pname, g) in PARAM_NAMES.iter().zip(grads) {
-            let a = r.get(&format!("{name}.grad.{pname}")).unwrap().to_f64().unwrap();
+            let a = r
+                .get(&format!("{name}.grad.{pname}"))
+                .unwrap()
+                .to_f64()
+                .unwrap();
             let scale = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            let err = g.iter().zip(&a).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
-            assert!(err <= 1e-4 * scale.max(1e-9), "{name}: gradient of {pname}: max error {err} (max |grad| {scale})");
+            let err = g
+                .iter()
+                .zip(&a)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            assert!(
+                err <= 1e-4 * scale.max(1e-9),
+                "{name}: gradient of {pname}: max error {err} (max |grad| {scale})"
+            );
         }
     }
 }

@@ -1,4 +1,5 @@
 //! The optimisers against torch.optim (reference script tests/reference/optim_ref.py).
+#![allow(clippy::unwrap_used)]
 
 use std::path::PathBuf;
 
@@ -16,23 +17,28 @@ fn reference() -> (tempfile::TempDir, Npz) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("optim.npz");
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/reference/optim_ref.py");
-    lemo_io::reference::run_script(&script, &[out.as_os_str()]).expect("reference script");
+    lemo_testkit::run_script(&script, &[out.as_os_str()]).expect("reference script");
     let npz = Npz::open(&out).unwrap();
     (dir, npz)
 }
 
 #[test]
-fn adam_follows_torch_step_for_step() {
+fn python_adam_follows_torch_step_for_step() {
     let (_dir, r) = reference();
     let a = t(&r, "adam_a0").set_requires_grad(true);
     let b = t(&r, "adam_b0").set_requires_grad(true);
     let target = t(&r, "adam_target");
     let traj = t(&r, "adam_traj");
-    let params: std::collections::BTreeMap<String, Tensor> = [("a".to_string(), a.shallow_clone()), ("b".to_string(), b.shallow_clone())].into();
+    let params: std::collections::BTreeMap<String, Tensor> = [
+        ("a".to_string(), a.shallow_clone()),
+        ("b".to_string(), b.shallow_clone()),
+    ]
+    .into();
     let mut opt = Adam::new(0.05);
     for i in 0..30 {
         Adam::zero_grad(&params);
-        let loss = (&a - &target).pow_tensor_scalar(4).sum(Kind::Double) + b.square().sum(Kind::Double) * a.sum(Kind::Double).square();
+        let loss = (&a - &target).pow_tensor_scalar(4).sum(Kind::Double)
+            + b.square().sum(Kind::Double) * a.sum(Kind::Double).square();
         loss.backward();
         opt.update(&params);
         let now = Tensor::cat(&[a.detach().reshape([-1]), b.detach().reshape([-1])], 0);
@@ -42,12 +48,15 @@ fn adam_follows_torch_step_for_step() {
 }
 
 #[test]
-fn lbfgs_reaches_torchs_solutions() {
+fn python_lbfgs_reaches_torchs_solutions() {
     let (_dir, r) = reference();
     // Rosenbrock from (−1.2, 1)
     let x = Tensor::from_slice(&[-1.2f64, 1.0]).set_requires_grad(true);
     let params = [x.shallow_clone()];
-    let mut opt = Lbfgs::new(LbfgsConfig { max_iter: 200, ..LbfgsConfig::default() });
+    let mut opt = Lbfgs::new(LbfgsConfig {
+        max_iter: 200,
+        ..LbfgsConfig::default()
+    });
     let mut closure = || {
         let mut g = x.grad();
         if g.defined() {
@@ -61,7 +70,12 @@ fn lbfgs_reaches_torchs_solutions() {
     opt.step(&params, &mut closure).unwrap();
     let want = t(&r, "rosen_x");
     let err = (x.detach() - &want).abs().max().double_value(&[]);
-    assert!(err < 1e-6, "rosenbrock: {:?} vs {:?}", Vec::<f64>::try_from(x.detach()).unwrap(), Vec::<f64>::try_from(&want).unwrap());
+    assert!(
+        err < 1e-6,
+        "rosenbrock: {:?} vs {:?}",
+        Vec::<f64>::try_from(x.detach()).unwrap(),
+        Vec::<f64>::try_from(&want).unwrap()
+    );
     // both stop on the loss-change tolerance (1e-9), i.e. within ~1e-4 of the optimum (1, 1)
     assert!((x.double_value(&[0]) - 1.0).abs() < 1e-4 && (x.double_value(&[1]) - 1.0).abs() < 1e-4);
     assert!(opt.evals < 250, "{} evaluations", opt.evals);
@@ -71,7 +85,10 @@ fn lbfgs_reaches_torchs_solutions() {
     let y = t(&r, "ls_y");
     let w = Tensor::zeros([8], (Kind::Double, tch::Device::Cpu)).set_requires_grad(true);
     let params = [w.shallow_clone()];
-    let mut opt = Lbfgs::new(LbfgsConfig { max_iter: 100, ..LbfgsConfig::default() });
+    let mut opt = Lbfgs::new(LbfgsConfig {
+        max_iter: 100,
+        ..LbfgsConfig::default()
+    });
     let mut closure = || {
         let mut g = w.grad();
         if g.defined() {

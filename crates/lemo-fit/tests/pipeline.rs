@@ -10,7 +10,7 @@ use common::{assets, pose, repo, synth, synth_options};
 use lemo_body::{BodyModel, LoadOptions};
 use lemo_fit::config::{OptimizerConfig, WindowConfig};
 use lemo_fit::pipeline::{self, PipelineOptions};
-use lemo_fit::{AssetPaths, FitError, Preset, Problem};
+use lemo_fit::{FitError, Preset, Problem, Stage};
 use lemo_metrics as m;
 use tch::{Device, Kind};
 
@@ -30,32 +30,67 @@ fn each_stage_does_its_job() {
     so.keypoint_noise_px = 4.0;
     so.sdf_dim = 64;
     let synth = synth(&so);
-    assert!(synth.frames_with_occluded_markers > 0.2, "the scene must occlude: {}", synth.frames_with_occluded_markers);
+    assert!(
+        synth.frames_with_occluded_markers > 0.2,
+        "the scene must occlude: {}",
+        synth.frames_with_occluded_markers
+    );
     let rec_dir = synth.layout.recording_dir();
 
     let mut cfg = Preset::Demo.config().unwrap();
-    let win = WindowConfig { frames: 30, stride: 21, frozen: 5 };
+    let win = WindowConfig {
+        frames: 30,
+        stride: 21,
+        frozen: 5,
+    };
     cfg.stage2.window = win.clone();
     cfg.stage3.window = win;
-    cfg.stage2.optimizer = OptimizerConfig::Adam { lr: 0.005, iterations: 40, lr_steps: vec![] };
-    cfg.stage3.optimizer = OptimizerConfig::Adam { lr: 0.005, iterations: 40, lr_steps: vec![] };
+    cfg.stage2.optimizer = OptimizerConfig::Adam {
+        lr: 0.005,
+        iterations: 40,
+        lr_steps: vec![],
+    };
+    cfg.stage3.optimizer = OptimizerConfig::Adam {
+        lr: 0.005,
+        iterations: 40,
+        lr_steps: vec![],
+    };
     cfg.stage3.infill.finetune_steps = 5;
 
     let problem = Problem::load(&rec_dir, &assets(), Device::Cpu).unwrap();
     let out = dir.path().join("fit");
-    let opts = PipelineOptions { out: out.clone(), stages: vec![1, 2, 3], resume: false };
+    let opts = PipelineOptions {
+        out: out.clone(),
+        stages: Stage::ALL.to_vec(),
+        resume: false,
+    };
     let results = pipeline::run(&problem, &cfg, &opts, &mut |_| {}).unwrap();
-    assert_eq!(results.iter().map(|r| r.stage).collect::<Vec<_>>(), vec![1, 2, 3]);
-    assert!(results[2].windows.iter().any(|w| !w.finetune.is_empty()), "stage 3 must have fine-tuned the infiller in a window with occlusion");
+    assert_eq!(
+        results.iter().map(|r| r.stage).collect::<Vec<_>>(),
+        Stage::ALL.to_vec()
+    );
+    assert!(
+        results[2].windows.iter().any(|w| !w.finetune.is_empty()),
+        "stage 3 must have fine-tuned the infiller in a window with occlusion"
+    );
 
     // scores against the ground truth
-    let model = BodyModel::load(repo().join("fixtures/anny/anny_smplx55_tpose.npz"), &LoadOptions { flat_hand_mean: true, ..Default::default() }).unwrap();
+    let model = BodyModel::load(
+        repo().join("fixtures/anny/anny_smplx55_tpose.npz"),
+        &LoadOptions {
+            flat_hand_mean: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     let gt_path = problem.rec.ground_truth().unwrap();
     let (gj, _) = pose(&model, &lemo_motion::amass::read_amass(&gt_path).unwrap());
     let frames = problem.frames;
     assert_eq!(gj.len(), frames * 22 * 3);
     let vis = problem.visibility(0, frames);
-    let occluded: Vec<bool> = (0..frames).map(|t| vis[t * 67..(t + 1) * 67].iter().any(|v| !v)).collect();
+    let occluded: Vec<bool> = (0..frames)
+        .map(|t| vis[t * 67..(t + 1) * 67].iter().any(|v| !v))
+        .collect();
     let grid = problem.rec.scene_sdf().unwrap();
     let score = |path: &Path| -> Scores {
         let (pj, pv) = pose(&model, &lemo_motion::amass::read_amass(path).unwrap());
@@ -64,44 +99,117 @@ fn each_stage_does_its_job() {
         let p = m::Track::new("fit", &pj, &[n, 22, 3], 3).unwrap();
         let g = m::Track::new("gt", &gj, &[n, 22, 3], 3).unwrap();
         let e = m::mpjpe(&p, &g).unwrap();
-        let occ: Vec<f64> = e.per_frame_m.iter().zip(&occluded).filter(|(_, o)| **o).map(|(x, _)| *x).collect();
+        let occ: Vec<f64> = e
+            .per_frame_m
+            .iter()
+            .zip(&occluded)
+            .filter(|(_, o)| **o)
+            .map(|(x, _)| *x)
+            .collect();
         let sp = m::Sequences::new("fit", p.data(), &p.shape()).unwrap();
         let sg = m::Sequences::new("gt", g.data(), &g.shape()).unwrap();
-        let sdf: Vec<f64> = pv.chunks_exact(3).map(|c| grid.sample([c[0], c[1], c[2]])).collect();
+        let sdf: Vec<f64> = pv
+            .chunks_exact(3)
+            .map(|c| grid.sample([c[0], c[1], c[2]]))
+            .collect();
         Scores {
             mpjpe_occluded: occ.iter().sum::<f64>() / occ.len() as f64,
             accel_error: m::acceleration_error(&p, &g, 30.0).unwrap().mean,
-            pskl: m::pskl(&sp, &sg, &m::PsklConfig { fps: 30.0, ..Default::default() }).unwrap().pskl_ab,
+            pskl: m::pskl(
+                &sp,
+                &sg,
+                &m::PsklConfig {
+                    fps: 30.0,
+                    ..Default::default()
+                },
+            )
+            .unwrap()
+            .pskl_ab,
             non_collision: m::non_collision("fit", &sdf, n, nv).unwrap().score,
         }
     };
-    let s: Vec<Scores> = results.iter().map(|r| score(&r.dir.join("motion.npz"))).collect();
-    let table: Vec<String> = s.iter().enumerate().map(|(i, x)| format!("S{}: occl {:.4} m, accel {:.3}, pskl {:.4}, noncoll {:.4}", i + 1, x.mpjpe_occluded, x.accel_error, x.pskl, x.non_collision)).collect();
+    let s: Vec<Scores> = results
+        .iter()
+        .map(|r| score(&r.dir.join("motion.npz")))
+        .collect();
+    let table: Vec<String> = s
+        .iter()
+        .enumerate()
+        .map(|(i, x)| {
+            format!(
+                "S{}: occl {:.4} m, accel {:.3}, pskl {:.4}, noncoll {:.4}",
+                i + 1,
+                x.mpjpe_occluded,
+                x.accel_error,
+                x.pskl,
+                x.non_collision
+            )
+        })
+        .collect();
     let table = table.join("; ");
-    assert!(s[1].accel_error < s[0].accel_error, "stage 2 must lower the acceleration error: {table}");
-    assert!(s[1].pskl < s[0].pskl, "stage 2 must lower PSKL to the ground truth: {table}");
-    assert!(s[2].mpjpe_occluded < s[1].mpjpe_occluded, "stage 3 must lower the joint error on occluded frames: {table}");
+    assert!(
+        s[1].accel_error < s[0].accel_error,
+        "stage 2 must lower the acceleration error: {table}"
+    );
+    assert!(
+        s[1].pskl < s[0].pskl,
+        "stage 2 must lower PSKL to the ground truth: {table}"
+    );
+    assert!(
+        s[2].mpjpe_occluded < s[1].mpjpe_occluded,
+        "stage 3 must lower the joint error on occluded frames: {table}"
+    );
     for (k, x) in s.iter().enumerate().skip(1) {
-        assert!(x.non_collision >= s[0].non_collision - 1e-9, "stage {} non-collision worse than stage 1: {table}", k + 1);
+        assert!(
+            x.non_collision >= s[0].non_collision - 1e-9,
+            "stage {} non-collision worse than stage 1: {table}",
+            k + 1
+        );
     }
     eprintln!("{table}");
 
     // resume: everything is reused; a changed configuration is refused for the windows
-    let again = pipeline::run(&problem, &cfg, &PipelineOptions { resume: true, ..opts.clone() }, &mut |_| {}).unwrap();
+    let again = pipeline::run(
+        &problem,
+        &cfg,
+        &PipelineOptions {
+            resume: true,
+            ..opts.clone()
+        },
+        &mut |_| {},
+    )
+    .unwrap();
     assert!(again.iter().all(|r| r.reused));
-    let a = Vec::<f64>::try_from(&again[2].params.transl.reshape([-1]).to_kind(Kind::Double)).unwrap();
-    let b = Vec::<f64>::try_from(&results[2].params.transl.reshape([-1]).to_kind(Kind::Double)).unwrap();
+    let a =
+        Vec::<f64>::try_from(&again[2].params.transl.reshape([-1]).to_kind(Kind::Double)).unwrap();
+    let b = Vec::<f64>::try_from(&results[2].params.transl.reshape([-1]).to_kind(Kind::Double))
+        .unwrap();
     assert_eq!(a, b);
     // an interrupted stage 3: drop its result and the last window; resume recomputes only that
     std::fs::remove_file(out.join("stage3/params.npz")).unwrap();
     std::fs::remove_file(out.join("stage3/signature.json")).unwrap();
     let last = results[2].windows.len() - 1;
     std::fs::remove_file(out.join(format!("stage3/windows/w{last:04}.json"))).unwrap();
-    let resumed = pipeline::run(&problem, &cfg, &PipelineOptions { stages: vec![3], resume: true, ..opts.clone() }, &mut |_| {}).unwrap();
+    let resumed = pipeline::run(
+        &problem,
+        &cfg,
+        &PipelineOptions {
+            stages: vec![Stage::Three],
+            resume: true,
+            ..opts.clone()
+        },
+        &mut |_| {},
+    )
+    .unwrap();
     let w = &resumed[0].windows;
     assert!(w[..last].iter().all(|x| x.resumed) && !w[last].resumed);
-    let c = Vec::<f64>::try_from(&resumed[0].params.transl.reshape([-1]).to_kind(Kind::Double)).unwrap();
-    let diff = a.iter().zip(&c).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let c = Vec::<f64>::try_from(&resumed[0].params.transl.reshape([-1]).to_kind(Kind::Double))
+        .unwrap();
+    let diff = a
+        .iter()
+        .zip(&c)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
     assert!(diff < 1e-5, "resumed stage 3 differs by {diff} m");
 }
 
@@ -109,7 +217,12 @@ fn each_stage_does_its_job() {
 fn bad_inputs_name_the_file() {
     let dir = tempfile::tempdir().unwrap();
     // not a recording
-    let e = Problem::load(&dir.path().join("recordings/Nope_00001_01"), &assets(), Device::Cpu).unwrap_err();
+    let e = Problem::load(
+        &dir.path().join("recordings/Nope_00001_01"),
+        &assets(),
+        Device::Cpu,
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("Nope_00001_01"), "{e}");
     // a recording with a body-assets folder that lacks the marker sets
     let mut so = synth_options("floor", &dir.path().join("data"));
@@ -127,11 +240,21 @@ fn bad_inputs_name_the_file() {
     a.infill_stats = None;
     let problem = Problem::load(&rec, &a, Device::Cpu).unwrap();
     let cfg = Preset::Demo.config().unwrap();
-    let opts = PipelineOptions { out: dir.path().join("fit"), stages: vec![2], resume: false };
+    let opts = PipelineOptions {
+        out: dir.path().join("fit"),
+        stages: vec![Stage::Two],
+        resume: false,
+    };
     let e = pipeline::run(&problem, &cfg, &opts, &mut |_| {}).unwrap_err();
-    assert!(matches!(e, FitError::Input { .. }) && e.to_string().contains("stage1"), "{e}");
+    assert!(
+        matches!(e, FitError::Input { .. }) && e.to_string().contains("stage1"),
+        "{e}"
+    );
     let mut a = assets();
     a.infill_stats = None;
     let e = Problem::load(&rec, &a, Device::Cpu).unwrap_err();
-    assert!(e.to_string().contains("infill_prior.safetensors") && e.to_string().contains("statistics"), "{e}");
+    assert!(
+        e.to_string().contains("infill_prior.safetensors") && e.to_string().contains("statistics"),
+        "{e}"
+    );
 }

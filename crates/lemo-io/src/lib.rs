@@ -3,7 +3,23 @@
 //!
 //! Arrays are read eagerly into [`Array`]: a shape and typed data in C order (Fortran-ordered
 //! arrays are transposed on read). Object arrays (pickles, e.g. SMPL-X's `joint2num`) are skipped
-//! and listed in [`Npz::skipped`].
+//! and listed in [`Npz::skipped`].//!
+//! ```
+//! use lemo_io::{Array, Dim, Npz, NpzWriter};
+//! let dir = std::env::temp_dir().join(format!("lemo-io-doc-{}", std::process::id()));
+//! std::fs::create_dir_all(&dir)?;
+//! let path = dir.join("a.npz");
+//! let mut w = NpzWriter::new();
+//! w.add("trans", Array::f64(&[2, 3], vec![0.0, 0.1, 0.9, 0.0, 0.2, 0.9]));
+//! w.write(&path)?; // atomic: the file appears whole or not at all
+//! let (shape, values) = Npz::open(&path)?.f64("trans", &[Dim::Any, Dim::Is(3)])?;
+//! assert_eq!((shape, values[4]), (vec![2, 3], 0.2));
+//! // errors name the file, the key and what was expected
+//! let e = Npz::open(&path)?.f64("trans", &[Dim::Any, Dim::Is(4)]).unwrap_err().to_string();
+//! assert!(e.contains("a.npz") && e.contains("`trans`"));
+//! # std::fs::remove_dir_all(&dir)?;
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -14,8 +30,9 @@ use std::path::{Path, PathBuf};
 use npyz::{DType, TypeChar, WriterBuilder};
 
 mod atomic;
-pub mod reference;
+pub mod axes;
 pub use atomic::{write_atomic, write_atomic_bytes};
+pub use axes::UpAxis;
 
 /// Errors of this crate. Every variant names the file and, where there is one, the key.
 #[derive(Debug, thiserror::Error)]
@@ -25,15 +42,38 @@ pub enum IoError {
     #[error("{path}: not a valid .npy/.npz file: {message}")]
     Format { path: PathBuf, message: String },
     #[error("{path}: missing key `{key}` (keys found: {found})")]
-    MissingKey { path: PathBuf, key: String, found: String },
+    MissingKey {
+        path: PathBuf,
+        key: String,
+        found: String,
+    },
     #[error("{path}: key `{key}` has shape {found:?}, expected {expected}")]
-    ShapeMismatch { path: PathBuf, key: String, expected: String, found: Vec<usize> },
+    ShapeMismatch {
+        path: PathBuf,
+        key: String,
+        expected: String,
+        found: Vec<usize>,
+    },
     #[error("{path}: key `{key}` has dtype {found}, expected {expected}")]
-    DType { path: PathBuf, key: String, expected: String, found: String },
+    DType {
+        path: PathBuf,
+        key: String,
+        expected: String,
+        found: String,
+    },
     #[error("{path}: key `{key}` holds a non-finite value ({value}) at flat index {index}")]
-    NonFinite { path: PathBuf, key: String, index: usize, value: f64 },
+    NonFinite {
+        path: PathBuf,
+        key: String,
+        index: usize,
+        value: f64,
+    },
     #[error("{path}: key `{key}`: {message}")]
-    Invalid { path: PathBuf, key: String, message: String },
+    Invalid {
+        path: PathBuf,
+        key: String,
+        message: String,
+    },
 }
 
 pub type Result<T, E = IoError> = std::result::Result<T, E>;
@@ -98,27 +138,45 @@ pub struct Array {
 impl Array {
     pub fn f32(shape: &[usize], data: Vec<f32>) -> Array {
         debug_assert_eq!(shape.iter().product::<usize>(), data.len());
-        Array { shape: shape.to_vec(), data: Data::F32(data) }
+        Array {
+            shape: shape.to_vec(),
+            data: Data::F32(data),
+        }
     }
     pub fn f64(shape: &[usize], data: Vec<f64>) -> Array {
         debug_assert_eq!(shape.iter().product::<usize>(), data.len());
-        Array { shape: shape.to_vec(), data: Data::F64(data) }
+        Array {
+            shape: shape.to_vec(),
+            data: Data::F64(data),
+        }
     }
     pub fn i64(shape: &[usize], data: Vec<i64>) -> Array {
         debug_assert_eq!(shape.iter().product::<usize>(), data.len());
-        Array { shape: shape.to_vec(), data: Data::I64(data) }
+        Array {
+            shape: shape.to_vec(),
+            data: Data::I64(data),
+        }
     }
     pub fn bool(shape: &[usize], data: Vec<bool>) -> Array {
         debug_assert_eq!(shape.iter().product::<usize>(), data.len());
-        Array { shape: shape.to_vec(), data: Data::Bool(data) }
+        Array {
+            shape: shape.to_vec(),
+            data: Data::Bool(data),
+        }
     }
     /// A 0-d string array (as numpy writes `np.array("male")`).
     pub fn string(s: &str) -> Array {
-        Array { shape: vec![], data: Data::Str(vec![s.to_string()]) }
+        Array {
+            shape: vec![],
+            data: Data::Str(vec![s.to_string()]),
+        }
     }
     /// A 0-d float64 scalar.
     pub fn scalar(x: f64) -> Array {
-        Array { shape: vec![], data: Data::F64(vec![x]) }
+        Array {
+            shape: vec![],
+            data: Data::F64(vec![x]),
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -147,10 +205,19 @@ impl Array {
     pub fn to_i64(&self) -> Option<Vec<i64>> {
         Some(match &self.data {
             Data::I64(v) => v.clone(),
-            Data::U64(v) => v.iter().map(|&x| i64::try_from(x).ok()).collect::<Option<_>>()?,
+            Data::U64(v) => v
+                .iter()
+                .map(|&x| i64::try_from(x).ok())
+                .collect::<Option<_>>()?,
             Data::Bool(v) => v.iter().map(|&x| i64::from(x)).collect(),
-            Data::F64(v) => v.iter().map(|&x| (x.fract() == 0.0).then_some(x as i64)).collect::<Option<_>>()?,
-            Data::F32(v) => v.iter().map(|&x| (x.fract() == 0.0).then_some(x as i64)).collect::<Option<_>>()?,
+            Data::F64(v) => v
+                .iter()
+                .map(|&x| (x.fract() == 0.0).then_some(x as i64))
+                .collect::<Option<_>>()?,
+            Data::F32(v) => v
+                .iter()
+                .map(|&x| (x.fract() == 0.0).then_some(x as i64))
+                .collect::<Option<_>>()?,
             Data::Str(_) => return None,
         })
     }
@@ -170,7 +237,9 @@ pub fn describe_shape(dims: &[Dim]) -> String {
         .enumerate()
         .map(|(i, d)| match d {
             Dim::Is(n) => n.to_string(),
-            Dim::Any => ["N", "M", "K", "L"].get(i).map_or("_".to_string(), |s| s.to_string()),
+            Dim::Any => ["N", "M", "K", "L"]
+                .get(i)
+                .map_or("_".to_string(), |s| s.to_string()),
         })
         .collect();
     format!("[{}]", parts.join(", "))
@@ -197,19 +266,30 @@ impl Npz {
     /// Reads every non-object array of an `.npz` file.
     pub fn open(path: impl AsRef<Path>) -> Result<Npz> {
         let path = path.as_ref().to_path_buf();
-        let file = fs::File::open(&path).map_err(|source| IoError::Io { path: path.clone(), source })?;
+        let file = fs::File::open(&path).map_err(|source| IoError::Io {
+            path: path.clone(),
+            source,
+        })?;
         Self::from_reader(io::BufReader::new(file), &path)
     }
 
     /// Reads an `.npz` archive from any seekable reader; `path` is used in messages.
     pub fn from_reader<R: Read + Seek>(reader: R, path: &Path) -> Result<Npz> {
-        let fmt = |message: String| IoError::Format { path: path.to_path_buf(), message };
-        let mut archive = zip::ZipArchive::new(reader).map_err(|e| fmt(format!("not a zip archive ({e})")))?;
+        let fmt = |message: String| IoError::Format {
+            path: path.to_path_buf(),
+            message,
+        };
+        let mut archive =
+            zip::ZipArchive::new(reader).map_err(|e| fmt(format!("not a zip archive ({e})")))?;
         let mut arrays = BTreeMap::new();
         let mut skipped = Vec::new();
         for i in 0..archive.len() {
-            let entry = archive.by_index(i).map_err(|e| fmt(format!("zip entry {i}: {e}")))?;
-            let Some(name) = entry.name().strip_suffix(".npy").map(str::to_string) else { continue };
+            let entry = archive
+                .by_index(i)
+                .map_err(|e| fmt(format!("zip entry {i}: {e}")))?;
+            let Some(name) = entry.name().strip_suffix(".npy").map(str::to_string) else {
+                continue;
+            };
             let npy = npyz::NpyFile::new(entry).map_err(|e| fmt(format!("entry `{name}`: {e}")))?;
             match read_npy_file(npy, path, &name)? {
                 Some(a) => {
@@ -218,7 +298,11 @@ impl Npz {
                 None => skipped.push(name),
             }
         }
-        Ok(Npz { path: path.to_path_buf(), arrays, skipped })
+        Ok(Npz {
+            path: path.to_path_buf(),
+            arrays,
+            skipped,
+        })
     }
 
     pub fn keys(&self) -> impl Iterator<Item = &str> {
@@ -232,7 +316,11 @@ impl Npz {
     fn keys_list(&self) -> String {
         let mut all: Vec<&str> = self.keys().collect();
         all.extend(self.skipped.iter().map(String::as_str));
-        if all.is_empty() { "none".to_string() } else { all.join(", ") }
+        if all.is_empty() {
+            "none".to_string()
+        } else {
+            all.join(", ")
+        }
     }
 
     /// The array under `key`, or an error listing the keys present.
@@ -261,7 +349,9 @@ impl Npz {
     /// Numeric data of `key` as f64, shape-checked and checked to be finite.
     pub fn f64(&self, key: &str, dims: &[Dim]) -> Result<(Vec<usize>, Vec<f64>)> {
         let a = self.check_shape(key, dims)?;
-        let v = a.to_f64().ok_or_else(|| self.dtype_err(key, "a numeric dtype", a))?;
+        let v = a
+            .to_f64()
+            .ok_or_else(|| self.dtype_err(key, "a numeric dtype", a))?;
         self.check_finite(key, &v)?;
         Ok((a.shape.clone(), v))
     }
@@ -269,7 +359,9 @@ impl Npz {
     /// Integer data of `key`, shape-checked.
     pub fn i64(&self, key: &str, dims: &[Dim]) -> Result<(Vec<usize>, Vec<i64>)> {
         let a = self.check_shape(key, dims)?;
-        let v = a.to_i64().ok_or_else(|| self.dtype_err(key, "an integer dtype", a))?;
+        let v = a
+            .to_i64()
+            .ok_or_else(|| self.dtype_err(key, "an integer dtype", a))?;
         Ok((a.shape.clone(), v))
     }
 
@@ -284,7 +376,9 @@ impl Npz {
                 found: a.shape.clone(),
             });
         }
-        let v = a.to_f64().ok_or_else(|| self.dtype_err(key, "a number", a))?;
+        let v = a
+            .to_f64()
+            .ok_or_else(|| self.dtype_err(key, "a number", a))?;
         self.check_finite(key, &v)?;
         Ok(v[0])
     }
@@ -316,7 +410,12 @@ impl Npz {
 /// Errors on the first NaN or infinity in `values`, naming `path` and `key`.
 pub fn check_finite(path: &Path, key: &str, values: &[f64]) -> Result<()> {
     match values.iter().position(|x| !x.is_finite()) {
-        Some(index) => Err(IoError::NonFinite { path: path.to_path_buf(), key: key.to_string(), index, value: values[index] }),
+        Some(index) => Err(IoError::NonFinite {
+            path: path.to_path_buf(),
+            key: key.to_string(),
+            index,
+            value: values[index],
+        }),
         None => Ok(()),
     }
 }
@@ -324,9 +423,14 @@ pub fn check_finite(path: &Path, key: &str, values: &[f64]) -> Result<()> {
 /// Reads one `.npy` file.
 pub fn read_npy(path: impl AsRef<Path>) -> Result<Array> {
     let path = path.as_ref();
-    let file = fs::File::open(path).map_err(|source| IoError::Io { path: path.to_path_buf(), source })?;
-    let npy = npyz::NpyFile::new(io::BufReader::new(file))
-        .map_err(|e| IoError::Format { path: path.to_path_buf(), message: e.to_string() })?;
+    let file = fs::File::open(path).map_err(|source| IoError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let npy = npyz::NpyFile::new(io::BufReader::new(file)).map_err(|e| IoError::Format {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
     read_npy_file(npy, path, "array")?.ok_or_else(|| IoError::DType {
         path: path.to_path_buf(),
         key: "array".to_string(),
@@ -342,43 +446,84 @@ fn read_npy_file<R: Read>(npy: npyz::NpyFile<R>, path: &Path, key: &str) -> Resu
     let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
     let fortran = npy.order() == npyz::Order::Fortran;
     let dtype = npy.dtype();
-    let bad = |message: String| IoError::Format { path: path.to_path_buf(), message: format!("entry `{key}`: {message}") };
+    let bad = |message: String| IoError::Format {
+        path: path.to_path_buf(),
+        message: format!("entry `{key}`: {message}"),
+    };
     let unsupported = || IoError::DType {
         path: path.to_path_buf(),
         key: key.to_string(),
         expected: "bool, int, uint, float32/64 or string".to_string(),
         found: dtype.descr(),
     };
-    let DType::Plain(ts) = &dtype else { return Err(unsupported()) };
+    let DType::Plain(ts) = &dtype else {
+        return Err(unsupported());
+    };
     let size = ts.size_field();
     let data = match (ts.type_char(), size) {
         (TypeChar::Float, 8) => Data::F64(npy.into_vec::<f64>().map_err(|e| bad(e.to_string()))?),
         (TypeChar::Float, 4) => Data::F32(npy.into_vec::<f32>().map_err(|e| bad(e.to_string()))?),
         (TypeChar::Float, 2) => return Err(unsupported()),
         (TypeChar::Int, 8) => Data::I64(npy.into_vec::<i64>().map_err(|e| bad(e.to_string()))?),
-        (TypeChar::Int, 4) => Data::I64(to_i64(npy.into_vec::<i32>().map_err(|e| bad(e.to_string()))?)),
-        (TypeChar::Int, 2) => Data::I64(to_i64(npy.into_vec::<i16>().map_err(|e| bad(e.to_string()))?)),
-        (TypeChar::Int, 1) => Data::I64(to_i64(npy.into_vec::<i8>().map_err(|e| bad(e.to_string()))?)),
+        (TypeChar::Int, 4) => Data::I64(to_i64(
+            npy.into_vec::<i32>().map_err(|e| bad(e.to_string()))?,
+        )),
+        (TypeChar::Int, 2) => Data::I64(to_i64(
+            npy.into_vec::<i16>().map_err(|e| bad(e.to_string()))?,
+        )),
+        (TypeChar::Int, 1) => Data::I64(to_i64(
+            npy.into_vec::<i8>().map_err(|e| bad(e.to_string()))?,
+        )),
         (TypeChar::Uint, 8) => Data::U64(npy.into_vec::<u64>().map_err(|e| bad(e.to_string()))?),
-        (TypeChar::Uint, 4) => Data::I64(to_i64(npy.into_vec::<u32>().map_err(|e| bad(e.to_string()))?)),
-        (TypeChar::Uint, 2) => Data::I64(to_i64(npy.into_vec::<u16>().map_err(|e| bad(e.to_string()))?)),
-        (TypeChar::Uint, 1) => Data::I64(to_i64(npy.into_vec::<u8>().map_err(|e| bad(e.to_string()))?)),
+        (TypeChar::Uint, 4) => Data::I64(to_i64(
+            npy.into_vec::<u32>().map_err(|e| bad(e.to_string()))?,
+        )),
+        (TypeChar::Uint, 2) => Data::I64(to_i64(
+            npy.into_vec::<u16>().map_err(|e| bad(e.to_string()))?,
+        )),
+        (TypeChar::Uint, 1) => Data::I64(to_i64(
+            npy.into_vec::<u8>().map_err(|e| bad(e.to_string()))?,
+        )),
         (TypeChar::Bool, 1) => Data::Bool(npy.into_vec::<bool>().map_err(|e| bad(e.to_string()))?),
         (TypeChar::UnicodeStr, _) => {
             let v: Vec<Vec<char>> = npy.into_vec().map_err(|e| bad(e.to_string()))?;
-            Data::Str(v.into_iter().map(|c| c.into_iter().collect::<String>().trim_end_matches('\0').to_string()).collect())
+            Data::Str(
+                v.into_iter()
+                    .map(|c| {
+                        c.into_iter()
+                            .collect::<String>()
+                            .trim_end_matches('\0')
+                            .to_string()
+                    })
+                    .collect(),
+            )
         }
         (TypeChar::ByteStr, _) => {
             let v: Vec<Vec<u8>> = npy.into_vec().map_err(|e| bad(e.to_string()))?;
-            Data::Str(v.into_iter().map(|b| String::from_utf8_lossy(&b).trim_end_matches('\0').to_string()).collect())
+            Data::Str(
+                v.into_iter()
+                    .map(|b| {
+                        String::from_utf8_lossy(&b)
+                            .trim_end_matches('\0')
+                            .to_string()
+                    })
+                    .collect(),
+            )
         }
         _ => return Err(unsupported()),
     };
     let expected: usize = shape.iter().product();
     if data.len() != expected {
-        return Err(bad(format!("holds {} values for shape {shape:?}", data.len())));
+        return Err(bad(format!(
+            "holds {} values for shape {shape:?}",
+            data.len()
+        )));
     }
-    let data = if fortran && shape.len() > 1 { data.permute(&fortran_to_c(&shape)) } else { data };
+    let data = if fortran && shape.len() > 1 {
+        data.permute(&fortran_to_c(&shape))
+    } else {
+        data
+    };
     Ok(Some(Array { shape, data }))
 }
 
@@ -435,7 +580,8 @@ impl NpzWriter {
                 .last_modified_time(zip::DateTime::default())
                 .large_file(true);
             for (name, a) in &self.arrays {
-                zip.start_file(format!("{name}.npy"), opts).map_err(io::Error::other)?;
+                zip.start_file(format!("{name}.npy"), opts)
+                    .map_err(io::Error::other)?;
                 let mut buf = Vec::new();
                 write_npy_to(&mut buf, a)?;
                 zip.write_all(&buf)?;
@@ -448,7 +594,10 @@ impl NpzWriter {
     /// Writes the archive atomically (temporary file in the same folder, then rename).
     pub fn write(&self, path: impl AsRef<Path>) -> Result<()> {
         let path = path.as_ref();
-        let bytes = self.to_bytes().map_err(|source| IoError::Io { path: path.to_path_buf(), source })?;
+        let bytes = self.to_bytes().map_err(|source| IoError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         write_atomic_bytes(path, &bytes)
     }
 }
@@ -457,7 +606,10 @@ impl NpzWriter {
 pub fn write_npy(path: impl AsRef<Path>, array: &Array) -> Result<()> {
     let path = path.as_ref();
     let mut buf = Vec::new();
-    write_npy_to(&mut buf, array).map_err(|source| IoError::Io { path: path.to_path_buf(), source })?;
+    write_npy_to(&mut buf, array).map_err(|source| IoError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     write_atomic_bytes(path, &buf)
 }
 
@@ -465,7 +617,11 @@ fn write_npy_to<W: Write>(w: &mut W, a: &Array) -> io::Result<()> {
     let shape: Vec<u64> = a.shape.iter().map(|&d| d as u64).collect();
     macro_rules! plain {
         ($t:ty, $v:expr) => {{
-            let mut wr = npyz::WriteOptions::<$t>::new().default_dtype().shape(&shape).writer(&mut *w).begin_nd()?;
+            let mut wr = npyz::WriteOptions::<$t>::new()
+                .default_dtype()
+                .shape(&shape)
+                .writer(&mut *w)
+                .begin_nd()?;
             wr.extend($v.iter().copied())?;
             wr.finish()?;
         }};
@@ -477,9 +633,18 @@ fn write_npy_to<W: Write>(w: &mut W, a: &Array) -> io::Result<()> {
         Data::U64(v) => plain!(u64, v),
         Data::Bool(v) => plain!(bool, v),
         Data::Str(v) => {
-            let width = v.iter().map(|s| s.chars().count()).max().unwrap_or(0).max(1);
+            let width = v
+                .iter()
+                .map(|s| s.chars().count())
+                .max()
+                .unwrap_or(0)
+                .max(1);
             let dtype = DType::Plain(format!("<U{width}").parse().map_err(io::Error::other)?);
-            let mut wr = npyz::WriteOptions::<Vec<char>>::new().dtype(dtype).shape(&shape).writer(&mut *w).begin_nd()?;
+            let mut wr = npyz::WriteOptions::<Vec<char>>::new()
+                .dtype(dtype)
+                .shape(&shape)
+                .writer(&mut *w)
+                .begin_nd()?;
             for s in v {
                 wr.push(&s.chars().collect::<Vec<char>>())?;
             }

@@ -45,7 +45,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let load_s = t_load.elapsed().as_secs_f64();
     let a = Sequences::new(&files[0], &a, &sa)?;
     let b = Sequences::new(&files[1], &b, &sb)?;
-    let cfg = PsklConfig { fps, threads, ..Default::default() };
+    let cfg = PsklConfig {
+        fps,
+        threads,
+        ..Default::default()
+    };
     let mut times = Vec::new();
     let mut result = None;
     for _ in 0..repeats {
@@ -56,7 +60,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let r = result.ok_or("no repeat ran")?;
     times.sort_by(f64::total_cmp);
-    let threads_used = if threads == 0 { std::thread::available_parallelism().map(|t| t.get()).unwrap_or(1) } else { threads };
+    let threads_used = if threads == 0 {
+        std::thread::available_parallelism()
+            .map(|t| t.get())
+            .unwrap_or(1)
+    } else {
+        threads
+    };
     println!(
         "{}",
         serde_json::json!({

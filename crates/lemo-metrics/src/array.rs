@@ -25,10 +25,19 @@ impl<'a> Track<'a> {
         }
         check_len(name, data.len(), shape)?;
         if shape[0] == 0 || shape[1] == 0 {
-            return Err(MetricsError::Empty { input: name.to_string(), what: format!("shape {shape:?}") });
+            return Err(MetricsError::Empty {
+                input: name.to_string(),
+                what: format!("shape {shape:?}"),
+            });
         }
         check_finite(name, data)?;
-        Ok(Track { name, data, frames: shape[0], points: shape[1], dim })
+        Ok(Track {
+            name,
+            data,
+            frames: shape[0],
+            points: shape[1],
+            dim,
+        })
     }
 
     pub fn name(&self) -> &'a str {
@@ -70,7 +79,11 @@ impl<'a> Track<'a> {
     /// Fails unless there are at least `min` frames.
     pub fn check_min_frames(&self, min: usize) -> Result<()> {
         if self.frames < min {
-            return Err(MetricsError::TooFewFrames { input: self.name.to_string(), frames: self.frames, min });
+            return Err(MetricsError::TooFewFrames {
+                input: self.name.to_string(),
+                frames: self.frames,
+                min,
+            });
         }
         Ok(())
     }
@@ -120,12 +133,25 @@ impl<'a, S: Sample> Sequences<'a, S> {
         };
         check_len(name, data.len(), shape)?;
         if n == 0 || points == 0 {
-            return Err(MetricsError::Empty { input: name.to_string(), what: format!("shape {shape:?}") });
+            return Err(MetricsError::Empty {
+                input: name.to_string(),
+                what: format!("shape {shape:?}"),
+            });
         }
         if let Some(index) = data.iter().position(|v| !v.to_f64().is_finite()) {
-            return Err(MetricsError::NonFinite { input: name.to_string(), index, value: data[index].to_f64() });
+            return Err(MetricsError::NonFinite {
+                input: name.to_string(),
+                index,
+                value: data[index].to_f64(),
+            });
         }
-        Ok(Sequences { name, data, n, frames, points })
+        Ok(Sequences {
+            name,
+            data,
+            n,
+            frames,
+            points,
+        })
     }
 
     pub fn name(&self) -> &'a str {

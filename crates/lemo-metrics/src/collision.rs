@@ -1,16 +1,16 @@
-//! The non-collision score (lemo-prox-fitting.md §4.3, after PLACE's evaluation).
+//! The non-collision score (docs/method.md §8.3, after PLACE's evaluation).
 //!
 //! Per frame, the scene SDF (metres, negative inside geometry) is sampled at every body vertex by the
 //! caller (the scene crate). The frame scores 1 if no vertex has SDF < 0, else the fraction of
 //! vertices with SDF ≥ 0. The score is the mean over frames; 1 means no penetration at all.
 //! The companion contact ratio is the fraction of frames with at least one vertex at SDF < 0.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{MetricsError, Result, check_finite, check_len};
 
 /// The result over all frames.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NonCollision {
     /// Mean of the per-frame scores, in [0, 1].
     pub score: f64,
@@ -32,7 +32,12 @@ pub struct NonCollisionAccumulator {
 impl NonCollisionAccumulator {
     /// `input` names the data in error messages.
     pub fn new(input: &str) -> Self {
-        NonCollisionAccumulator { input: input.to_string(), vertices: None, per_frame: Vec::new(), penetrating: 0 }
+        NonCollisionAccumulator {
+            input: input.to_string(),
+            vertices: None,
+            per_frame: Vec::new(),
+            penetrating: 0,
+        }
     }
 
     /// Scores one frame from the SDF values at its vertices; every frame needs the same vertex count.
@@ -40,7 +45,10 @@ impl NonCollisionAccumulator {
         let frame = self.per_frame.len();
         let name = format!("{} (frame {frame})", self.input);
         if sdf.is_empty() {
-            return Err(MetricsError::Empty { input: name, what: "no SDF values".into() });
+            return Err(MetricsError::Empty {
+                input: name,
+                what: "no SDF values".into(),
+            });
         }
         if let Some(v) = self.vertices
             && v != sdf.len()
@@ -66,7 +74,10 @@ impl NonCollisionAccumulator {
 
     pub fn finish(self) -> Result<NonCollision> {
         if self.per_frame.is_empty() {
-            return Err(MetricsError::Empty { input: self.input, what: "no frames".into() });
+            return Err(MetricsError::Empty {
+                input: self.input,
+                what: "no frames".into(),
+            });
         }
         let n = self.per_frame.len() as f64;
         Ok(NonCollision {
@@ -78,11 +89,19 @@ impl NonCollisionAccumulator {
 }
 
 /// Non-collision from SDF values `[T, V]` row-major.
-pub fn non_collision(input: &str, sdf: &[f64], frames: usize, vertices: usize) -> Result<NonCollision> {
+pub fn non_collision(
+    input: &str,
+    sdf: &[f64],
+    frames: usize,
+    vertices: usize,
+) -> Result<NonCollision> {
     check_len(input, sdf.len(), &[frames, vertices])?;
     let mut acc = NonCollisionAccumulator::new(input);
     if vertices == 0 {
-        return Err(MetricsError::Empty { input: input.to_string(), what: "zero vertices".into() });
+        return Err(MetricsError::Empty {
+            input: input.to_string(),
+            what: "zero vertices".into(),
+        });
     }
     for row in sdf.chunks_exact(vertices) {
         acc.push_frame(row)?;
@@ -92,13 +111,22 @@ pub fn non_collision(input: &str, sdf: &[f64], frames: usize, vertices: usize) -
 
 /// Non-collision with the SDF sampled on demand: `sample(t, out)` fills `out` (length `vertices`) with
 /// the SDF at frame `t`'s vertices, or returns an error that is passed on unchanged.
-pub fn non_collision_with<E, F>(input: &str, frames: usize, vertices: usize, mut sample: F) -> std::result::Result<NonCollision, E>
+pub fn non_collision_with<E, F>(
+    input: &str,
+    frames: usize,
+    vertices: usize,
+    mut sample: F,
+) -> std::result::Result<NonCollision, E>
 where
     E: From<MetricsError>,
     F: FnMut(usize, &mut [f64]) -> std::result::Result<(), E>,
 {
     if vertices == 0 {
-        return Err(MetricsError::Empty { input: input.to_string(), what: "zero vertices".into() }.into());
+        return Err(MetricsError::Empty {
+            input: input.to_string(),
+            what: "zero vertices".into(),
+        }
+        .into());
     }
     let mut acc = NonCollisionAccumulator::new(input);
     let mut buf = vec![0.0; vertices];

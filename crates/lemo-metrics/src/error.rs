@@ -7,16 +7,33 @@ use thiserror::Error;
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum MetricsError {
     #[error("{input}: expected shape {expected}, found {found:?}")]
-    ShapeMismatch { input: String, expected: String, found: Vec<usize> },
+    ShapeMismatch {
+        input: String,
+        expected: String,
+        found: Vec<usize>,
+    },
 
     #[error("{input}: {len} values do not fill the shape {shape:?} (needs {needed})")]
-    LengthMismatch { input: String, shape: Vec<usize>, len: usize, needed: usize },
+    LengthMismatch {
+        input: String,
+        shape: Vec<usize>,
+        len: usize,
+        needed: usize,
+    },
 
     #[error("{input}: {frames} frames, but this metric needs at least {min}")]
-    TooFewFrames { input: String, frames: usize, min: usize },
+    TooFewFrames {
+        input: String,
+        frames: usize,
+        min: usize,
+    },
 
     #[error("{input}: non-finite value {value} at flat index {index}")]
-    NonFinite { input: String, index: usize, value: f64 },
+    NonFinite {
+        input: String,
+        index: usize,
+        value: f64,
+    },
 
     #[error("{input}: empty input ({what})")]
     Empty { input: String, what: String },
@@ -25,10 +42,11 @@ pub enum MetricsError {
     InvalidParameter { name: String, message: String },
 
     #[error("{input}: index {index} out of range (must be < {bound})")]
-    IndexOutOfRange { input: String, index: usize, bound: usize },
-
-    #[error("report {path}: {message}")]
-    Report { path: String, message: String },
+    IndexOutOfRange {
+        input: String,
+        index: usize,
+        bound: usize,
+    },
 }
 
 pub type Result<T> = std::result::Result<T, MetricsError>;
@@ -36,7 +54,11 @@ pub type Result<T> = std::result::Result<T, MetricsError>;
 /// Fails on the first NaN or infinity in `values`.
 pub fn check_finite(input: &str, values: &[f64]) -> Result<()> {
     match values.iter().position(|v| !v.is_finite()) {
-        Some(index) => Err(MetricsError::NonFinite { input: input.to_string(), index, value: values[index] }),
+        Some(index) => Err(MetricsError::NonFinite {
+            input: input.to_string(),
+            index,
+            value: values[index],
+        }),
         None => Ok(()),
     }
 }
@@ -69,7 +91,10 @@ pub fn check_positive(name: &str, value: f64) -> Result<()> {
 /// A finite parameter of any sign (floor height, thresholds that may be zero).
 pub fn check_finite_param(name: &str, value: f64) -> Result<()> {
     if !value.is_finite() {
-        return Err(MetricsError::InvalidParameter { name: name.to_string(), message: format!("must be finite, got {value}") });
+        return Err(MetricsError::InvalidParameter {
+            name: name.to_string(),
+            message: format!("must be finite, got {value}"),
+        });
     }
     Ok(())
 }

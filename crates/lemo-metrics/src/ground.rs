@@ -6,40 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::array::Track;
 use crate::error::{MetricsError, Result, check_finite_param, check_len, check_positive};
 
-/// Which world axis points up. The floor is the plane `p[up] = floor_height_m`; the other two axes
-/// span the horizontal plane.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum UpAxis {
-    X,
-    Y,
-    Z,
-}
-
-impl UpAxis {
-    pub fn index(self) -> usize {
-        match self {
-            UpAxis::X => 0,
-            UpAxis::Y => 1,
-            UpAxis::Z => 2,
-        }
-    }
-    /// The two horizontal axes.
-    pub fn horizontal(self) -> [usize; 2] {
-        match self {
-            UpAxis::X => [1, 2],
-            UpAxis::Y => [0, 2],
-            UpAxis::Z => [0, 1],
-        }
-    }
-    pub fn parse(s: &str) -> Result<UpAxis> {
-        match s.to_ascii_lowercase().as_str() {
-            "x" => Ok(UpAxis::X),
-            "y" => Ok(UpAxis::Y),
-            "z" => Ok(UpAxis::Z),
-            _ => Err(MetricsError::InvalidParameter { name: "up".into(), message: format!("expected x, y or z, got {s:?}") }),
-        }
-    }
-}
+pub use lemo_io::UpAxis;
 
 fn check_3d(track: &Track<'_>) -> Result<()> {
     if track.dim() != 3 {
@@ -54,7 +21,7 @@ fn check_3d(track: &Track<'_>) -> Result<()> {
 
 /// Foot-skating settings. Defaults: SMPL-X joints L ankle 7, L foot (toe) 10, R ankle 8, R foot 11;
 /// 0.10 m height and 0.10 m/s horizontal speed thresholds; 30 fps; z up, floor at 0.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SkatingConfig {
     pub fps: f64,
     pub up: UpAxis,
@@ -94,14 +61,17 @@ impl SkatingConfig {
         check_positive("toe_height_m", self.toe_height_m)?;
         check_finite_param("speed_mps", self.speed_mps)?;
         if self.speed_mps < 0.0 {
-            return Err(MetricsError::InvalidParameter { name: "speed_mps".into(), message: "must be >= 0".into() });
+            return Err(MetricsError::InvalidParameter {
+                name: "speed_mps".into(),
+                message: "must be >= 0".into(),
+            });
         }
         Ok(())
     }
 }
 
 /// Foot-skating ratios over the T − 1 frame steps.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Skating {
     /// Fraction of steps in which at least one foot skates (the headline number).
     pub ratio: f64,
@@ -121,18 +91,24 @@ pub fn foot_skating(joints: &Track<'_>, cfg: &SkatingConfig) -> Result<Skating> 
     joints.check_min_frames(2)?;
     for &j in cfg.left_foot.iter().chain(&cfg.right_foot) {
         if j >= joints.points() {
-            return Err(MetricsError::IndexOutOfRange { input: format!("{} (foot joint)", joints.name()), index: j, bound: joints.points() });
+            return Err(MetricsError::IndexOutOfRange {
+                input: format!("{} (foot joint)", joints.name()),
+                index: j,
+                bound: joints.points(),
+            });
         }
     }
     let up = cfg.up.index();
     let [h0, h1] = cfg.up.horizontal();
     let foot_skates = |t: usize, foot: [usize; 2]| {
-        foot.iter().zip([cfg.ankle_height_m, cfg.toe_height_m]).all(|(&j, thr)| {
-            let (p, q) = (joints.at(t, j), joints.at(t + 1, j));
-            let height = p[up] - cfg.floor_height_m;
-            let speed = ((q[h0] - p[h0]).powi(2) + (q[h1] - p[h1]).powi(2)).sqrt() * cfg.fps;
-            height < thr && speed > cfg.speed_mps
-        })
+        foot.iter()
+            .zip([cfg.ankle_height_m, cfg.toe_height_m])
+            .all(|(&j, thr)| {
+                let (p, q) = (joints.at(t, j), joints.at(t + 1, j));
+                let height = p[up] - cfg.floor_height_m;
+                let speed = ((q[h0] - p[h0]).powi(2) + (q[h1] - p[h1]).powi(2)).sqrt() * cfg.fps;
+                height < thr && speed > cfg.speed_mps
+            })
     };
     let steps = joints.frames() - 1;
     let (mut any, mut left, mut right, mut both) = (0usize, 0usize, 0usize, 0usize);
@@ -145,23 +121,36 @@ pub fn foot_skating(joints: &Track<'_>, cfg: &SkatingConfig) -> Result<Skating> 
         both += (l && r) as usize;
     }
     let n = steps as f64;
-    Ok(Skating { ratio: any as f64 / n, left_ratio: left as f64 / n, right_ratio: right as f64 / n, both_ratio: both as f64 / n, steps })
+    Ok(Skating {
+        ratio: any as f64 / n,
+        left_ratio: left as f64 / n,
+        right_ratio: right as f64 / n,
+        both_ratio: both as f64 / n,
+        steps,
+    })
 }
 
 /// The fit's skating next to the ground truth's own (ground truth skates too: mocap noise, the body
 /// model's fit to markers, the floor estimate).
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SkatingComparison {
     pub pred: Skating,
     pub gt: Skating,
 }
 
-pub fn foot_skating_vs_gt(pred: &Track<'_>, gt: &Track<'_>, cfg: &SkatingConfig) -> Result<SkatingComparison> {
-    Ok(SkatingComparison { pred: foot_skating(pred, cfg)?, gt: foot_skating(gt, cfg)? })
+pub fn foot_skating_vs_gt(
+    pred: &Track<'_>,
+    gt: &Track<'_>,
+    cfg: &SkatingConfig,
+) -> Result<SkatingComparison> {
+    Ok(SkatingComparison {
+        pred: foot_skating(pred, cfg)?,
+        gt: foot_skating(gt, cfg)?,
+    })
 }
 
 /// Ground penetration of a point set (body vertices, or joints) against the floor plane.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GroundPenetration {
     /// Fraction of frames whose lowest point is more than `tolerance_m` below the floor.
     pub frequency: f64,
@@ -176,25 +165,43 @@ pub struct GroundPenetration {
 
 /// Ground penetration: per frame, depth = `max(0, floor_height_m − min_j p_j[up])`; the frame
 /// penetrates when depth > `tolerance_m` (≥ 0).
-pub fn ground_penetration(points: &Track<'_>, up: UpAxis, floor_height_m: f64, tolerance_m: f64) -> Result<GroundPenetration> {
+pub fn ground_penetration(
+    points: &Track<'_>,
+    up: UpAxis,
+    floor_height_m: f64,
+    tolerance_m: f64,
+) -> Result<GroundPenetration> {
     check_3d(points)?;
     check_finite_param("floor_height_m", floor_height_m)?;
     check_finite_param("tolerance_m", tolerance_m)?;
     if tolerance_m < 0.0 {
-        return Err(MetricsError::InvalidParameter { name: "tolerance_m".into(), message: format!("must be >= 0, got {tolerance_m}") });
+        return Err(MetricsError::InvalidParameter {
+            name: "tolerance_m".into(),
+            message: format!("must be >= 0, got {tolerance_m}"),
+        });
     }
     let u = up.index();
     let per_frame: Vec<f64> = (0..points.frames())
         .map(|t| {
-            let low = (0..points.points()).map(|j| points.at(t, j)[u]).fold(f64::INFINITY, f64::min);
+            let low = (0..points.points())
+                .map(|j| points.at(t, j)[u])
+                .fold(f64::INFINITY, f64::min);
             (floor_height_m - low).max(0.0)
         })
         .collect();
-    let pen: Vec<f64> = per_frame.iter().copied().filter(|&d| d > tolerance_m).collect();
+    let pen: Vec<f64> = per_frame
+        .iter()
+        .copied()
+        .filter(|&d| d > tolerance_m)
+        .collect();
     let n = per_frame.len() as f64;
     Ok(GroundPenetration {
         frequency: pen.len() as f64 / n,
-        mean_depth_m: if pen.is_empty() { 0.0 } else { pen.iter().sum::<f64>() / pen.len() as f64 },
+        mean_depth_m: if pen.is_empty() {
+            0.0
+        } else {
+            pen.iter().sum::<f64>() / pen.len() as f64
+        },
         mean_depth_all_frames_m: per_frame.iter().sum::<f64>() / n,
         max_depth_m: per_frame.iter().copied().fold(0.0, f64::max),
         per_frame_depth_m: per_frame,
@@ -202,7 +209,7 @@ pub fn ground_penetration(points: &Track<'_>, up: UpAxis, floor_height_m: f64, t
 }
 
 /// Contact classification scores against ground-truth labels.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ContactScores {
     /// TP / (TP + FP); None when nothing is predicted in contact.
     pub precision: Option<f64>,
@@ -227,7 +234,10 @@ pub fn contact_scores(pred: &[bool], gt: &[bool]) -> Result<ContactScores> {
         });
     }
     if pred.is_empty() {
-        return Err(MetricsError::Empty { input: "pred contact labels".into(), what: "no labels".into() });
+        return Err(MetricsError::Empty {
+            input: "pred contact labels".into(),
+            what: "no labels".into(),
+        });
     }
     let (mut tp, mut fp, mut fneg, mut tn) = (0, 0, 0, 0);
     for (&p, &g) in pred.iter().zip(gt) {
@@ -275,15 +285,29 @@ pub fn contact_labels_from_motion(
     check_positive("speed_mps", speed_mps)?;
     points.check_min_frames(2)?;
     if let Some(&bad) = joints.iter().find(|&&j| j >= points.points()) {
-        return Err(MetricsError::IndexOutOfRange { input: points.name().to_string(), index: bad, bound: points.points() });
+        return Err(MetricsError::IndexOutOfRange {
+            input: points.name().to_string(),
+            index: bad,
+            bound: points.points(),
+        });
     }
     let t_max = points.frames();
     let mut out = Vec::with_capacity(t_max * joints.len());
     for t in 0..t_max {
-        let (a, b) = if t + 1 < t_max { (t, t + 1) } else { (t - 1, t) };
+        let (a, b) = if t + 1 < t_max {
+            (t, t + 1)
+        } else {
+            (t - 1, t)
+        };
         for &j in joints {
             let (p, q) = (points.at(a, j), points.at(b, j));
-            let speed = p.iter().zip(q).map(|(x, y)| (y - x) * (y - x)).sum::<f64>().sqrt() * fps;
+            let speed = p
+                .iter()
+                .zip(q)
+                .map(|(x, y)| (y - x) * (y - x))
+                .sum::<f64>()
+                .sqrt()
+                * fps;
             out.push(points.at(t, j)[up.index()] - floor_height_m < height_m && speed < speed_mps);
         }
     }

@@ -1,5 +1,5 @@
 //! 2DJE: the mean pixel distance between projected body joints and OpenPose keypoints
-//! (lemo-prox-fitting.md §4.1).
+//! (docs/method.md §8.1).
 //!
 //! Joint set: the 25 OpenPose BODY_25 keypoints, each taken from the SMPL-X joint that the
 //! fitting's joint mapper uses ([`SMPLX_TO_OPENPOSE_BODY25`]; smplx joint layout, 55–65 are the
@@ -8,27 +8,50 @@
 //! keypoint counts when its confidence is strictly above the threshold (default 0: every detected
 //! keypoint). 2DJE pools all valid (frame, joint) pairs: the mean over them, not a mean of per-frame means.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::array::Track;
 use crate::error::{MetricsError, Result, check_finite, check_finite_param, check_len};
 
 /// For each OpenPose BODY_25 keypoint, the index of the SMPL-X joint it is compared with.
-pub const SMPLX_TO_OPENPOSE_BODY25: [usize; 25] =
-    [55, 12, 17, 19, 21, 16, 18, 20, 0, 2, 5, 8, 1, 4, 7, 56, 57, 58, 59, 60, 61, 62, 63, 64, 65];
+pub const SMPLX_TO_OPENPOSE_BODY25: [usize; 25] = [
+    55, 12, 17, 19, 21, 16, 18, 20, 0, 2, 5, 8, 1, 4, 7, 56, 57, 58, 59, 60, 61, 62, 63, 64, 65,
+];
 
 /// OpenPose BODY_25 keypoint names in order.
 pub const OPENPOSE_BODY25_NAMES: [&str; 25] = [
-    "Nose", "Neck", "RShoulder", "RElbow", "RWrist", "LShoulder", "LElbow", "LWrist", "MidHip", "RHip", "RKnee",
-    "RAnkle", "LHip", "LKnee", "LAnkle", "REye", "LEye", "REar", "LEar", "LBigToe", "LSmallToe", "LHeel", "RBigToe",
-    "RSmallToe", "RHeel",
+    "Nose",
+    "Neck",
+    "RShoulder",
+    "RElbow",
+    "RWrist",
+    "LShoulder",
+    "LElbow",
+    "LWrist",
+    "MidHip",
+    "RHip",
+    "RKnee",
+    "RAnkle",
+    "LHip",
+    "LKnee",
+    "LAnkle",
+    "REye",
+    "LEye",
+    "REar",
+    "LEar",
+    "LBigToe",
+    "LSmallToe",
+    "LHeel",
+    "RBigToe",
+    "RSmallToe",
+    "RHeel",
 ];
 
 /// BODY_25 keypoints the LEMO/PROX fitting gives weight 0 (Neck, RHip, LHip): left out of 2DJE by default.
 pub const OPENPOSE_IGNORED_JOINTS: [usize; 3] = [1, 9, 12];
 
 /// 2DJE settings.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JointError2dConfig {
     /// A keypoint counts when its confidence is > this.
     pub confidence_threshold: f64,
@@ -38,12 +61,15 @@ pub struct JointError2dConfig {
 
 impl Default for JointError2dConfig {
     fn default() -> Self {
-        JointError2dConfig { confidence_threshold: 0.0, ignore: OPENPOSE_IGNORED_JOINTS.to_vec() }
+        JointError2dConfig {
+            confidence_threshold: 0.0,
+            ignore: OPENPOSE_IGNORED_JOINTS.to_vec(),
+        }
     }
 }
 
 /// The 2D joint error.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct JointError2d {
     /// Mean pixel distance over all valid (frame, joint) pairs; None when no keypoint is valid.
     pub mean_px: Option<f64>,
@@ -57,7 +83,11 @@ pub struct JointError2d {
 /// joints → BODY_25 with [`SMPLX_TO_OPENPOSE_BODY25`]. Returns the new shape and data.
 pub fn select_points(track: &Track<'_>, indices: &[usize]) -> Result<([usize; 3], Vec<f64>)> {
     if let Some(&bad) = indices.iter().find(|&&i| i >= track.points()) {
-        return Err(MetricsError::IndexOutOfRange { input: track.name().to_string(), index: bad, bound: track.points() });
+        return Err(MetricsError::IndexOutOfRange {
+            input: track.name().to_string(),
+            index: bad,
+            bound: track.points(),
+        });
     }
     let mut out = Vec::with_capacity(track.frames() * indices.len() * track.dim());
     for t in 0..track.frames() {
@@ -90,7 +120,11 @@ pub fn joint_error_2d(
     check_finite("confidence", confidence)?;
     check_finite_param("confidence_threshold", cfg.confidence_threshold)?;
     if let Some(&bad) = cfg.ignore.iter().find(|&&i| i >= joints) {
-        return Err(MetricsError::IndexOutOfRange { input: "ignore".into(), index: bad, bound: joints });
+        return Err(MetricsError::IndexOutOfRange {
+            input: "ignore".into(),
+            index: bad,
+            bound: joints,
+        });
     }
     let mut use_joint = vec![true; joints];
     for &i in &cfg.ignore {
@@ -112,6 +146,10 @@ pub fn joint_error_2d(
     Ok(JointError2d {
         mean_px: (valid > 0).then(|| total / valid as f64),
         valid,
-        per_joint_px: sum.iter().zip(&count).map(|(s, &c)| (c > 0).then(|| s / c as f64)).collect(),
+        per_joint_px: sum
+            .iter()
+            .zip(&count)
+            .map(|(s, &c)| (c > 0).then(|| s / c as f64))
+            .collect(),
     })
 }

@@ -1,13 +1,13 @@
 //! 3D position errors in metres: MPJPE, PA-MPJPE (per-frame similarity Procrustes), and errors split
-//! by a visibility mask (lemo-priors.md §4.8: marker and joint errors on visible and occluded points).
+//! by a visibility mask (docs/method.md §8.4: marker and joint errors on visible and occluded points).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::array::Track;
 use crate::error::{MetricsError, Result};
 
 /// A mean Euclidean error with its per-point and per-frame means.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PositionError {
     /// Mean over all frames and points (m).
     pub mean_m: f64,
@@ -29,7 +29,11 @@ fn check_pair(pred: &Track<'_>, gt: &Track<'_>) -> Result<()> {
 }
 
 fn dist(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt()
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
 }
 
 fn summarise(errors: &[f64], frames: usize, points: usize) -> PositionError {
@@ -45,19 +49,25 @@ fn summarise(errors: &[f64], frames: usize, points: usize) -> PositionError {
     let total: f64 = per_frame.iter().sum();
     per_point.iter_mut().for_each(|v| *v /= frames as f64);
     per_frame.iter_mut().for_each(|v| *v /= points as f64);
-    PositionError { mean_m: total / (frames * points) as f64, per_point_m: per_point, per_frame_m: per_frame }
+    PositionError {
+        mean_m: total / (frames * points) as f64,
+        per_point_m: per_point,
+        per_frame_m: per_frame,
+    }
 }
 
 /// Mean per-joint position error: `mean_{t,j} ‖pred − gt‖`.
 pub fn mpjpe(pred: &Track<'_>, gt: &Track<'_>) -> Result<PositionError> {
     check_pair(pred, gt)?;
     let (t, j) = (pred.frames(), pred.points());
-    let errors: Vec<f64> = (0..t * j).map(|i| dist(pred.at(i / j, i % j), gt.at(i / j, i % j))).collect();
+    let errors: Vec<f64> = (0..t * j)
+        .map(|i| dist(pred.at(i / j, i % j), gt.at(i / j, i % j)))
+        .collect();
     Ok(summarise(&errors, t, j))
 }
 
 /// The similarity transform `y ≈ scale · R x + translation` that best maps one point set onto another.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Similarity {
     pub scale: f64,
     /// Row-major proper rotation (det = +1).
@@ -70,7 +80,8 @@ impl Similarity {
         let r = &self.rotation;
         let mut out = [0.0; 3];
         for (a, o) in out.iter_mut().enumerate() {
-            *o = self.scale * (r[a][0] * p[0] + r[a][1] * p[1] + r[a][2] * p[2]) + self.translation[a];
+            *o = self.scale * (r[a][0] * p[0] + r[a][1] * p[1] + r[a][2] * p[2])
+                + self.translation[a];
         }
         out
     }
@@ -90,13 +101,23 @@ pub fn procrustes(src: &[f64], dst: &[f64]) -> Similarity {
             md[a] += dst[3 * i + a];
         }
     }
-    ms.iter_mut().chain(md.iter_mut()).for_each(|v| *v /= k as f64);
+    ms.iter_mut()
+        .chain(md.iter_mut())
+        .for_each(|v| *v /= k as f64);
     // Cross-covariance S[a][b] = Σ x_a y_b of the centred points, and the spread of src.
     let mut s = [[0.0; 3]; 3];
     let mut var = 0.0;
     for i in 0..k {
-        let x = [src[3 * i] - ms[0], src[3 * i + 1] - ms[1], src[3 * i + 2] - ms[2]];
-        let y = [dst[3 * i] - md[0], dst[3 * i + 1] - md[1], dst[3 * i + 2] - md[2]];
+        let x = [
+            src[3 * i] - ms[0],
+            src[3 * i + 1] - ms[1],
+            src[3 * i + 2] - ms[2],
+        ];
+        let y = [
+            dst[3 * i] - md[0],
+            dst[3 * i + 1] - md[1],
+            dst[3 * i + 2] - md[2],
+        ];
         for a in 0..3 {
             var += x[a] * x[a];
             for b in 0..3 {
@@ -123,22 +144,46 @@ pub fn procrustes(src: &[f64], dst: &[f64]) -> Similarity {
     let q = [vecs[0][best], vecs[1][best], vecs[2][best], vecs[3][best]];
     let rotation = quat_to_matrix(q);
     // Σ y · R x equals the top eigenvalue; clamp tiny negative round-off.
-    let scale = if var > 0.0 { (vals[best] / var).max(0.0) } else { 0.0 };
+    let scale = if var > 0.0 {
+        (vals[best] / var).max(0.0)
+    } else {
+        0.0
+    };
     let mut translation = [0.0; 3];
     for a in 0..3 {
         let rx = rotation[a][0] * ms[0] + rotation[a][1] * ms[1] + rotation[a][2] * ms[2];
         translation[a] = md[a] - scale * rx;
     }
-    Similarity { scale, rotation, translation }
+    Similarity {
+        scale,
+        rotation,
+        translation,
+    }
 }
 
 fn quat_to_matrix(q: [f64; 4]) -> [[f64; 3]; 3] {
     let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-    let [w, x, y, z] = if norm > 0.0 { q.map(|v| v / norm) } else { [1.0, 0.0, 0.0, 0.0] };
+    let [w, x, y, z] = if norm > 0.0 {
+        q.map(|v| v / norm)
+    } else {
+        [1.0, 0.0, 0.0, 0.0]
+    };
     [
-        [w * w + x * x - y * y - z * z, 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
-        [2.0 * (x * y + w * z), w * w - x * x + y * y - z * z, 2.0 * (y * z - w * x)],
-        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), w * w - x * x - y * y + z * z],
+        [
+            w * w + x * x - y * y - z * z,
+            2.0 * (x * y - w * z),
+            2.0 * (x * z + w * y),
+        ],
+        [
+            2.0 * (x * y + w * z),
+            w * w - x * x + y * y - z * z,
+            2.0 * (y * z - w * x),
+        ],
+        [
+            2.0 * (x * z - w * y),
+            2.0 * (y * z + w * x),
+            w * w - x * x - y * y + z * z,
+        ],
     ]
 }
 
@@ -151,7 +196,10 @@ fn jacobi_eigen4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
     }
     let scale: f64 = a.iter().flatten().map(|x| x * x).sum::<f64>().sqrt();
     for _ in 0..30 {
-        let off: f64 = (0..4).flat_map(|p| ((p + 1)..4).map(move |q| (p, q))).map(|(p, q)| a[p][q] * a[p][q]).sum();
+        let off: f64 = (0..4)
+            .flat_map(|p| ((p + 1)..4).map(move |q| (p, q)))
+            .map(|(p, q)| a[p][q] * a[p][q])
+            .sum();
         if off.sqrt() <= 1e-300_f64.max(scale * 1e-17) {
             break;
         }
@@ -200,14 +248,17 @@ pub fn pa_mpjpe(pred: &Track<'_>, gt: &Track<'_>) -> Result<PositionError> {
         let dst = &gt.data()[f * j * 3..(f + 1) * j * 3];
         let sim = procrustes(src, dst);
         for k in 0..j {
-            errors.push(dist(&sim.apply(&src[3 * k..3 * k + 3]), &dst[3 * k..3 * k + 3]));
+            errors.push(dist(
+                &sim.apply(&src[3 * k..3 * k + 3]),
+                &dst[3 * k..3 * k + 3],
+            ));
         }
     }
     Ok(summarise(&errors, t, j))
 }
 
 /// A position error split by a visibility mask.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SplitError {
     /// Mean over all (frame, point) pairs (m).
     pub all_m: f64,
@@ -221,7 +272,12 @@ pub struct SplitError {
 
 /// `‖pred − gt‖` averaged over all, visible and occluded points. `visible` is `[J]` (the same mask every
 /// frame) or `[T, J]`, true = visible.
-pub fn split_position_error(pred: &Track<'_>, gt: &Track<'_>, visible: &[bool], mask_name: &str) -> Result<SplitError> {
+pub fn split_position_error(
+    pred: &Track<'_>,
+    gt: &Track<'_>,
+    visible: &[bool],
+    mask_name: &str,
+) -> Result<SplitError> {
     check_pair(pred, gt)?;
     let (t, j) = (pred.frames(), pred.points());
     let per_frame_mask = if visible.len() == j {
@@ -231,7 +287,10 @@ pub fn split_position_error(pred: &Track<'_>, gt: &Track<'_>, visible: &[bool], 
     } else {
         return Err(MetricsError::ShapeMismatch {
             input: mask_name.to_string(),
-            expected: format!("[{j}] or [{t}, {j}] (points, or frames × points, of {})", pred.name()),
+            expected: format!(
+                "[{j}] or [{t}, {j}] (points, or frames × points, of {})",
+                pred.name()
+            ),
             found: vec![visible.len()],
         });
     };
@@ -239,7 +298,11 @@ pub fn split_position_error(pred: &Track<'_>, gt: &Track<'_>, visible: &[bool], 
     for f in 0..t {
         for k in 0..j {
             let e = dist(pred.at(f, k), gt.at(f, k));
-            let vis = if per_frame_mask { visible[f * j + k] } else { visible[k] };
+            let vis = if per_frame_mask {
+                visible[f * j + k]
+            } else {
+                visible[k]
+            };
             if vis {
                 sv += e;
                 nv += 1;

@@ -21,7 +21,7 @@
 use std::sync::Arc;
 
 use rustfft::{Fft, FftPlanner, num_complex::Complex};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::array::{Sample, Sequences};
 use crate::error::{MetricsError, Result, check_positive};
@@ -30,7 +30,7 @@ use crate::error::{MetricsError, Result, check_positive};
 pub const DEFAULT_PSKL_EPS: f64 = 1e-8;
 
 /// PSKL settings.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PsklConfig {
     /// Frame rate of both datasets (frames per second).
     pub fps: f64,
@@ -42,7 +42,11 @@ pub struct PsklConfig {
 
 impl Default for PsklConfig {
     fn default() -> Self {
-        PsklConfig { fps: 30.0, eps: DEFAULT_PSKL_EPS, threads: 0 }
+        PsklConfig {
+            fps: 30.0,
+            eps: DEFAULT_PSKL_EPS,
+            threads: 0,
+        }
     }
 }
 
@@ -52,7 +56,10 @@ impl PsklConfig {
         if !(self.eps.is_finite() && self.eps > 0.0) {
             return Err(MetricsError::InvalidParameter {
                 name: "eps".into(),
-                message: format!("must be finite and > 0 (it keeps the logarithm finite), got {}", self.eps),
+                message: format!(
+                    "must be finite and > 0 (it keeps the logarithm finite), got {}",
+                    self.eps
+                ),
             });
         }
         Ok(())
@@ -92,7 +99,9 @@ impl PowerSpectrum {
     }
     /// Bin `e`'s frequency in Hz (`e · fps / E`; bins above E/2 are the negative frequencies).
     pub fn frequencies_hz(&self) -> Vec<f64> {
-        (0..self.bins).map(|e| e as f64 * self.fps / self.bins as f64).collect()
+        (0..self.bins)
+            .map(|e| e as f64 * self.fps / self.bins as f64)
+            .collect()
     }
     /// The spectrum averaged over features (for plots).
     pub fn mean_over_features(&self) -> Vec<f64> {
@@ -108,7 +117,10 @@ impl PowerSpectrum {
     /// Adds `eps` to every bin and normalises each feature along frequency (step 4).
     pub fn normalised(&self, eps: f64) -> Result<PowerSpectrum> {
         if !(eps.is_finite() && eps > 0.0) {
-            return Err(MetricsError::InvalidParameter { name: "eps".into(), message: format!("must be > 0, got {eps}") });
+            return Err(MetricsError::InvalidParameter {
+                name: "eps".into(),
+                message: format!("must be > 0, got {eps}"),
+            });
         }
         let mut data = self.data.clone();
         for row in data.chunks_exact_mut(self.bins) {
@@ -116,12 +128,16 @@ impl PowerSpectrum {
             let sum: f64 = row.iter().sum();
             row.iter_mut().for_each(|v| *v /= sum);
         }
-        Ok(PowerSpectrum { data, normalised: true, ..*self })
+        Ok(PowerSpectrum {
+            data,
+            normalised: true,
+            ..*self
+        })
     }
 }
 
 /// Both directions of PSKL.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PsklResult {
     /// PSKL(A, B) = mean_f KL(p^A_f ‖ p^B_f).
     pub pskl_ab: f64,
@@ -131,17 +147,26 @@ pub struct PsklResult {
 
 /// The raw power spectrum of a dataset averaged over its sequences (Eq. 10, before ε and normalisation).
 /// Needs T ≥ 3 frames.
-pub fn mean_power_spectrum<S: Sample>(seqs: &Sequences<'_, S>, cfg: &PsklConfig) -> Result<PowerSpectrum> {
+pub fn mean_power_spectrum<S: Sample>(
+    seqs: &Sequences<'_, S>,
+    cfg: &PsklConfig,
+) -> Result<PowerSpectrum> {
     cfg.validate()?;
     if seqs.frames() < 3 {
-        return Err(MetricsError::TooFewFrames { input: seqs.name().to_string(), frames: seqs.frames(), min: 3 });
+        return Err(MetricsError::TooFewFrames {
+            input: seqs.name().to_string(),
+            frames: seqs.frames(),
+            min: 3,
+        });
     }
     let l = seqs.frames() - 2;
     let f = seqs.features();
     let n = seqs.num_sequences();
     let fft: Arc<dyn Fft<f64>> = FftPlanner::new().plan_fft_forward(l);
     let threads = if cfg.threads == 0 {
-        std::thread::available_parallelism().map(|t| t.get()).unwrap_or(1)
+        std::thread::available_parallelism()
+            .map(|t| t.get())
+            .unwrap_or(1)
     } else {
         cfg.threads
     }
@@ -157,7 +182,10 @@ pub fn mean_power_spectrum<S: Sample>(seqs: &Sequences<'_, S>, cfg: &PsklConfig)
             })
             .collect();
         // A worker can only stop by panicking on a bug of ours; pass such a panic on unchanged.
-        handles.into_iter().map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))).collect()
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            .collect()
     });
     let mut data = vec![0.0; f * l];
     for p in &partials {
@@ -167,7 +195,13 @@ pub fn mean_power_spectrum<S: Sample>(seqs: &Sequences<'_, S>, cfg: &PsklConfig)
     }
     let inv_n = 1.0 / n as f64;
     data.iter_mut().for_each(|d| *d *= inv_n);
-    Ok(PowerSpectrum { features: f, bins: l, fps: cfg.fps, normalised: false, data })
+    Ok(PowerSpectrum {
+        features: f,
+        bins: l,
+        fps: cfg.fps,
+        normalised: false,
+        data,
+    })
 }
 
 /// Sums `|DFT(a_f)|²` over the sequences in `range` into a `[F, L]` buffer. Two real features go into one
@@ -175,7 +209,13 @@ pub fn mean_power_spectrum<S: Sample>(seqs: &Sequences<'_, S>, cfg: &PsklConfig)
 /// `A_f[e] = (Z[e] + conj Z[−e]) / 2`, `A_{f+1}[e] = (Z[e] − conj Z[−e]) / 2i`, halving the FFTs. The
 /// spectra of real signals are even (`|A[e]| = |A[L−e]|`), so only bins 0 … L/2 are computed and the rest
 /// mirrored; the fps² of the accelerations is applied once to the result, as fps⁴ on the power.
-fn accumulate<S: Sample>(seqs: &Sequences<'_, S>, range: std::ops::Range<usize>, l: usize, fps2: f64, fft: &dyn Fft<f64>) -> Vec<f64> {
+fn accumulate<S: Sample>(
+    seqs: &Sequences<'_, S>,
+    range: std::ops::Range<usize>,
+    l: usize,
+    fps2: f64,
+    fft: &dyn Fft<f64>,
+) -> Vec<f64> {
     let f = seqs.features();
     let pairs = f.div_ceil(2);
     let mut acc = vec![0.0; f * l];
@@ -251,16 +291,28 @@ pub fn kl_divergence(p: &PowerSpectrum, q: &PowerSpectrum) -> Result<f64> {
 }
 
 /// PSKL in both directions between datasets `a` and `b` (same T and M; N may differ).
-pub fn pskl<S: Sample, R: Sample>(a: &Sequences<'_, S>, b: &Sequences<'_, R>, cfg: &PsklConfig) -> Result<PsklResult> {
+pub fn pskl<S: Sample, R: Sample>(
+    a: &Sequences<'_, S>,
+    b: &Sequences<'_, R>,
+    cfg: &PsklConfig,
+) -> Result<PsklResult> {
     cfg.validate()?;
     if a.points() != b.points() || a.frames() != b.frames() {
         return Err(MetricsError::ShapeMismatch {
             input: b.name().to_string(),
-            expected: format!("[N, {}, {}, 3] (T and M of {})", a.frames(), a.points(), a.name()),
+            expected: format!(
+                "[N, {}, {}, 3] (T and M of {})",
+                a.frames(),
+                a.points(),
+                a.name()
+            ),
             found: vec![b.num_sequences(), b.frames(), b.points(), 3],
         });
     }
     let pa = mean_power_spectrum(a, cfg)?.normalised(cfg.eps)?;
     let pb = mean_power_spectrum(b, cfg)?.normalised(cfg.eps)?;
-    Ok(PsklResult { pskl_ab: kl_divergence(&pa, &pb)?, pskl_ba: kl_divergence(&pb, &pa)? })
+    Ok(PsklResult {
+        pskl_ab: kl_divergence(&pa, &pb)?,
+        pskl_ba: kl_divergence(&pb, &pa)?,
+    })
 }

@@ -5,7 +5,12 @@ use std::f64::consts::PI;
 
 use lemo_metrics::*;
 
-fn seq_data(n: usize, t: usize, m: usize, f: impl Fn(usize, usize, usize, usize) -> f64) -> Vec<f64> {
+fn seq_data(
+    n: usize,
+    t: usize,
+    m: usize,
+    f: impl Fn(usize, usize, usize, usize) -> f64,
+) -> Vec<f64> {
     let mut v = Vec::with_capacity(n * t * m * 3);
     for a in 0..n {
         for b in 0..t {
@@ -21,7 +26,9 @@ fn seq_data(n: usize, t: usize, m: usize, f: impl Fn(usize, usize, usize, usize)
 
 fn pseudo_random(i: usize) -> f64 {
     // A fixed, deterministic scramble in [-1, 1).
-    let x = (i as u64).wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    let x = (i as u64)
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
     ((x >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
 }
 
@@ -39,27 +46,54 @@ fn identical_datasets_have_zero_pskl() {
 
 #[test]
 fn f32_input_equals_f64_of_the_same_values() {
-    let a32: Vec<f32> = seq_data(2, 25, 3, |n, t, m, c| pseudo_random(n * 999 + t * 31 + m * 7 + c)).iter().map(|&x| x as f32).collect();
-    let b64 = seq_data(3, 25, 3, |n, t, m, c| (0.2 * t as f64 + (n + m + c) as f64).cos());
+    let a32: Vec<f32> = seq_data(2, 25, 3, |n, t, m, c| {
+        pseudo_random(n * 999 + t * 31 + m * 7 + c)
+    })
+    .iter()
+    .map(|&x| x as f32)
+    .collect();
+    let b64 = seq_data(3, 25, 3, |n, t, m, c| {
+        (0.2 * t as f64 + (n + m + c) as f64).cos()
+    });
     let a64: Vec<f64> = a32.iter().map(|&x| f64::from(x)).collect();
     let cfg = PsklConfig::default();
     let b = Sequences::new("b", &b64, &[3, 25, 3, 3]).unwrap();
-    let r32 = pskl(&Sequences::new("a32", &a32, &[2, 25, 3, 3]).unwrap(), &b, &cfg).unwrap();
-    let r64 = pskl(&Sequences::new("a64", &a64, &[2, 25, 3, 3]).unwrap(), &b, &cfg).unwrap();
+    let r32 = pskl(
+        &Sequences::new("a32", &a32, &[2, 25, 3, 3]).unwrap(),
+        &b,
+        &cfg,
+    )
+    .unwrap();
+    let r64 = pskl(
+        &Sequences::new("a64", &a64, &[2, 25, 3, 3]).unwrap(),
+        &b,
+        &cfg,
+    )
+    .unwrap();
     assert_eq!(r32, r64);
     let bad = [f32::NAN; 9];
-    assert!(matches!(Sequences::new("nan32", &bad, &[3, 1, 3]), Err(MetricsError::NonFinite { index: 0, .. })));
+    assert!(matches!(
+        Sequences::new("nan32", &bad, &[3, 1, 3]),
+        Err(MetricsError::NonFinite { index: 0, .. })
+    ));
 }
 
 #[test]
 fn different_datasets_have_positive_pskl() {
-    let a = seq_data(3, 30, 2, |n, t, m, c| pseudo_random(n * 1000 + t * 31 + m * 7 + c));
-    let b = seq_data(3, 30, 2, |n, t, m, c| (t as f64 * 0.3 + n as f64 + m as f64 + c as f64).sin());
+    let a = seq_data(3, 30, 2, |n, t, m, c| {
+        pseudo_random(n * 1000 + t * 31 + m * 7 + c)
+    });
+    let b = seq_data(3, 30, 2, |n, t, m, c| {
+        (t as f64 * 0.3 + n as f64 + m as f64 + c as f64).sin()
+    });
     let a = Sequences::new("a", &a, &[3, 30, 2, 3]).unwrap();
     let b = Sequences::new("b", &b, &[3, 30, 2, 3]).unwrap();
     let r = pskl(&a, &b, &PsklConfig::default()).unwrap();
     assert!(r.pskl_ab > 0.1 && r.pskl_ba > 0.1, "{r:?}");
-    assert!((r.pskl_ab - r.pskl_ba).abs() > 1e-6, "KL is asymmetric: {r:?}");
+    assert!(
+        (r.pskl_ab - r.pskl_ba).abs() > 1e-6,
+        "KL is asymmetric: {r:?}"
+    );
 }
 
 #[test]
@@ -67,24 +101,50 @@ fn sinusoid_spectrum_peaks_at_its_bin() {
     let (t, k, fps) = (66usize, 5usize, 30.0);
     let l = t - 2;
     // x_t = sin(2π k t / L): its second difference is a pure tone of bin k over the L samples.
-    let x = seq_data(1, t, 1, |_, ti, _, c| if c == 0 { (2.0 * PI * k as f64 * ti as f64 / l as f64).sin() } else { 0.0 });
+    let x = seq_data(1, t, 1, |_, ti, _, c| {
+        if c == 0 {
+            (2.0 * PI * k as f64 * ti as f64 / l as f64).sin()
+        } else {
+            0.0
+        }
+    });
     let s = Sequences::new("sine", &x, &[t, 1, 3]).unwrap();
-    let ps = mean_power_spectrum(&s, &PsklConfig { fps, ..Default::default() }).unwrap();
+    let ps = mean_power_spectrum(
+        &s,
+        &PsklConfig {
+            fps,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!(ps.bins(), l);
     let f0 = ps.feature(0);
-    let peak = (0..=l / 2).max_by(|&a, &b| f0[a].total_cmp(&f0[b])).unwrap();
+    let peak = (0..=l / 2)
+        .max_by(|&a, &b| f0[a].total_cmp(&f0[b]))
+        .unwrap();
     assert_eq!(peak, k);
     assert!((ps.frequencies_hz()[k] - k as f64 * fps / l as f64).abs() < 1e-12);
     // Parseval: |X_k|² = (L/2 · amplitude)², amplitude = 4 sin²(πk/L) fps².
     let amp = 4.0 * (PI * k as f64 / l as f64).sin().powi(2) * fps * fps;
     let expected = (l as f64 / 2.0 * amp).powi(2);
-    assert!((f0[k] - expected).abs() < 1e-9 * expected, "{} vs {expected}", f0[k]);
+    assert!(
+        (f0[k] - expected).abs() < 1e-9 * expected,
+        "{} vs {expected}",
+        f0[k]
+    );
     assert!((f0[l - k] - expected).abs() < 1e-9 * expected);
-    let leak: f64 = (0..l).filter(|&e| e != k && e != l - k).map(|e| f0[e]).sum();
+    let leak: f64 = (0..l)
+        .filter(|&e| e != k && e != l - k)
+        .map(|e| f0[e])
+        .sum();
     assert!(leak < 1e-12 * expected, "leakage {leak}");
     // The static y and z features normalise to the uniform distribution (ε only).
     let p = ps.normalised(DEFAULT_PSKL_EPS).unwrap();
-    assert!(p.feature(1).iter().all(|&v| (v - 1.0 / l as f64).abs() < 1e-15));
+    assert!(
+        p.feature(1)
+            .iter()
+            .all(|&v| (v - 1.0 / l as f64).abs() < 1e-15)
+    );
     assert!((p.feature(0).iter().sum::<f64>() - 1.0).abs() < 1e-12);
 }
 
@@ -113,7 +173,9 @@ fn non_collision_known_fractions() {
     assert!((r.score - 2.9 / 3.0).abs() < 1e-15);
     // The closure form passes the sampler's own error through.
     let r: std::result::Result<_, MetricsError> = non_collision_with("fn", 3, 4, |t, out| {
-        out.iter_mut().enumerate().for_each(|(i, o)| *o = if t == 1 && i == 0 { -1.0 } else { 1.0 });
+        out.iter_mut()
+            .enumerate()
+            .for_each(|(i, o)| *o = if t == 1 && i == 0 { -1.0 } else { 1.0 });
         Ok(())
     });
     assert!((r.unwrap().score - (1.0 + 0.75 + 1.0) / 3.0).abs() < 1e-15);
@@ -126,7 +188,13 @@ fn procrustes_recovers_similarity_and_rejects_reflection() {
     // Rotation about x by 0.3 rad, scale 0.8, shift.
     let moved: Vec<f64> = pts
         .chunks(3)
-        .flat_map(|p| [0.8 * p[0] + 1.0, 0.8 * (c * p[1] - s * p[2]) - 2.0, 0.8 * (s * p[1] + c * p[2]) + 0.5])
+        .flat_map(|p| {
+            [
+                0.8 * p[0] + 1.0,
+                0.8 * (c * p[1] - s * p[2]) - 2.0,
+                0.8 * (s * p[1] + c * p[2]) + 0.5,
+            ]
+        })
         .collect();
     let sim = procrustes(&pts, &moved);
     assert!((sim.scale - 0.8).abs() < 1e-12, "{sim:?}");
@@ -175,7 +243,12 @@ fn skating_and_ground_known_values() {
     let slide = feet_track(10, |t| [t as f64 / 30.0, 0.0, 0.02]);
     let still = feet_track(10, |_| [0.0, 0.0, 0.02]);
     let lifted = feet_track(10, |t| [t as f64 / 30.0, 0.0, 0.5]);
-    let tr = |d: &[f64]| Track::new("joints", d, &[10, 22, 3], 3).unwrap().data().to_vec();
+    let tr = |d: &[f64]| {
+        Track::new("joints", d, &[10, 22, 3], 3)
+            .unwrap()
+            .data()
+            .to_vec()
+    };
     let (s, st, l) = (tr(&slide), tr(&still), tr(&lifted));
     let slide_t = Track::new("slide", &s, &[10, 22, 3], 3).unwrap();
     let still_t = Track::new("still", &st, &[10, 22, 3], 3).unwrap();
@@ -190,19 +263,12 @@ fn skating_and_ground_known_values() {
     let g = ground_penetration(&sunk_t, UpAxis::Y, 0.03, 0.0).unwrap();
     assert_eq!(g.frequency, 1.0);
     assert!((g.mean_depth_m - 0.05).abs() < 1e-15);
-    assert_eq!(ground_penetration(&lift_t, UpAxis::Z, 0.0, 0.0).unwrap().frequency, 0.0);
-}
-
-#[test]
-fn report_table_markdown() {
-    let mut t = report::MetricsTable::new(&["PSKL-J (P,A)", "MPJPE (mm)"]);
-    t.push("Stage 1", vec![Some(0.31234), None]).unwrap();
-    t.push("Stage 2 | ours", vec![Some(0.2), Some(41.0)]).unwrap();
     assert_eq!(
-        t.to_markdown(3),
-        "| method | PSKL-J (P,A) | MPJPE (mm) |\n|---|---:|---:|\n| Stage 1 | 0.312 | – |\n| Stage 2 \\| ours | 0.200 | 41.000 |\n"
+        ground_penetration(&lift_t, UpAxis::Z, 0.0, 0.0)
+            .unwrap()
+            .frequency,
+        0.0
     );
-    assert!(matches!(t.push("bad", vec![None]), Err(MetricsError::ShapeMismatch { .. })));
 }
 
 // ---------------------------------------------------------------- bad input
@@ -213,48 +279,122 @@ fn msg<T: std::fmt::Debug>(r: Result<T>) -> String {
 
 #[test]
 fn bad_input_gives_named_errors() {
-    let good = seq_data(2, 10, 3, |n, t, m, c| pseudo_random(n * 100 + t * 10 + m * 3 + c));
+    let good = seq_data(2, 10, 3, |n, t, m, c| {
+        pseudo_random(n * 100 + t * 10 + m * 3 + c)
+    });
     // Shape and length problems.
-    assert!(msg(Sequences::new("A.npz:positions", &good, &[2, 10, 3, 2])).contains("A.npz:positions"));
-    assert!(msg(Sequences::new("A.npz:positions", &good[1..], &[2, 10, 3, 3])).contains("A.npz:positions"));
+    assert!(
+        msg(Sequences::new("A.npz:positions", &good, &[2, 10, 3, 2])).contains("A.npz:positions")
+    );
+    assert!(
+        msg(Sequences::new(
+            "A.npz:positions",
+            &good[1..],
+            &[2, 10, 3, 3]
+        ))
+        .contains("A.npz:positions")
+    );
     let a = Sequences::new("a", &good, &[2, 10, 3, 3]).unwrap();
     let other = seq_data(1, 10, 2, |_, t, m, c| (t + m + c) as f64);
     let b = Sequences::new("b", &other, &[1, 10, 2, 3]).unwrap();
     let e = pskl(&a, &b, &PsklConfig::default()).unwrap_err();
-    assert!(matches!(&e, MetricsError::ShapeMismatch { input, .. } if input == "b"), "{e}");
+    assert!(
+        matches!(&e, MetricsError::ShapeMismatch { input, .. } if input == "b"),
+        "{e}"
+    );
     // Fewer than 3 frames.
     let short = seq_data(1, 2, 3, |_, _, _, _| 0.0);
     let s = Sequences::new("short", &short, &[1, 2, 3, 3]).unwrap();
     let e = mean_power_spectrum(&s, &PsklConfig::default()).unwrap_err();
-    assert_eq!(e, MetricsError::TooFewFrames { input: "short".into(), frames: 2, min: 3 });
+    assert_eq!(
+        e,
+        MetricsError::TooFewFrames {
+            input: "short".into(),
+            frames: 2,
+            min: 3
+        }
+    );
     let st = Track::new("short joints", &short, &[2, 3, 3], 3).unwrap();
-    assert!(matches!(mean_acceleration(&st, 30.0), Err(MetricsError::TooFewFrames { .. })));
+    assert!(matches!(
+        mean_acceleration(&st, 30.0),
+        Err(MetricsError::TooFewFrames { .. })
+    ));
     // NaN.
     let mut nan = good.clone();
     nan[17] = f64::NAN;
     let e = Sequences::new("B.npz:positions", &nan, &[2, 10, 3, 3]).unwrap_err();
-    assert!(matches!(&e, MetricsError::NonFinite { input, index: 17, .. } if input == "B.npz:positions"), "{e}");
-    assert!(matches!(Track::new("pred", &nan[..90], &[10, 3, 3], 3), Err(MetricsError::NonFinite { .. })));
-    assert!(matches!(non_collision("sdf", &[0.1, f64::NAN], 1, 2), Err(MetricsError::NonFinite { .. })));
+    assert!(
+        matches!(&e, MetricsError::NonFinite { input, index: 17, .. } if input == "B.npz:positions"),
+        "{e}"
+    );
+    assert!(matches!(
+        Track::new("pred", &nan[..90], &[10, 3, 3], 3),
+        Err(MetricsError::NonFinite { .. })
+    ));
+    assert!(matches!(
+        non_collision("sdf", &[0.1, f64::NAN], 1, 2),
+        Err(MetricsError::NonFinite { .. })
+    ));
     // Parameters.
-    assert!(matches!(pskl(&a, &a, &PsklConfig { fps: 0.0, ..Default::default() }), Err(MetricsError::InvalidParameter { .. })));
-    assert!(matches!(pskl(&a, &a, &PsklConfig { eps: 0.0, ..Default::default() }), Err(MetricsError::InvalidParameter { .. })));
+    assert!(matches!(
+        pskl(
+            &a,
+            &a,
+            &PsklConfig {
+                fps: 0.0,
+                ..Default::default()
+            }
+        ),
+        Err(MetricsError::InvalidParameter { .. })
+    ));
+    assert!(matches!(
+        pskl(
+            &a,
+            &a,
+            &PsklConfig {
+                eps: 0.0,
+                ..Default::default()
+            }
+        ),
+        Err(MetricsError::InvalidParameter { .. })
+    ));
     // Mismatched pairs.
     let p = Track::new("pred", &good[..90], &[10, 3, 3], 3).unwrap();
     let g = Track::new("gt", &good[..60], &[10, 2, 3], 3).unwrap();
     assert!(msg(mpjpe(&p, &g)).contains("gt"));
     assert!(msg(split_position_error(&p, &p, &[true; 4], "mask.npy")).contains("mask.npy"));
-    assert!(matches!(foot_skating(&g, &SkatingConfig::default()), Err(MetricsError::IndexOutOfRange { .. })));
-    assert!(matches!(contact_scores(&[true], &[true, false]), Err(MetricsError::ShapeMismatch { .. })));
-    assert!(matches!(non_collision("sdf", &[0.1; 5], 2, 3), Err(MetricsError::LengthMismatch { .. })));
+    assert!(matches!(
+        foot_skating(&g, &SkatingConfig::default()),
+        Err(MetricsError::IndexOutOfRange { .. })
+    ));
+    assert!(matches!(
+        contact_scores(&[true], &[true, false]),
+        Err(MetricsError::ShapeMismatch { .. })
+    ));
+    assert!(matches!(
+        non_collision("sdf", &[0.1; 5], 2, 3),
+        Err(MetricsError::LengthMismatch { .. })
+    ));
     let mut acc = NonCollisionAccumulator::new("sdf");
     acc.push_frame(&[0.1; 3]).unwrap();
     assert!(msg(acc.push_frame(&[0.1; 4])).contains("frame 1"));
     let kp = Track::new("kp", &good[..40], &[10, 2, 2], 2).unwrap();
-    let cfg = JointError2dConfig { ignore: vec![], confidence_threshold: 0.0 };
+    let cfg = JointError2dConfig {
+        ignore: vec![],
+        confidence_threshold: 0.0,
+    };
     assert!(msg(joint_error_2d(&kp, &kp, &[1.0; 19], &cfg)).contains("confidence"));
-    assert!(matches!(joint_error_2d(&kp, &kp, &[1.0; 20], &JointError2dConfig::default()), Err(MetricsError::IndexOutOfRange { .. })));
-    assert!(matches!(select_points(&kp, &[0, 2]), Err(MetricsError::IndexOutOfRange { .. })));
-    assert!(matches!(UpAxis::parse("w"), Err(MetricsError::InvalidParameter { .. })));
-    assert!(matches!(Track::new("empty", &[], &[0, 3, 3], 3), Err(MetricsError::Empty { .. })));
+    assert!(matches!(
+        joint_error_2d(&kp, &kp, &[1.0; 20], &JointError2dConfig::default()),
+        Err(MetricsError::IndexOutOfRange { .. })
+    ));
+    assert!(matches!(
+        select_points(&kp, &[0, 2]),
+        Err(MetricsError::IndexOutOfRange { .. })
+    ));
+    assert!("w".parse::<UpAxis>().is_err());
+    assert!(matches!(
+        Track::new("empty", &[], &[0, 3, 3], 3),
+        Err(MetricsError::Empty { .. })
+    ));
 }

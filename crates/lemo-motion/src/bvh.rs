@@ -12,9 +12,9 @@ use std::path::Path;
 
 use glam::{DMat3, DVec3};
 
-use crate::rot::{Axis, EulerConvention, euler};
 use crate::skeleton::{Joint, Skeleton, SkeletonMotion};
 use crate::{MotionError, Result};
+use lemo_body::rotation::cpu::{Axis, EulerConvention, euler};
 
 /// CMU's mocap unit (the ASF `length 0.45` convention: 1/0.45 inch) in metres.
 pub const CMU_METRES_PER_UNIT: f64 = 0.0254 / 0.45;
@@ -28,7 +28,9 @@ pub struct BvhOptions {
 
 impl Default for BvhOptions {
     fn default() -> Self {
-        BvhOptions { metres_per_unit: CMU_METRES_PER_UNIT }
+        BvhOptions {
+            metres_per_unit: CMU_METRES_PER_UNIT,
+        }
     }
 }
 
@@ -54,18 +56,30 @@ struct Tok<'a> {
 
 /// Reads a BVH file.
 pub fn read_bvh(path: &Path, opts: &BvhOptions) -> Result<Bvh> {
-    let text = std::fs::read_to_string(path).map_err(|source| MotionError::Read { path: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| MotionError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
     parse_bvh(&text, path, opts)
 }
 
 /// Parses BVH text; `path` is used in messages.
 pub fn parse_bvh(text: &str, path: &Path, opts: &BvhOptions) -> Result<Bvh> {
-    let err = |line: usize, message: String| MotionError::Parse { path: path.to_path_buf(), line, message };
+    let err = |line: usize, message: String| MotionError::Parse {
+        path: path.to_path_buf(),
+        line,
+        message,
+    };
     let lines: Vec<&str> = text.lines().collect();
     let motion_line = lines
         .iter()
         .position(|l| l.trim() == "MOTION")
-        .ok_or_else(|| err(lines.len().max(1), "no MOTION section (file truncated?)".to_string()))?;
+        .ok_or_else(|| {
+            err(
+                lines.len().max(1),
+                "no MOTION section (file truncated?)".to_string(),
+            )
+        })?;
     let toks: Vec<Tok> = lines[..motion_line]
         .iter()
         .enumerate()
@@ -74,7 +88,9 @@ pub fn parse_bvh(text: &str, path: &Path, opts: &BvhOptions) -> Result<Bvh> {
     let mut pos = 0usize;
     let last_line = motion_line.max(1);
     let next = |pos: &mut usize, what: &str| -> Result<(&str, usize)> {
-        let t = toks.get(*pos).ok_or_else(|| err(last_line, format!("hierarchy ends early: expected {what}")))?;
+        let t = toks
+            .get(*pos)
+            .ok_or_else(|| err(last_line, format!("hierarchy ends early: expected {what}")))?;
         *pos += 1;
         Ok((t.s, t.line))
     };
@@ -87,7 +103,9 @@ pub fn parse_bvh(text: &str, path: &Path, opts: &BvhOptions) -> Result<Bvh> {
     // Stack of open blocks: Some(joint index) for joints, None for End Site.
     let mut stack: Vec<Option<usize>> = Vec::new();
     let num = |s: &str, line: usize, what: &str| -> Result<f64> {
-        let v: f64 = s.parse().map_err(|_| err(line, format!("expected a number for {what}, found `{s}`")))?;
+        let v: f64 = s
+            .parse()
+            .map_err(|_| err(line, format!("expected a number for {what}, found `{s}`")))?;
         if !v.is_finite() {
             return Err(err(line, format!("{what} is not finite")));
         }
@@ -118,9 +136,17 @@ pub fn parse_bvh(text: &str, path: &Path, opts: &BvhOptions) -> Result<Bvh> {
                 };
                 let (b, bl) = next(&mut pos, "{")?;
                 if b != "{" {
-                    return Err(err(bl, format!("expected `{{` after joint `{name}`, found `{b}`")));
+                    return Err(err(
+                        bl,
+                        format!("expected `{{` after joint `{name}`, found `{b}`"),
+                    ));
                 }
-                joints.push(Joint { name: name.to_string(), parent, offset: DVec3::ZERO, end_site: None });
+                joints.push(Joint {
+                    name: name.to_string(),
+                    parent,
+                    offset: DVec3::ZERO,
+                    end_site: None,
+                });
                 channels.push(Vec::new());
                 stack.push(Some(joints.len() - 1));
                 let mut seen_offset = false;
@@ -141,14 +167,19 @@ pub fn parse_bvh(text: &str, path: &Path, opts: &BvhOptions) -> Result<Bvh> {
                         "CHANNELS" => {
                             pos += 1;
                             let (s, l) = next(&mut pos, "a channel count")?;
-                            let n: usize = s.parse().map_err(|_| err(l, format!("expected a channel count, found `{s}`")))?;
+                            let n: usize = s.parse().map_err(|_| {
+                                err(l, format!("expected a channel count, found `{s}`"))
+                            })?;
                             if n > 6 {
                                 return Err(err(l, format!("{n} channels (at most 6 supported)")));
                             }
                             let mut ch = Vec::with_capacity(n);
                             for _ in 0..n {
                                 let (s, l) = next(&mut pos, "a channel name")?;
-                                ch.push(parse_channel(s).ok_or_else(|| err(l, format!("unknown channel `{s}`")))?);
+                                ch.push(
+                                    parse_channel(s)
+                                        .ok_or_else(|| err(l, format!("unknown channel `{s}`")))?,
+                                );
                             }
                             let last = joints.len() - 1;
                             channels[last] = ch;
@@ -170,7 +201,10 @@ pub fn parse_bvh(text: &str, path: &Path, opts: &BvhOptions) -> Result<Bvh> {
                 };
                 let (b, bl) = next(&mut pos, "{")?;
                 if b != "{" {
-                    return Err(err(bl, format!("expected `{{` after End Site, found `{b}`")));
+                    return Err(err(
+                        bl,
+                        format!("expected `{{` after End Site, found `{b}`"),
+                    ));
                 }
                 let (o, ol) = next(&mut pos, "OFFSET")?;
                 if o != "OFFSET" {
@@ -193,7 +227,10 @@ pub fn parse_bvh(text: &str, path: &Path, opts: &BvhOptions) -> Result<Bvh> {
         }
     }
     if !stack.is_empty() {
-        return Err(err(last_line, format!("{} unclosed block(s) before MOTION", stack.len())));
+        return Err(err(
+            last_line,
+            format!("{} unclosed block(s) before MOTION", stack.len()),
+        ));
     }
     if joints.is_empty() {
         return Err(err(last_line, "no ROOT joint".to_string()));
@@ -205,18 +242,29 @@ pub fn parse_bvh(text: &str, path: &Path, opts: &BvhOptions) -> Result<Bvh> {
         while li < lines.len() && lines[li].trim().is_empty() {
             li += 1;
         }
-        let l = lines.get(li).ok_or_else(|| err(lines.len(), format!("file ends before `{key}`")))?;
+        let l = lines
+            .get(li)
+            .ok_or_else(|| err(lines.len(), format!("file ends before `{key}`")))?;
         let t = l.trim();
-        let rest = t.strip_prefix(key).ok_or_else(|| err(li + 1, format!("expected `{key}`, found `{t}`")))?;
+        let rest = t
+            .strip_prefix(key)
+            .ok_or_else(|| err(li + 1, format!("expected `{key}`, found `{t}`")))?;
         li += 1;
         Ok((rest.trim().to_string(), li))
     };
     let (frames_s, fl) = header("Frames:")?;
-    let n_frames: usize = frames_s.parse().map_err(|_| err(fl, format!("bad frame count `{frames_s}`")))?;
+    let n_frames: usize = frames_s
+        .parse()
+        .map_err(|_| err(fl, format!("bad frame count `{frames_s}`")))?;
     let (dt_s, dl) = header("Frame Time:")?;
-    let dt: f64 = dt_s.parse().map_err(|_| err(dl, format!("bad frame time `{dt_s}`")))?;
+    let dt: f64 = dt_s
+        .parse()
+        .map_err(|_| err(dl, format!("bad frame time `{dt_s}`")))?;
     if !(dt.is_finite() && dt > 0.0) {
-        return Err(err(dl, format!("frame time {dt} must be a positive number of seconds")));
+        return Err(err(
+            dl,
+            format!("frame time {dt} must be a positive number of seconds"),
+        ));
     }
     if n_frames == 0 {
         return Err(err(fl, "zero frames".to_string()));
@@ -231,7 +279,9 @@ pub fn parse_bvh(text: &str, path: &Path, opts: &BvhOptions) -> Result<Bvh> {
         let Some(l) = lines.get(li) else {
             return Err(err(
                 lines.len(),
-                format!("truncated MOTION section: {n_frames} frames declared, the file ends after {frame}"),
+                format!(
+                    "truncated MOTION section: {n_frames} frames declared, the file ends after {frame}"
+                ),
             ));
         };
         li += 1;
@@ -240,14 +290,22 @@ pub fn parse_bvh(text: &str, path: &Path, opts: &BvhOptions) -> Result<Bvh> {
         }
         vals.clear();
         for s in l.split_whitespace() {
-            let v: f64 = s.parse().map_err(|_| err(li, format!("frame {frame}: `{s}` is not a number")))?;
+            let v: f64 = s
+                .parse()
+                .map_err(|_| err(li, format!("frame {frame}: `{s}` is not a number")))?;
             if !v.is_finite() {
                 return Err(err(li, format!("frame {frame}: non-finite value `{s}`")));
             }
             vals.push(v);
         }
         if vals.len() != n_ch {
-            return Err(err(li, format!("frame {frame} has {} values, the hierarchy has {n_ch} channels (truncated line?)", vals.len())));
+            return Err(err(
+                li,
+                format!(
+                    "frame {frame} has {} values, the hierarchy has {n_ch} channels (truncated line?)",
+                    vals.len()
+                ),
+            ));
         }
         let mut k = 0;
         for (j, ch) in channels.iter().enumerate() {
@@ -264,15 +322,29 @@ pub fn parse_bvh(text: &str, path: &Path, opts: &BvhOptions) -> Result<Bvh> {
                 }
                 k += 1;
             }
-            rots.push(if axes.is_empty() { DMat3::IDENTITY } else { euler(&axes, &angles, EulerConvention::IntrinsicListed) });
+            rots.push(if axes.is_empty() {
+                DMat3::IDENTITY
+            } else {
+                euler(&axes, &angles, EulerConvention::IntrinsicListed)
+            });
             trans.push(t);
         }
         frame += 1;
     }
-    if let Some((extra, _)) = lines[li..].iter().enumerate().find(|(_, l)| !l.trim().is_empty()) {
-        return Err(err(li + extra + 1, format!("data after the {n_frames} declared frames")));
+    if let Some((extra, _)) = lines[li..]
+        .iter()
+        .enumerate()
+        .find(|(_, l)| !l.trim().is_empty())
+    {
+        return Err(err(
+            li + extra + 1,
+            format!("data after the {n_frames} declared frames"),
+        ));
     }
-    let skeleton = Skeleton { joints, metres_per_unit: opts.metres_per_unit };
+    let skeleton = Skeleton {
+        joints,
+        metres_per_unit: opts.metres_per_unit,
+    };
     let motion = SkeletonMotion::new(skeleton, 1.0 / dt, rots, trans, &path.display().to_string())?;
     Ok(Bvh { motion, channels })
 }
@@ -315,7 +387,14 @@ Frame Time: 0.0333333
 
     #[test]
     fn parses_channels_in_any_order() {
-        let b = parse_bvh(SMALL, Path::new("small.bvh"), &BvhOptions { metres_per_unit: 0.01 }).expect("parses");
+        let b = parse_bvh(
+            SMALL,
+            Path::new("small.bvh"),
+            &BvhOptions {
+                metres_per_unit: 0.01,
+            },
+        )
+        .expect("parses");
         let m = &b.motion;
         assert_eq!(m.num_frames(), 2);
         assert!((m.fps - 30.0).abs() < 1e-3);
@@ -326,8 +405,18 @@ Frame Time: 0.0333333
         let p1 = m.pose(1);
         assert!((p1.positions_m[1] - DVec3::new(0.0, 0.1, 0.0)).length() < 1e-12);
         let rz = m.pose(1).rotations[0];
-        assert!((rz * DVec3::Z - DVec3::X).length() < 1e-12, "root Yrotation 90°: z → x");
-        assert_eq!(b.channels[1], vec![Channel::Rotation(Axis::X), Channel::Rotation(Axis::Z), Channel::Rotation(Axis::Y)]);
+        assert!(
+            (rz * DVec3::Z - DVec3::X).length() < 1e-12,
+            "root Yrotation 90°: z → x"
+        );
+        assert_eq!(
+            b.channels[1],
+            vec![
+                Channel::Rotation(Axis::X),
+                Channel::Rotation(Axis::Z),
+                Channel::Rotation(Axis::Y)
+            ]
+        );
     }
 
     #[test]
@@ -338,19 +427,44 @@ Frame Time: 0.0333333
         let e = parse_bvh(cut, p, &o).expect_err("truncated").to_string();
         assert!(e.starts_with("t.bvh:20:"), "{e}");
         let missing = SMALL.replace("0 0 0 90 0 0 0 0 90\n", "");
-        let e = parse_bvh(&missing, p, &o).expect_err("missing frame").to_string();
-        assert!(e.contains("truncated MOTION") && e.starts_with("t.bvh:19:"), "{e}");
-        let e = parse_bvh(&SMALL.replace("Frame Time: 0.0333333", "Frame Time: 0"), p, &o).expect_err("dt 0").to_string();
+        let e = parse_bvh(&missing, p, &o)
+            .expect_err("missing frame")
+            .to_string();
+        assert!(
+            e.contains("truncated MOTION") && e.starts_with("t.bvh:19:"),
+            "{e}"
+        );
+        let e = parse_bvh(
+            &SMALL.replace("Frame Time: 0.0333333", "Frame Time: 0"),
+            p,
+            &o,
+        )
+        .expect_err("dt 0")
+        .to_string();
         assert!(e.starts_with("t.bvh:18:"), "{e}");
-        let e = parse_bvh(&SMALL.replace("Zrotation\n  JOINT", "Wrotation\n  JOINT"), p, &o).expect_err("channel").to_string();
+        let e = parse_bvh(
+            &SMALL.replace("Zrotation\n  JOINT", "Wrotation\n  JOINT"),
+            p,
+            &o,
+        )
+        .expect_err("channel")
+        .to_string();
         assert!(e.starts_with("t.bvh:5:") && e.contains("Wrotation"), "{e}");
-        let e = parse_bvh(&SMALL.replace("1 2 3", "1 x 3"), p, &o).expect_err("nan").to_string();
+        let e = parse_bvh(&SMALL.replace("1 2 3", "1 x 3"), p, &o)
+            .expect_err("nan")
+            .to_string();
         assert!(e.starts_with("t.bvh:19:"), "{e}");
-        let e = parse_bvh(&SMALL.replace("MOTION", ""), p, &o).expect_err("no motion").to_string();
+        let e = parse_bvh(&SMALL.replace("MOTION", ""), p, &o)
+            .expect_err("no motion")
+            .to_string();
         assert!(e.contains("no MOTION"), "{e}");
-        let e = parse_bvh(&SMALL.replacen("}\n}", "}", 1), p, &o).expect_err("unbalanced").to_string();
+        let e = parse_bvh(&SMALL.replacen("}\n}", "}", 1), p, &o)
+            .expect_err("unbalanced")
+            .to_string();
         assert!(e.contains("unclosed"), "{e}");
-        let e = parse_bvh(&format!("{SMALL}1 2 3 0 0 0 0 0 0\n"), p, &o).expect_err("extra").to_string();
+        let e = parse_bvh(&format!("{SMALL}1 2 3 0 0 0 0 0 0\n"), p, &o)
+            .expect_err("extra")
+            .to_string();
         assert!(e.starts_with("t.bvh:21:"), "{e}");
     }
 }

@@ -1,4 +1,4 @@
-//! LEMO's clip extraction (lemo-priors.md §1.2) and the AMASS train/test split (§3.1).
+//! LEMO's clip extraction (docs/method.md §3.1) and the AMASS train/test split (§4.4).
 //!
 //! * 150, 120 and 60 fps sequences (within 1e-3 fps) are cut into non-overlapping windows of
 //!   4 s × fps source frames (the remainder is dropped) and each window is sub-sampled with steps
@@ -10,9 +10,10 @@
 
 use std::path::Path;
 
-use crate::rot::slerp_aa;
 use crate::sequence::SmplxMotion;
 use crate::{MotionError, Result};
+use glam::DVec3;
+use lemo_body::rotation::cpu::slerp_axis_angle;
 
 /// Target frame rate of LEMO clips.
 pub const CLIP_FPS: f64 = 30.0;
@@ -22,14 +23,15 @@ pub const CLIP_FRAMES: usize = 120;
 
 /// The integer sub-sampling step for a source rate LEMO accepts (150/120/60, plus 30), if any.
 pub fn lemo_step(fps: f64) -> Option<usize> {
-    [(150.0, 5), (120.0, 4), (60.0, 2), (30.0, 1)].iter().find(|(r, _)| (fps - r).abs() < 1e-3).map(|&(_, s)| s)
+    [(150.0, 5), (120.0, 4), (60.0, 2), (30.0, 1)]
+        .iter()
+        .find(|(r, _)| (fps - r).abs() < 1e-3)
+        .map(|&(_, s)| s)
 }
 
 /// Resamples `m` to `fps_out` (slerp on rotations, linear on translation).
 pub fn resample(m: &SmplxMotion, fps_out: f64) -> Result<SmplxMotion> {
-    if !(fps_out.is_finite() && fps_out > 0.0) {
-        return Err(MotionError::BadFps { what: "resample target".into(), fps: fps_out });
-    }
+    crate::amass::check_fps("resample target", fps_out)?;
     m.validate("resample input")?;
     let n = m.num_frames();
     let dur = (n - 1) as f64 / m.fps;
@@ -49,13 +51,26 @@ pub fn resample(m: &SmplxMotion, fps_out: f64) -> Result<SmplxMotion> {
         let i0 = (x.floor() as usize).min(n - 1);
         let i1 = (i0 + 1).min(n - 1);
         let s = (x - i0 as f64).clamp(0.0, 1.0);
-        let dsts: [&mut Vec<f64>; 7] =
-            [&mut out.global_orient, &mut out.body_pose, &mut out.left_hand_pose, &mut out.right_hand_pose, &mut out.jaw_pose, &mut out.leye_pose, &mut out.reye_pose];
+        let dsts: [&mut Vec<f64>; 7] = [
+            &mut out.global_orient,
+            &mut out.body_pose,
+            &mut out.left_hand_pose,
+            &mut out.right_hand_pose,
+            &mut out.jaw_pose,
+            &mut out.leye_pose,
+            &mut out.reye_pose,
+        ];
         for ((src, w), dst) in rot_groups.iter().zip(dsts) {
             for j in 0..w / 3 {
-                let a = |i: usize| [src[i * w + 3 * j], src[i * w + 3 * j + 1], src[i * w + 3 * j + 2]];
-                let r = slerp_aa(a(i0), a(i1), s);
-                dst[k * w + 3 * j..k * w + 3 * j + 3].copy_from_slice(&r);
+                let a = |i: usize| {
+                    DVec3::new(
+                        src[i * w + 3 * j],
+                        src[i * w + 3 * j + 1],
+                        src[i * w + 3 * j + 2],
+                    )
+                };
+                let r = slerp_axis_angle(a(i0), a(i1), s);
+                dst[k * w + 3 * j..k * w + 3 * j + 3].copy_from_slice(&r.to_array());
             }
         }
         for c in 0..3 {
@@ -68,9 +83,7 @@ pub fn resample(m: &SmplxMotion, fps_out: f64) -> Result<SmplxMotion> {
 /// `m` at `fps_out`: sub-sampled when the source rate is an integer multiple of it (within 1e-6),
 /// otherwise resampled with [`resample`].
 pub fn to_fps(m: &SmplxMotion, fps_out: f64) -> Result<SmplxMotion> {
-    if !(fps_out.is_finite() && fps_out > 0.0) {
-        return Err(MotionError::BadFps { what: "target".into(), fps: fps_out });
-    }
+    crate::amass::check_fps("target", fps_out)?;
     m.validate("to_fps input")?;
     let ratio = m.fps / fps_out;
     if ratio >= 1.0 && (ratio - ratio.round()).abs() < 1e-6 {
@@ -83,7 +96,7 @@ pub fn to_fps(m: &SmplxMotion, fps_out: f64) -> Result<SmplxMotion> {
     resample(m, fps_out)
 }
 
-/// LEMO clips of `m`: non-overlapping 4 s windows at 30 fps (120 frames each), §1.2.
+/// LEMO clips of `m`: non-overlapping 4 s windows at 30 fps (120 frames each), docs/method.md §3.1.
 pub fn lemo_clips(m: &SmplxMotion) -> Result<Vec<SmplxMotion>> {
     m.validate("clip input")?;
     let n = m.num_frames();
@@ -99,14 +112,19 @@ pub fn lemo_clips(m: &SmplxMotion) -> Result<Vec<SmplxMotion>> {
         return Ok(out);
     }
     let r = resample(m, CLIP_FPS)?;
-    Ok((0..r.num_frames() / CLIP_FRAMES).map(|i| r.slice(i * CLIP_FRAMES, (i + 1) * CLIP_FRAMES)).collect())
+    Ok((0..r.num_frames() / CLIP_FRAMES)
+        .map(|i| r.slice(i * CLIP_FRAMES, (i + 1) * CLIP_FRAMES))
+        .collect())
 }
 
 /// Overlapping 4 s / 30 fps clips of `m` starting every `stride` frames (at 30 fps), each with its
 /// start frame; `stride = 120` gives [`lemo_clips`]' clips (data augmentation for small motion sets).
 pub fn strided_clips(m: &SmplxMotion, stride: usize) -> Result<Vec<(usize, SmplxMotion)>> {
     if stride == 0 {
-        return Err(MotionError::Invalid { what: "clip stride".into(), message: "must be >= 1 frame".into() });
+        return Err(MotionError::Invalid {
+            what: "clip stride".into(),
+            message: "must be >= 1 frame".into(),
+        });
     }
     m.validate("clip input")?;
     let r = to_fps(m, CLIP_FPS)?;
@@ -207,6 +225,9 @@ mod tests {
         assert_eq!(split_of("CMU"), Some(Split::Train));
         assert_eq!(split_of("TotalCapture"), Some(Split::Test));
         assert_eq!(split_of("KIT"), None);
-        assert_eq!(dataset_of(Path::new("/a/AMASS/SFU/0005/0005_Walking001_poses.npz")), Some("SFU"));
+        assert_eq!(
+            dataset_of(Path::new("/a/AMASS/SFU/0005/0005_Walking001_poses.npz")),
+            Some("SFU")
+        );
     }
 }

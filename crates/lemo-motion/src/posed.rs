@@ -1,5 +1,9 @@
-//! Motions posed on a body model: the markers, pelvis and frame-0 hips that the clip
-//! representations are built from.
+//! Motions posed on a body model: the project's one posing path for motions (evaluation,
+//! synthesis, prior datasets, fit outputs). Hands are full axis-angle (the model must not use
+//! hand PCA), the betas are padded with zeros or cut to the model's count, jaw and eyes are
+//! posed, and long motions are posed in chunks of [`POSE_CHUNK_FRAMES`] frames.
+
+use std::ops::Range;
 
 use glam::DVec3;
 use lemo_body::{BodyModel, BodyOutput, BodyParams, MarkerSet};
@@ -7,6 +11,9 @@ use tch::{Kind, Tensor};
 
 use crate::repr::Points;
 use crate::{MotionError, Result, SmplxMotion};
+
+/// Frames posed per forward pass.
+pub const POSE_CHUNK_FRAMES: usize = 256;
 
 /// Markers [T, K, 3], the pelvis per frame and the frame-0 hips of one posed motion (the motion's
 /// world frame).
@@ -18,38 +25,121 @@ pub struct PosedClip {
     pub hips0: [DVec3; 2],
 }
 
-/// Poses `model` with every frame of `motion` (without gradients; hands as full axis-angle, so the
-/// model must not use hand PCA; as many betas as the model uses, missing ones zero).
-pub fn forward_motion(model: &BodyModel, motion: &SmplxMotion) -> Result<BodyOutput> {
+fn body_err(e: lemo_body::BodyError) -> MotionError {
+    MotionError::Invalid {
+        what: "posing the body model".into(),
+        message: e.to_string(),
+    }
+}
+
+/// The body-model parameters of frames `range` of `motion`.
+fn chunk_params(model: &BodyModel, motion: &SmplxMotion, range: Range<usize>) -> BodyParams {
     let kind = model.kind();
-    let t = |v: &[f64], w: i64| Tensor::from_slice(v).to_kind(kind).to_device(model.device()).reshape([-1, w]);
-    let betas: Vec<f64> = (0..model.num_betas()).map(|i| motion.betas.get(i).copied().unwrap_or(0.0)).collect();
-    let params = BodyParams {
-        betas: Some(t(&betas, betas.len() as i64)),
-        global_orient: Some(t(&motion.global_orient, 3)),
-        body_pose: Some(t(&motion.body_pose, 63)),
-        left_hand_pose: Some(t(&motion.left_hand_pose, 45)),
-        right_hand_pose: Some(t(&motion.right_hand_pose, 45)),
-        jaw_pose: Some(t(&motion.jaw_pose, 3)),
-        leye_pose: Some(t(&motion.leye_pose, 3)),
-        reye_pose: Some(t(&motion.reye_pose, 3)),
-        transl: Some(t(&motion.transl, 3)),
-        expression: None,
+    let rows = |v: &[f64], w: usize| {
+        Tensor::from_slice(&v[range.start * w..range.end * w])
+            .to_kind(kind)
+            .to_device(model.device())
+            .reshape([-1, w as i64])
     };
-    let body = |e: lemo_body::BodyError| MotionError::Invalid { what: "posing the body model".into(), message: e.to_string() };
-    tch::no_grad(|| model.forward(&params)).map_err(body)
+    let betas: Vec<f64> = (0..model.num_betas())
+        .map(|i| motion.betas.get(i).copied().unwrap_or(0.0))
+        .collect();
+    let nb = betas.len() as i64;
+    BodyParams {
+        betas: Some(
+            Tensor::from_slice(&betas)
+                .to_kind(kind)
+                .to_device(model.device())
+                .reshape([1, nb]),
+        ),
+        global_orient: Some(rows(&motion.global_orient, 3)),
+        body_pose: Some(rows(&motion.body_pose, 63)),
+        left_hand_pose: Some(rows(&motion.left_hand_pose, 45)),
+        right_hand_pose: Some(rows(&motion.right_hand_pose, 45)),
+        jaw_pose: Some(rows(&motion.jaw_pose, 3)),
+        leye_pose: Some(rows(&motion.leye_pose, 3)),
+        reye_pose: Some(rows(&motion.reye_pose, 3)),
+        transl: Some(rows(&motion.transl, 3)),
+        expression: None,
+    }
+}
+
+/// Poses `model` with every frame of `motion` (without gradients), [`POSE_CHUNK_FRAMES`] frames
+/// at a time, and hands each chunk's output to `visit(first_frame, output)`: memory stays
+/// bounded by one chunk whatever the motion's length.
+pub fn for_each_posed_chunk(
+    model: &BodyModel,
+    motion: &SmplxMotion,
+    mut visit: impl FnMut(usize, BodyOutput) -> Result<()>,
+) -> Result<()> {
+    if model.hand_pose_dim() != 45 {
+        return Err(MotionError::Invalid {
+            what: "posing a motion".into(),
+            message: format!(
+                "the model uses {} hand PCA components; motions store full 45-d hand poses \
+                 (load the model without hand PCA)",
+                model.hand_pose_dim()
+            ),
+        });
+    }
+    motion.validate("posed motion")?;
+    let n = motion.num_frames();
+    let mut start = 0;
+    while start < n {
+        let end = (start + POSE_CHUNK_FRAMES).min(n);
+        let params = chunk_params(model, motion, start..end);
+        let out = tch::no_grad(|| model.forward(&params)).map_err(body_err)?;
+        visit(start, out)?;
+        start = end;
+    }
+    Ok(())
+}
+
+/// Every frame of `motion` posed on `model` (see [`for_each_posed_chunk`]), concatenated.
+pub fn forward_motion(model: &BodyModel, motion: &SmplxMotion) -> Result<BodyOutput> {
+    let (mut vertices, mut joints) = (Vec::new(), Vec::new());
+    for_each_posed_chunk(model, motion, |_, out| {
+        vertices.push(out.vertices);
+        joints.push(out.joints);
+        Ok(())
+    })?;
+    Ok(BodyOutput {
+        vertices: Tensor::cat(&vertices, 0),
+        joints: Tensor::cat(&joints, 0),
+    })
+}
+
+/// Any tensor's values, flattened, as f64 on the CPU.
+pub fn tensor_f64(t: &Tensor) -> Result<Vec<f64>> {
+    Vec::<f64>::try_from(
+        t.detach()
+            .to_kind(Kind::Double)
+            .to_device(tch::Device::Cpu)
+            .contiguous()
+            .reshape([-1]),
+    )
+    .map_err(|e| MotionError::Invalid {
+        what: "reading a tensor".into(),
+        message: e.to_string(),
+    })
 }
 
 /// [`forward_motion`], then the markers of `set`, the pelvis and the frame-0 hips.
 pub fn pose_motion(model: &BodyModel, set: &MarkerSet, motion: &SmplxMotion) -> Result<PosedClip> {
     let n = motion.num_frames();
     let out = forward_motion(model, motion)?;
-    let flat = |x: Tensor| -> Result<Vec<f64>> {
-        Vec::<f64>::try_from(x.to_kind(Kind::Double).to_device(tch::Device::Cpu).contiguous().reshape([-1]))
-            .map_err(|e| MotionError::Invalid { what: "posing the body model".into(), message: e.to_string() })
+    let mv = tensor_f64(&set.positions(&out.vertices))?;
+    let jv = tensor_f64(&out.joints.narrow(1, 0, 3))?;
+    let j = |f: usize, k: usize| {
+        DVec3::new(
+            jv[9 * f + 3 * k],
+            jv[9 * f + 3 * k + 1],
+            jv[9 * f + 3 * k + 2],
+        )
     };
-    let mv = flat(set.positions(&out.vertices))?;
-    let jv = flat(out.joints.narrow(1, 0, 3))?;
-    let j = |f: usize, k: usize| DVec3::new(jv[9 * f + 3 * k], jv[9 * f + 3 * k + 1], jv[9 * f + 3 * k + 2]);
-    Ok(PosedClip { markers: Points::new(n, set.len(), mv, "markers")?, pelvis: (0..n).map(|f| j(f, 0)).collect(), hips0: [j(0, 1), j(0, 2)] })
+    Ok(PosedClip {
+        markers: Points::new(n, set.len(), mv, "markers")?,
+        pelvis: (0..n).map(|f| j(f, 0)).collect(),
+        hips0: [j(0, 1), j(0, 2)],
+    })
 }

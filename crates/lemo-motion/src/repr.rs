@@ -1,4 +1,4 @@
-//! LEMO's clip representations (lemo-priors.md §1.3–§1.5, §1.7, §3.3), in f64 on marker and joint
+//! LEMO's clip representations (docs/method.md §3.2–§3.6, §4.4), in f64 on marker and joint
 //! positions that the caller computes with a body model. Inputs are in a **Z-up** world (AMASS;
 //! convert Y-up data first).
 //!
@@ -14,6 +14,7 @@
 use std::path::Path;
 
 use glam::{DMat3, DVec3};
+use lemo_body::MarkerMask;
 use lemo_io::{Array, Dim, Npz, NpzWriter};
 
 use crate::{MotionError, Result, invalid};
@@ -33,8 +34,10 @@ pub const RTHI: usize = 57;
 /// Contact label order: [L-heel, R-heel, L-toe, R-toe].
 pub const CONTACT_MARKERS: [usize; 4] = [LHEE, RHEE, LTOE, RTOE];
 /// The 22 lower-body markers occluded in LEMO's AMASS experiment.
-pub const AMASS_OCCLUDED: [usize; 22] = [14, 15, 18, 19, 29, 2, 20, 21, 30, 25, 16, 45, 46, 48, 49, 59, 32, 50, 51, 55, 60, 47];
-/// Contact thresholds (§1.5(a)).
+pub const AMASS_OCCLUDED: [usize; 22] = [
+    14, 15, 18, 19, 29, 2, 20, 21, 30, 25, 16, 45, 46, 48, 49, 59, 32, 50, 51, 55, 60, 47,
+];
+/// Contact thresholds (docs/method.md §3.5).
 pub const CONTACT_SPEED_M_S: f64 = 0.22;
 pub const CONTACT_HEIGHT_M: f64 = 0.10;
 /// Frame rate the representations assume.
@@ -59,12 +62,27 @@ impl Points {
     /// Checks the size and finiteness.
     pub fn new(frames: usize, count: usize, data: Vec<f64>, what: &str) -> Result<Points> {
         if data.len() != frames * count * 3 {
-            return Err(MotionError::Shape { what: what.into(), expected: format!("[{frames}, {count}, 3]"), found: format!("{} values", data.len()) });
+            return Err(MotionError::Shape {
+                what: what.into(),
+                expected: format!("[{frames}, {count}, 3]"),
+                found: format!("{} values", data.len()),
+            });
         }
         if let Some(i) = data.iter().position(|x| !x.is_finite()) {
-            return Err(invalid(what, format!("non-finite value at frame {}, point {}", i / (3 * count), (i / 3) % count)));
+            return Err(invalid(
+                what,
+                format!(
+                    "non-finite value at frame {}, point {}",
+                    i / (3 * count),
+                    (i / 3) % count
+                ),
+            ));
         }
-        Ok(Points { frames, count, data })
+        Ok(Points {
+            frames,
+            count,
+            data,
+        })
     }
     pub fn get(&self, t: usize, k: usize) -> DVec3 {
         let i = 3 * (t * self.count + k);
@@ -85,7 +103,7 @@ impl Points {
     }
 }
 
-/// The frame-0 canonical frame (§1.3): `p' = Rᵀ(p − o)`, columns of R = (right, forward, up).
+/// The frame-0 canonical frame (docs/method.md §3.2): `p' = Rᵀ(p − o)`, columns of R = (right, forward, up).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CanonicalFrame {
     pub rotation: DMat3,
@@ -98,12 +116,18 @@ impl CanonicalFrame {
         let mut x = right_hip - left_hip;
         x.z = 0.0;
         if x.length() < 1e-9 || !x.is_finite() {
-            return Err(invalid("canonical frame", "the hips of frame 0 coincide on the floor plane (is the world Z-up?)"));
+            return Err(invalid(
+                "canonical frame",
+                "the hips of frame 0 coincide on the floor plane (is the world Z-up?)",
+            ));
         }
         let x = x.normalize();
         let z = DVec3::Z;
         let y = z.cross(x).normalize();
-        Ok(CanonicalFrame { rotation: DMat3::from_cols(x, y, z), origin })
+        Ok(CanonicalFrame {
+            rotation: DMat3::from_cols(x, y, z),
+            origin,
+        })
     }
     pub fn to_canonical(&self, p: DVec3) -> DVec3 {
         self.rotation.transpose() * (p - self.origin)
@@ -132,7 +156,12 @@ pub struct Image {
 
 impl Image {
     pub fn zeros(channels: usize, rows: usize, cols: usize) -> Image {
-        Image { channels, rows, cols, data: vec![0.0; channels * rows * cols] }
+        Image {
+            channels,
+            rows,
+            cols,
+            data: vec![0.0; channels * rows * cols],
+        }
     }
     pub fn at(&self, c: usize, h: usize, w: usize) -> f64 {
         self.data[(c * self.rows + h) * self.cols + w]
@@ -144,21 +173,51 @@ impl Image {
         [self.channels, self.rows, self.cols]
     }
     /// `torch.nn.functional.pad(img, (left, right, top, bottom), mode='reflect')`.
-    pub fn reflect_pad(&self, left: usize, right: usize, top: usize, bottom: usize) -> Result<Image> {
+    pub fn reflect_pad(
+        &self,
+        left: usize,
+        right: usize,
+        top: usize,
+        bottom: usize,
+    ) -> Result<Image> {
         if left >= self.cols || right >= self.cols || top >= self.rows || bottom >= self.rows {
-            return Err(invalid("reflect padding", format!("pad ({left}, {right}, {top}, {bottom}) needs an image larger than {}×{}", self.rows, self.cols)));
+            return Err(invalid(
+                "reflect padding",
+                format!(
+                    "pad ({left}, {right}, {top}, {bottom}) needs an image larger than {}×{}",
+                    self.rows, self.cols
+                ),
+            ));
         }
         let (h2, w2) = (self.rows + top + bottom, self.cols + left + right);
         let (n, w) = (self.rows as isize, self.cols);
-        let refl = |i: isize| -> usize { (if i < 0 { -i } else if i >= n { 2 * (n - 1) - i } else { i }) as usize };
+        let refl = |i: isize| -> usize {
+            (if i < 0 {
+                -i
+            } else if i >= n {
+                2 * (n - 1) - i
+            } else {
+                i
+            }) as usize
+        };
         let mut data = Vec::with_capacity(self.channels * h2 * w2);
         for c in 0..self.channels {
             for h in 0..h2 {
                 let sh = refl(h as isize - top as isize);
-                pad_row_into(&self.data[(c * self.rows + sh) * w..(c * self.rows + sh + 1) * w], left, right, &mut data);
+                pad_row_into(
+                    &self.data[(c * self.rows + sh) * w..(c * self.rows + sh + 1) * w],
+                    left,
+                    right,
+                    &mut data,
+                );
             }
         }
-        Ok(Image { channels: self.channels, rows: h2, cols: w2, data })
+        Ok(Image {
+            channels: self.channels,
+            rows: h2,
+            cols: w2,
+            data,
+        })
     }
     /// As a numpy-writable array `[C, H, W]` (f64).
     pub fn to_array(&self) -> Array {
@@ -186,25 +245,37 @@ impl GlobalMarkerStats {
         let (_, xmean) = npz.f64("Xmean", &[Dim::Is(1), Dim::Is(1), Dim::Any])?;
         let (_, xstd) = npz.f64("Xstd", &[Dim::Is(xmean.len())])?;
         if let Some(i) = xstd.iter().position(|&s| s <= 0.0) {
-            return Err(MotionError::BadValue { path: path.into(), key: "Xstd".into(), message: format!("entry {i} is not positive") });
+            return Err(MotionError::BadValue {
+                path: path.into(),
+                key: "Xstd".into(),
+                message: format!("entry {i} is not positive"),
+            });
         }
         Ok(GlobalMarkerStats { xmean, xstd })
     }
     pub fn save(&self, path: &Path) -> Result<()> {
         let d = self.dims();
-        NpzWriter::new().add("Xmean", Array::f64(&[1, 1, d], self.xmean.clone())).add("Xstd", Array::f64(&[d], self.xstd.clone())).write(path)?;
+        NpzWriter::new()
+            .add("Xmean", Array::f64(&[1, 1, d], self.xmean.clone()))
+            .add("Xstd", Array::f64(&[d], self.xstd.clone()))
+            .write(path)?;
         Ok(())
     }
     /// LEMO's recipe: `Xmean` = per-dimension mean over all clips and frames of the canonical
     /// positions; `Xstd` = the standard deviation (ddof 0) of all values, one scalar for all dims.
     pub fn compute(clips: &[GlobalMarkersRepr]) -> Result<GlobalMarkerStats> {
-        let first = clips.first().ok_or_else(|| invalid("global stats", "no clips"))?;
+        let first = clips
+            .first()
+            .ok_or_else(|| invalid("global stats", "no clips"))?;
         let d = first.canonical.count * 3;
         let mut sum = vec![0.0; d];
         let mut n = 0usize;
         for c in clips {
             if c.canonical.count * 3 != d {
-                return Err(invalid("global stats", "clips have different marker counts"));
+                return Err(invalid(
+                    "global stats",
+                    "clips have different marker counts",
+                ));
             }
             for row in c.canonical.data.chunks_exact(d) {
                 for (s, x) in sum.iter_mut().zip(row) {
@@ -215,8 +286,16 @@ impl GlobalMarkerStats {
         }
         let xmean: Vec<f64> = sum.iter().map(|s| s / n as f64).collect();
         let all_mean = xmean.iter().sum::<f64>() / d as f64;
-        let var = clips.iter().flat_map(|c| c.canonical.data.iter()).map(|x| (x - all_mean).powi(2)).sum::<f64>() / (n * d) as f64;
-        Ok(GlobalMarkerStats { xmean, xstd: vec![var.sqrt(); d] })
+        let var = clips
+            .iter()
+            .flat_map(|c| c.canonical.data.iter())
+            .map(|x| (x - all_mean).powi(2))
+            .sum::<f64>()
+            / (n * d) as f64;
+        Ok(GlobalMarkerStats {
+            xmean,
+            xstd: vec![var.sqrt(); d],
+        })
     }
 }
 
@@ -234,30 +313,61 @@ impl GlobalMarkersRepr {
     /// `(X − Xmean) / Xstd`, [T, 3K] frame-major.
     pub fn normalised(&self, stats: &GlobalMarkerStats) -> Vec<f64> {
         let d = self.canonical.count * 3;
-        self.canonical.data.chunks_exact(d).flat_map(|row| row.iter().zip(&stats.xmean).zip(&stats.xstd).map(|((x, m), s)| (x - m) / s)).collect()
+        self.canonical
+            .data
+            .chunks_exact(d)
+            .flat_map(|row| {
+                row.iter()
+                    .zip(&stats.xmean)
+                    .zip(&stats.xstd)
+                    .map(|((x, m), s)| (x - m) / s)
+            })
+            .collect()
     }
     /// The velocity image [1, 3K, T−1] (the padded image without its padding).
     pub fn velocity(&self) -> Image {
-        let (h, w) = (self.padded.rows - 2 * PAD_ROWS, self.padded.cols - 2 * PAD_TIME);
+        let (h, w) = (
+            self.padded.rows - 2 * PAD_ROWS,
+            self.padded.cols - 2 * PAD_TIME,
+        );
         let mut data = Vec::with_capacity(h * w);
         for r in 0..h {
             let start = (r + PAD_ROWS) * self.padded.cols + PAD_TIME;
             data.extend_from_slice(&self.padded.data[start..start + w]);
         }
-        Image { channels: 1, rows: h, cols: w, data }
+        Image {
+            channels: 1,
+            rows: h,
+            cols: w,
+            data,
+        }
     }
 }
 
-/// Builds `global_markers` (§1.4) from markers [T, 81, 3] and the frame-0 hip joints: the velocity
+/// Builds `global_markers` (docs/method.md §3.3) from markers [T, 81, 3] and the frame-0 hip joints: the velocity
 /// `X̃[:, t+1] − X̃[:, t]` of the normalised positions `X̃ = (X − Xmean)/Xstd`, reflect-padded.
-pub fn global_markers(markers: &Points, left_hip0: DVec3, right_hip0: DVec3, stats: &GlobalMarkerStats) -> Result<GlobalMarkersRepr> {
+pub fn global_markers(
+    markers: &Points,
+    left_hip0: DVec3,
+    right_hip0: DVec3,
+    stats: &GlobalMarkerStats,
+) -> Result<GlobalMarkersRepr> {
     let (t, k) = (markers.frames, markers.count);
     let d = 3 * k;
     if stats.dims() != d {
-        return Err(invalid("global_markers", format!("stats have {} dims, markers give {d}", stats.dims())));
+        return Err(invalid(
+            "global_markers",
+            format!("stats have {} dims, markers give {d}", stats.dims()),
+        ));
     }
     if t < PAD_TIME + 2 || d < 2 {
-        return Err(invalid("global_markers", format!("{t} frames: at least {} needed for the padding", PAD_TIME + 2)));
+        return Err(invalid(
+            "global_markers",
+            format!(
+                "{t} frames: at least {} needed for the padding",
+                PAD_TIME + 2
+            ),
+        ));
     }
     let frame = CanonicalFrame::from_hips(left_hip0, right_hip0, markers.get(0, 0))?;
     let rt = frame.rotation.transpose();
@@ -266,7 +376,11 @@ pub fn global_markers(markers: &Points, left_hip0: DVec3, right_hip0: DVec3, sta
         let q = rt * (DVec3::new(c[0], c[1], c[2]) - frame.origin);
         cdata.extend_from_slice(&[q.x, q.y, q.z]);
     }
-    let canonical = Points { frames: t, count: k, data: cdata };
+    let canonical = Points {
+        frames: t,
+        count: k,
+        data: cdata,
+    };
     let (h2, w2) = (d + 2 * PAD_ROWS, t - 1 + 2 * PAD_TIME);
     let mut data = Vec::with_capacity(h2 * w2);
     let c = &canonical.data;
@@ -276,7 +390,10 @@ pub fn global_markers(markers: &Points, left_hip0: DVec3, right_hip0: DVec3, sta
     let mut rows = vec![0.0; BLOCK * w];
     let mut emit = |r0: usize, r1: usize, data: &mut Vec<f64>| {
         for f in 0..w {
-            let (a, b) = (&c[f * d + r0..f * d + r1], &c[(f + 1) * d + r0..(f + 1) * d + r1]);
+            let (a, b) = (
+                &c[f * d + r0..f * d + r1],
+                &c[(f + 1) * d + r0..(f + 1) * d + r1],
+            );
             for (i, r) in (r0..r1).enumerate() {
                 let (m, s) = (stats.xmean[r], stats.xstd[r]);
                 rows[i * w + f] = (b[i] - m) / s - (a[i] - m) / s;
@@ -291,14 +408,23 @@ pub fn global_markers(markers: &Points, left_hip0: DVec3, right_hip0: DVec3, sta
         emit(r0, (r0 + BLOCK).min(d), &mut data);
     }
     emit(d - 2, d - 1, &mut data); // bottom padding row = row d − 2
-    let padded = Image { channels: 1, rows: h2, cols: w2, data };
-    Ok(GlobalMarkersRepr { frame, canonical, padded })
+    let padded = Image {
+        channels: 1,
+        rows: h2,
+        cols: w2,
+        data,
+    };
+    Ok(GlobalMarkersRepr {
+        frame,
+        canonical,
+        padded,
+    })
 }
 
 // ------------------------------------------------------------------------------------------------
 // local_markers_4chan
 
-/// How the facing direction is treated (§1.5(b)5, ⚠ quirk 3).
+/// How the facing direction is treated (docs/method.md §3.4, §10).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Facing {
     /// Training loader and PROX: Gaussian smoothing over time (`sigma_frames` = 20 in LEMO), as
@@ -316,7 +442,9 @@ impl Facing {
 /// `scipy.ndimage.gaussian_filter1d(x, sigma, mode='nearest', truncate=4.0)` on a 1-d signal.
 pub fn gaussian_filter1d_nearest(x: &[f64], sigma: f64) -> Vec<f64> {
     let radius = (4.0 * sigma + 0.5) as isize;
-    let w: Vec<f64> = (-radius..=radius).map(|i| (-0.5 * (i * i) as f64 / (sigma * sigma)).exp()).collect();
+    let w: Vec<f64> = (-radius..=radius)
+        .map(|i| (-0.5 * (i * i) as f64 / (sigma * sigma)).exp())
+        .collect();
     let sw: f64 = w.iter().sum();
     if x.is_empty() {
         return Vec::new();
@@ -328,7 +456,16 @@ pub fn gaussian_filter1d_nearest(x: &[f64], sigma: f64) -> Vec<f64> {
     ext.extend_from_slice(x);
     ext.extend(std::iter::repeat_n(x[x.len() - 1], r));
     let inv = 1.0 / sw;
-    (0..x.len()).map(|i| ext[i..i + w.len()].iter().zip(&w).map(|(a, b)| a * b).sum::<f64>() * inv).collect()
+    (0..x.len())
+        .map(|i| {
+            ext[i..i + w.len()]
+                .iter()
+                .zip(&w)
+                .map(|(a, b)| a * b)
+                .sum::<f64>()
+                * inv
+        })
+        .collect()
 }
 
 /// Normalisation statistics of `local_markers_4chan`
@@ -358,7 +495,11 @@ impl LocalMarkerStats {
             xmean_global_r: npz.scalar("Xmean_global_r")?,
             xstd_global_r: npz.scalar("Xstd_global_r")?,
         };
-        let bad = |key: &str, message: String| MotionError::BadValue { path: path.into(), key: key.into(), message };
+        let bad = |key: &str, message: String| MotionError::BadValue {
+            path: path.into(),
+            key: key.into(),
+            message,
+        };
         if let Some(i) = s.xstd_local.iter().position(|&v| v <= 0.0) {
             return Err(bad("Xstd_local", format!("entry {i} is not positive")));
         }
@@ -372,8 +513,14 @@ impl LocalMarkerStats {
     }
     pub fn save(&self, path: &Path) -> Result<()> {
         NpzWriter::new()
-            .add("Xmean_local", Array::f64(&[LOCAL_ROWS], self.xmean_local.clone()))
-            .add("Xstd_local", Array::f64(&[LOCAL_ROWS], self.xstd_local.clone()))
+            .add(
+                "Xmean_local",
+                Array::f64(&[LOCAL_ROWS], self.xmean_local.clone()),
+            )
+            .add(
+                "Xstd_local",
+                Array::f64(&[LOCAL_ROWS], self.xstd_local.clone()),
+            )
             .add("Xmean_global_xy", Array::scalar(self.xmean_global_xy))
             .add("Xstd_global_xy", Array::scalar(self.xstd_global_xy))
             .add("Xmean_global_r", Array::scalar(self.xmean_global_r))
@@ -381,7 +528,7 @@ impl LocalMarkerStats {
             .write(path)?;
         Ok(())
     }
-    /// LEMO's recipe (§1.5(d)) from encoded clips: channel 0 mean per row over clips and frames,
+    /// LEMO's recipe (docs/method.md §3.6) from encoded clips: channel 0 mean per row over clips and frames,
     /// one std over all channel-0 values (contact rows included), then contact rows mean 0 / std 1;
     /// the root velocities (channels 1 and 2) pooled; the yaw velocity (channel 3) alone (ddof 0).
     pub fn compute(clips: &[&LocalMarkersRepr]) -> Result<LocalMarkerStats> {
@@ -399,7 +546,11 @@ impl LocalMarkerStats {
         }
         let mut xmean_local: Vec<f64> = sum.iter().map(|s| s / n as f64).collect();
         let mean_all = xmean_local.iter().sum::<f64>() / LOCAL_ROWS as f64;
-        let var: f64 = clips.iter().flat_map(|c| c.local.iter()).map(|x| (x - mean_all).powi(2)).sum();
+        let var: f64 = clips
+            .iter()
+            .flat_map(|c| c.local.iter())
+            .map(|x| (x - mean_all).powi(2))
+            .sum();
         let std0 = (var / (n * LOCAL_ROWS) as f64).sqrt();
         let mut xstd_local = vec![std0; LOCAL_ROWS];
         for r in CONTACT_ROW..LOCAL_ROWS {
@@ -411,9 +562,26 @@ impl LocalMarkerStats {
             let v = vals.iter().map(|x| (x - m).powi(2)).sum::<f64>() / vals.len() as f64;
             (m, v.sqrt())
         };
-        let (xmean_global_xy, xstd_global_xy) = pooled(clips.iter().flat_map(|c| c.root_vel_x.iter().chain(&c.root_vel_y).copied()).collect());
-        let (xmean_global_r, xstd_global_r) = pooled(clips.iter().flat_map(|c| c.yaw_vel.iter().copied()).collect());
-        Ok(LocalMarkerStats { xmean_local, xstd_local, xmean_global_xy, xstd_global_xy, xmean_global_r, xstd_global_r })
+        let (xmean_global_xy, xstd_global_xy) = pooled(
+            clips
+                .iter()
+                .flat_map(|c| c.root_vel_x.iter().chain(&c.root_vel_y).copied())
+                .collect(),
+        );
+        let (xmean_global_r, xstd_global_r) = pooled(
+            clips
+                .iter()
+                .flat_map(|c| c.yaw_vel.iter().copied())
+                .collect(),
+        );
+        Ok(LocalMarkerStats {
+            xmean_local,
+            xstd_local,
+            xmean_global_xy,
+            xstd_global_xy,
+            xmean_global_r,
+            xstd_global_r,
+        })
     }
 }
 
@@ -464,10 +632,15 @@ impl LocalMarkersRepr {
                 data.extend_from_slice(self.channel_rows(c));
             }
         }
-        Image { channels: 4, rows: LOCAL_ROWS, cols: w, data }
+        Image {
+            channels: 4,
+            rows: LOCAL_ROWS,
+            cols: w,
+            data,
+        }
     }
 
-    /// The normalised image [4, 208, T−1] (§1.5(d)).
+    /// The normalised image [4, 208, T−1] (docs/method.md §3.6).
     pub fn normalised(&self, stats: &LocalMarkerStats) -> Image {
         let w = self.cols();
         let mut data = Vec::with_capacity(4 * LOCAL_ROWS * w);
@@ -481,7 +654,12 @@ impl LocalMarkersRepr {
                 data.extend_from_slice(&row);
             }
         }
-        Image { channels: 4, rows: LOCAL_ROWS, cols: w, data }
+        Image {
+            channels: 4,
+            rows: LOCAL_ROWS,
+            cols: w,
+            data,
+        }
     }
 
     /// The normalised image padded with (8, 8, 1, 1) reflect → [4, 210, T−1+16], built in one
@@ -489,10 +667,21 @@ impl LocalMarkersRepr {
     pub fn padded(&self, stats: &LocalMarkerStats) -> Result<Image> {
         let w = self.cols();
         if w <= PAD_TIME {
-            return Err(invalid("local_markers_4chan padding", format!("{w} columns: more than {PAD_TIME} needed")));
+            return Err(invalid(
+                "local_markers_4chan padding",
+                format!("{w} columns: more than {PAD_TIME} needed"),
+            ));
         }
         let (h2, w2) = (LOCAL_ROWS + 2 * PAD_ROWS, w + 2 * PAD_TIME);
-        let refl = |h: usize| -> usize { if h == 0 { 1 } else if h == h2 - 1 { LOCAL_ROWS - 2 } else { h - 1 } };
+        let refl = |h: usize| -> usize {
+            if h == 0 {
+                1
+            } else if h == h2 - 1 {
+                LOCAL_ROWS - 2
+            } else {
+                h - 1
+            }
+        };
         let mut data = Vec::with_capacity(4 * h2 * w2);
         let mut buf = Vec::with_capacity(w);
         for h in 0..h2 {
@@ -510,12 +699,21 @@ impl LocalMarkersRepr {
                 data.extend_from_within(start..start + w2);
             }
         }
-        Ok(Image { channels: 4, rows: h2, cols: w2, data })
+        Ok(Image {
+            channels: 4,
+            rows: h2,
+            cols: w2,
+            data,
+        })
     }
 }
 
 fn normalised_global(v: &[f64], c: usize, stats: &LocalMarkerStats) -> Vec<f64> {
-    let (m, s) = if c == 3 { (stats.xmean_global_r, stats.xstd_global_r) } else { (stats.xmean_global_xy, stats.xstd_global_xy) };
+    let (m, s) = if c == 3 {
+        (stats.xmean_global_r, stats.xstd_global_r)
+    } else {
+        (stats.xmean_global_xy, stats.xstd_global_xy)
+    };
     let inv = 1.0 / s;
     v.iter().map(|x| (x - m) * inv).collect()
 }
@@ -529,32 +727,60 @@ fn wrap(a: f64) -> f64 {
     a.sin().atan2(a.cos())
 }
 
-/// Builds `local_markers_4chan` (§1.5) from the pelvis joint [T] and the 67 SSM2 markers
+/// Builds `local_markers_4chan` (docs/method.md §3.4) from the pelvis joint [T] and the 67 SSM2 markers
 /// [T, 67, 3] (Z-up world), and the frame-0 hip joints. Normalise and pad with
 /// [`LocalMarkersRepr::normalised`] / [`LocalMarkersRepr::padded`].
-pub fn local_markers_4chan(pelvis: &[DVec3], markers: &Points, left_hip0: DVec3, right_hip0: DVec3, facing: Facing) -> Result<LocalMarkersRepr> {
+pub fn local_markers_4chan(
+    pelvis: &[DVec3],
+    markers: &Points,
+    left_hip0: DVec3,
+    right_hip0: DVec3,
+    facing: Facing,
+) -> Result<LocalMarkersRepr> {
     let t_n = markers.frames;
     if markers.count != N_SSM2 {
-        return Err(invalid("local_markers_4chan", format!("{} markers, expected the 67 SSM2 markers", markers.count)));
+        return Err(invalid(
+            "local_markers_4chan",
+            format!("{} markers, expected the 67 SSM2 markers", markers.count),
+        ));
     }
     if pelvis.len() != t_n {
-        return Err(invalid("local_markers_4chan", format!("{} pelvis frames for {t_n} marker frames", pelvis.len())));
+        return Err(invalid(
+            "local_markers_4chan",
+            format!("{} pelvis frames for {t_n} marker frames", pelvis.len()),
+        ));
     }
     if t_n < PAD_TIME + 2 {
-        return Err(invalid("local_markers_4chan", format!("{t_n} frames: at least {} needed for the padding", PAD_TIME + 2)));
+        return Err(invalid(
+            "local_markers_4chan",
+            format!(
+                "{t_n} frames: at least {} needed for the padding",
+                PAD_TIME + 2
+            ),
+        ));
     }
     if let Facing::Smoothed { sigma_frames } = facing
         && !(sigma_frames.is_finite() && sigma_frames > 0.0)
     {
-        return Err(invalid("local_markers_4chan", format!("smoothing sigma {sigma_frames} must be positive")));
+        return Err(invalid(
+            "local_markers_4chan",
+            format!("smoothing sigma {sigma_frames} must be positive"),
+        ));
     }
     if let Some(i) = pelvis.iter().position(|p| !p.is_finite()) {
-        return Err(invalid("local_markers_4chan", format!("pelvis of frame {i} is not finite")));
+        return Err(invalid(
+            "local_markers_4chan",
+            format!("pelvis of frame {i} is not finite"),
+        ));
     }
     let frame = CanonicalFrame::from_hips(left_hip0, right_hip0, pelvis[0])?;
     // P [T, 68, 3] canonical
     let np = N_SSM2 + 1;
-    let mut p = Points { frames: t_n, count: np, data: vec![0.0; t_n * np * 3] };
+    let mut p = Points {
+        frames: t_n,
+        count: np,
+        data: vec![0.0; t_n * np * 3],
+    };
     for t in 0..t_n {
         p.set(t, 0, frame.to_canonical(pelvis[t]));
         for k in 0..N_SSM2 {
@@ -562,7 +788,11 @@ pub fn local_markers_4chan(pelvis: &[DVec3], markers: &Points, left_hip0: DVec3,
         }
     }
     // (a) contacts, before the floor shift
-    let z_thr = (0..t_n).flat_map(|t| (1..np).map(move |k| (t, k))).map(|(t, k)| p.get(t, k).z).fold(f64::INFINITY, f64::min) + CONTACT_HEIGHT_M;
+    let z_thr = (0..t_n)
+        .flat_map(|t| (1..np).map(move |k| (t, k)))
+        .map(|(t, k)| p.get(t, k).z)
+        .fold(f64::INFINITY, f64::min)
+        + CONTACT_HEIGHT_M;
     let w_n = t_n - 1;
     let mut contacts = vec![[false; 4]; w_n];
     for (t, c) in contacts.iter_mut().enumerate() {
@@ -574,7 +804,9 @@ pub fn local_markers_4chan(pelvis: &[DVec3], markers: &Points, left_hip0: DVec3,
         }
     }
     // (b) floor shift
-    let z_transl = (0..t_n * np).map(|i| p.data[3 * i + 2]).fold(f64::INFINITY, f64::min);
+    let z_transl = (0..t_n * np)
+        .map(|i| p.data[3 * i + 2])
+        .fold(f64::INFINITY, f64::min);
     for i in 0..t_n * np {
         p.data[3 * i + 2] -= z_transl;
     }
@@ -582,10 +814,14 @@ pub fn local_markers_4chan(pelvis: &[DVec3], markers: &Points, left_hip0: DVec3,
     let mut fx = vec![0.0; t_n];
     let mut fy = vec![0.0; t_n];
     for t in 0..t_n {
-        let a = (p.get(t, RSHO + 1) - p.get(t, LSHO + 1)) + (p.get(t, RTHI + 1) - p.get(t, LTHI + 1));
+        let a =
+            (p.get(t, RSHO + 1) - p.get(t, LSHO + 1)) + (p.get(t, RTHI + 1) - p.get(t, LTHI + 1));
         let l = a.length();
         if l < 1e-12 {
-            return Err(invalid("local_markers_4chan", format!("frame {t}: shoulders and thighs give no facing direction")));
+            return Err(invalid(
+                "local_markers_4chan",
+                format!("frame {t}: shoulders and thighs give no facing direction"),
+            ));
         }
         let a = a / l;
         fx[t] = -a.y;
@@ -599,12 +835,19 @@ pub fn local_markers_4chan(pelvis: &[DVec3], markers: &Points, left_hip0: DVec3,
     for t in 0..t_n {
         let l = (fx[t] * fx[t] + fy[t] * fy[t]).sqrt();
         if l < 1e-12 {
-            return Err(invalid("local_markers_4chan", format!("frame {t}: the facing direction is vertical")));
+            return Err(invalid(
+                "local_markers_4chan",
+                format!("frame {t}: the facing direction is vertical"),
+            ));
         }
         headings[t] = (-fx[t] / l).atan2(fy[t] / l);
     }
     let mut local = vec![0.0; LOCAL_ROWS * w_n];
-    let (mut root_vel_x, mut root_vel_y, mut yaw_vel) = (Vec::with_capacity(w_n), Vec::with_capacity(w_n), Vec::with_capacity(w_n));
+    let (mut root_vel_x, mut root_vel_y, mut yaw_vel) = (
+        Vec::with_capacity(w_n),
+        Vec::with_capacity(w_n),
+        Vec::with_capacity(w_n),
+    );
     for t in 0..w_n {
         let r = p.get(t, 0);
         let r1 = p.get(t + 1, 0);
@@ -624,7 +867,17 @@ pub fn local_markers_4chan(pelvis: &[DVec3], markers: &Points, left_hip0: DVec3,
         root_vel_y.push(vy);
         yaw_vel.push(wrap(headings[t + 1] - headings[t]));
     }
-    Ok(LocalMarkersRepr { frame, z_transl, rot_0_pivot: headings[0], headings, contacts, local, root_vel_x, root_vel_y, yaw_vel })
+    Ok(LocalMarkersRepr {
+        frame,
+        z_transl,
+        rot_0_pivot: headings[0],
+        headings,
+        contacts,
+        local,
+        root_vel_x,
+        root_vel_y,
+        yaw_vel,
+    })
 }
 
 /// Normalises (or, with `inverse`, de-normalises) a [4, 208, W] image with `stats`.
@@ -670,27 +923,46 @@ pub struct DecodedLocal {
 impl DecodedLocal {
     /// Back to the world: undo the floor shift and the canonical frame.
     pub fn to_world(&self, frame: &CanonicalFrame, z_transl: f64) -> Points {
-        self.points.map(|q| frame.to_world(DVec3::new(q.x, q.y, q.z + z_transl)))
+        self.points
+            .map(|q| frame.to_world(DVec3::new(q.x, q.y, q.z + z_transl)))
     }
 }
 
-/// Decodes a **normalised** [4, 208, W] image (§1.5(h)): de-normalises it, integrates the
+/// Decodes a **normalised** [4, 208, W] image (docs/method.md §3.4, decoding): de-normalises it, integrates the
 /// root velocity and yaw from `rot_0_pivot`, and reads the contact rows. The global channels are
 /// read from row 0 (all rows hold the same value).
-pub fn decode_local_markers(normalised: &Image, rot_0_pivot: f64, stats: &LocalMarkerStats, contact_rows: ContactRows) -> Result<DecodedLocal> {
+pub fn decode_local_markers(
+    normalised: &Image,
+    rot_0_pivot: f64,
+    stats: &LocalMarkerStats,
+    contact_rows: ContactRows,
+) -> Result<DecodedLocal> {
     if normalised.channels != 4 || normalised.rows != LOCAL_ROWS || normalised.cols == 0 {
-        return Err(invalid("decode_local_markers", format!("image of shape {:?}, expected [4, 208, W]", normalised.shape())));
+        return Err(invalid(
+            "decode_local_markers",
+            format!(
+                "image of shape {:?}, expected [4, 208, W]",
+                normalised.shape()
+            ),
+        ));
     }
     if !rot_0_pivot.is_finite() {
         return Err(invalid("decode_local_markers", "rot_0_pivot is not finite"));
     }
     if let Some(i) = normalised.data.iter().position(|x| !x.is_finite()) {
-        return Err(invalid("decode_local_markers", format!("non-finite value at flat index {i}")));
+        return Err(invalid(
+            "decode_local_markers",
+            format!("non-finite value at flat index {i}"),
+        ));
     }
     let img = normalise_local(normalised, stats, true);
     let w_n = img.cols;
     let np = N_SSM2 + 1;
-    let mut points = Points { frames: w_n, count: np, data: vec![0.0; w_n * np * 3] };
+    let mut points = Points {
+        frames: w_n,
+        count: np,
+        data: vec![0.0; w_n * np * 3],
+    };
     let mut contacts = vec![[false; 4]; w_n];
     let mut psi = rot_0_pivot;
     let (mut tx, mut ty) = (0.0, 0.0);
@@ -719,95 +991,44 @@ pub fn decode_local_markers(normalised: &Image, rot_0_pivot: f64, stats: &LocalM
 // ------------------------------------------------------------------------------------------------
 // occlusion masks
 
-/// Per-frame marker visibility [T, 67] (true = visible), e.g. PROX's `mask_markers.npy`.
-#[derive(Clone, Debug, PartialEq)]
-pub struct MarkerMask {
-    pub frames: usize,
-    pub visible: Vec<bool>,
-}
-
-impl MarkerMask {
-    /// Loads a `.npy` mask [N, 67] of 0/1 values (float, int or bool).
-    pub fn load(path: &Path) -> Result<MarkerMask> {
-        let a = lemo_io::read_npy(path)?;
-        if a.shape.len() != 2 || a.shape[1] != N_SSM2 {
-            return Err(MotionError::BadValue { path: path.into(), key: "array".into(), message: format!("shape {:?}, expected [N, 67]", a.shape) });
-        }
-        let v = a.to_f64().ok_or_else(|| MotionError::BadValue { path: path.into(), key: "array".into(), message: "not numeric".into() })?;
-        let mut visible = Vec::with_capacity(v.len());
-        for (i, x) in v.iter().enumerate() {
-            if *x == 1.0 {
-                visible.push(true);
-            } else if *x == 0.0 {
-                visible.push(false);
-            } else {
-                return Err(MotionError::BadValue { path: path.into(), key: "array".into(), message: format!("value {x} at frame {}, marker {} is not 0 or 1", i / N_SSM2, i % N_SSM2) });
-            }
-        }
-        Ok(MarkerMask { frames: a.shape[0], visible })
+/// Masks channel 0 of a normalised image [4, 208, W] in place (docs/method.md §3.4, masking): an occluded
+/// marker's 3 rows become 0; a foot's contact rows (left: 204, 206; right: 205, 207) become 0
+/// where its heel or toe marker is occluded. The pelvis rows and the global channels are never
+/// masked. Frames 0..W of the mask are used.
+pub fn mask_local_image(mask: &MarkerMask, img: &mut Image) -> Result<()> {
+    if img.rows != LOCAL_ROWS || img.channels < 1 {
+        return Err(invalid(
+            "mask",
+            format!("image of shape {:?}, expected [4, 208, W]", img.shape()),
+        ));
     }
-    /// All markers visible.
-    pub fn all_visible(frames: usize) -> MarkerMask {
-        MarkerMask { frames, visible: vec![true; frames * N_SSM2] }
+    if mask.markers != N_SSM2 {
+        return Err(invalid(
+            "mask",
+            format!("{} markers, expected {N_SSM2}", mask.markers),
+        ));
     }
-    /// The listed markers occluded in every frame (LEMO's random-marker scheme, §3.3).
-    pub fn occluding(frames: usize, markers: &[usize]) -> Result<MarkerMask> {
-        let mut m = MarkerMask::all_visible(frames);
-        for &k in markers {
-            if k >= N_SSM2 {
-                return Err(invalid("occlusion mask", format!("marker index {k} is not below 67")));
-            }
-            for t in 0..frames {
-                m.visible[t * N_SSM2 + k] = false;
-            }
-        }
-        Ok(m)
+    if mask.frames < img.cols {
+        return Err(invalid(
+            "mask",
+            format!("mask has {} frames, the image {}", mask.frames, img.cols),
+        ));
     }
-    pub fn is_visible(&self, t: usize, k: usize) -> bool {
-        self.visible[t * N_SSM2 + k]
-    }
-    /// Fraction of occluded entries.
-    pub fn occluded_fraction(&self) -> f64 {
-        self.visible.iter().filter(|v| !**v).count() as f64 / self.visible.len().max(1) as f64
-    }
-    /// Non-overlapping windows of `len` frames whose occluded fraction is ≥ `min_occluded`
-    /// (LEMO: 120 frames, 0.05).
-    pub fn windows(&self, len: usize, min_occluded: f64) -> Vec<MarkerMask> {
-        if len == 0 {
-            return Vec::new();
-        }
-        (0..self.frames / len)
-            .map(|i| MarkerMask { frames: len, visible: self.visible[i * len * N_SSM2..(i + 1) * len * N_SSM2].to_vec() })
-            .filter(|w| w.occluded_fraction() >= min_occluded)
-            .collect()
-    }
-    /// Masks channel 0 of a normalised image [4, 208, W] in place (§1.5(f), §3.3): an occluded
-    /// marker's 3 rows become 0; a foot's contact rows (left: 204, 206; right: 205, 207) become 0
-    /// where its heel or toe marker is occluded. The pelvis rows and the global channels are never
-    /// masked. Frames 0..W of the mask are used.
-    pub fn apply(&self, img: &mut Image) -> Result<()> {
-        if img.rows != LOCAL_ROWS || img.channels < 1 {
-            return Err(invalid("mask", format!("image of shape {:?}, expected [4, 208, W]", img.shape())));
-        }
-        if self.frames < img.cols {
-            return Err(invalid("mask", format!("mask has {} frames, the image {}", self.frames, img.cols)));
-        }
-        for t in 0..img.cols {
-            for k in 0..N_SSM2 {
-                if !self.is_visible(t, k) {
-                    for c in 0..3 {
-                        *img.at_mut(0, 3 + 3 * k + c, t) = 0.0;
-                    }
-                }
-            }
-            let left = self.is_visible(t, LHEE) && self.is_visible(t, LTOE);
-            let right = self.is_visible(t, RHEE) && self.is_visible(t, RTOE);
-            for (j, vis) in [left, right, left, right].into_iter().enumerate() {
-                if !vis {
-                    *img.at_mut(0, CONTACT_ROW + j, t) = 0.0;
+    for t in 0..img.cols {
+        for k in 0..N_SSM2 {
+            if !mask.is_visible(t, k) {
+                for c in 0..3 {
+                    *img.at_mut(0, 3 + 3 * k + c, t) = 0.0;
                 }
             }
         }
-        Ok(())
+        let left = mask.is_visible(t, LHEE) && mask.is_visible(t, LTOE);
+        let right = mask.is_visible(t, RHEE) && mask.is_visible(t, RTOE);
+        for (j, vis) in [left, right, left, right].into_iter().enumerate() {
+            if !vis {
+                *img.at_mut(0, CONTACT_ROW + j, t) = 0.0;
+            }
+        }
     }
+    Ok(())
 }

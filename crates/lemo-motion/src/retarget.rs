@@ -23,10 +23,10 @@ use std::path::Path;
 use glam::{DMat3, DVec3};
 use lemo_io::{Dim, Npz};
 
-use crate::rot::{frame, mat_to_aa};
 use crate::sequence::{Gender, SmplxMotion, UpAxis};
 use crate::skeleton::SkeletonMotion;
 use crate::{MotionError, Result, invalid};
+use lemo_body::rotation::cpu::{axis_angle_to_mat3, frame, mat3_to_axis_angle};
 
 /// SMPL-X body joint names (first 22 joints).
 pub const SMPLX_BODY_JOINTS: [&str; 22] = [
@@ -54,7 +54,9 @@ pub const SMPLX_BODY_JOINTS: [&str; 22] = [
     "right_wrist",
 ];
 /// SMPL-X parents of the 22 body joints.
-pub const SMPLX_BODY_PARENTS: [i64; 22] = [-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19];
+pub const SMPLX_BODY_PARENTS: [i64; 22] = [
+    -1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19,
+];
 /// SMPL-X left and right middle1 joints (targets of the wrist bones).
 pub const LEFT_MIDDLE1: usize = 28;
 pub const RIGHT_MIDDLE1: usize = 43;
@@ -79,7 +81,11 @@ impl TargetSkeleton {
         let (ss, sd) = npz.f64("shapedirs", &[Dim::Is(nv), Dim::Is(3), Dim::Any])?;
         let ns = ss[2];
         if betas.len() > ns {
-            return Err(MotionError::BadValue { path: path.into(), key: "shapedirs".into(), message: format!("{ns} shape directions for {} betas", betas.len()) });
+            return Err(MotionError::BadValue {
+                path: path.into(),
+                key: "shapedirs".into(),
+                message: format!("{ns} shape directions for {} betas", betas.len()),
+            });
         }
         for i in 0..nv * 3 {
             for (b, beta) in betas.iter().enumerate() {
@@ -89,14 +95,22 @@ impl TargetSkeleton {
         let (js, jr) = npz.f64("J_regressor", &[Dim::Any, Dim::Is(nv)])?;
         let nj = js[0];
         if nj < 55 {
-            return Err(MotionError::BadValue { path: path.into(), key: "J_regressor".into(), message: format!("{nj} joints, a SMPL-X layout needs 55") });
+            return Err(MotionError::BadValue {
+                path: path.into(),
+                key: "J_regressor".into(),
+                message: format!("{nj} joints, a SMPL-X layout needs 55"),
+            });
         }
         let (_, kt) = npz.i64("kintree_table", &[Dim::Is(2), Dim::Is(nj)])?;
         let mut parents: Vec<i64> = kt[..nj].to_vec();
         parents[0] = -1;
         for (j, &p) in parents.iter().enumerate().skip(1) {
             if p < 0 || p as usize >= j {
-                return Err(MotionError::BadValue { path: path.into(), key: "kintree_table".into(), message: format!("joint {j} has parent {p}") });
+                return Err(MotionError::BadValue {
+                    path: path.into(),
+                    key: "kintree_table".into(),
+                    message: format!("joint {j} has parent {p}"),
+                });
             }
         }
         let rest_joints = (0..nj)
@@ -112,7 +126,11 @@ impl TargetSkeleton {
             })
             .collect();
         let sole_y = (0..nv).map(|k| v[3 * k + 1]).fold(f64::INFINITY, f64::min);
-        Ok(TargetSkeleton { rest_joints, parents, sole_y })
+        Ok(TargetSkeleton {
+            rest_joints,
+            parents,
+            sole_y,
+        })
     }
 
     /// Forward kinematics of the 22 body joints for global rotations `g` and pelvis position.
@@ -163,8 +181,24 @@ pub struct NameMap {
     pub legs: [&'static str; 5],
 }
 
-fn bone(target: usize, target_from: usize, target_to: TgtPoint, src_from: SrcPoint, src_to: SrcPoint, drv: &'static str, secondary: DVec3) -> BoneMap {
-    BoneMap { target, target_from, target_to, src_from, src_to, drv, secondary }
+fn bone(
+    target: usize,
+    target_from: usize,
+    target_to: TgtPoint,
+    src_from: SrcPoint,
+    src_to: SrcPoint,
+    drv: &'static str,
+    secondary: DVec3,
+) -> BoneMap {
+    BoneMap {
+        target,
+        target_from,
+        target_to,
+        src_from,
+        src_to,
+        drv,
+        secondary,
+    }
 }
 
 impl NameMap {
@@ -188,17 +222,89 @@ impl NameMap {
                 bone(8, 8, T(11), J("RightAnkle"), J("RightToe"), "RightAnkle", y),
                 bone(9, 9, T(12), J("Chest2"), J("Neck"), "lowerneck", z),
                 bone(10, 10, Dir(z), J("LeftToe"), End("LeftToe"), "LeftToe", y),
-                bone(11, 11, Dir(z), J("RightToe"), End("RightToe"), "RightToe", y),
+                bone(
+                    11,
+                    11,
+                    Dir(z),
+                    J("RightToe"),
+                    End("RightToe"),
+                    "RightToe",
+                    y,
+                ),
                 bone(12, 12, T(15), J("Neck"), J("Head"), "Neck", z),
-                bone(13, 13, T(16), J("LeftCollar"), J("LeftShoulder"), "LeftCollar", z),
-                bone(14, 14, T(17), J("RightCollar"), J("RightShoulder"), "RightCollar", z),
+                bone(
+                    13,
+                    13,
+                    T(16),
+                    J("LeftCollar"),
+                    J("LeftShoulder"),
+                    "LeftCollar",
+                    z,
+                ),
+                bone(
+                    14,
+                    14,
+                    T(17),
+                    J("RightCollar"),
+                    J("RightShoulder"),
+                    "RightCollar",
+                    z,
+                ),
                 bone(15, 15, Dir(y), J("Head"), End("Head"), "Head", z),
-                bone(16, 16, T(18), J("LeftShoulder"), J("LeftElbow"), "LeftShoulder", z),
-                bone(17, 17, T(19), J("RightShoulder"), J("RightElbow"), "RightShoulder", z),
-                bone(18, 18, T(20), J("LeftElbow"), J("LeftWrist"), "LeftElbow", z),
-                bone(19, 19, T(21), J("RightElbow"), J("RightWrist"), "RightElbow", z),
-                bone(20, 20, T(LEFT_MIDDLE1), J("LeftWrist"), J("LFingers"), "lhand", z),
-                bone(21, 21, T(RIGHT_MIDDLE1), J("RightWrist"), J("RFingers"), "rhand", z),
+                bone(
+                    16,
+                    16,
+                    T(18),
+                    J("LeftShoulder"),
+                    J("LeftElbow"),
+                    "LeftShoulder",
+                    z,
+                ),
+                bone(
+                    17,
+                    17,
+                    T(19),
+                    J("RightShoulder"),
+                    J("RightElbow"),
+                    "RightShoulder",
+                    z,
+                ),
+                bone(
+                    18,
+                    18,
+                    T(20),
+                    J("LeftElbow"),
+                    J("LeftWrist"),
+                    "LeftElbow",
+                    z,
+                ),
+                bone(
+                    19,
+                    19,
+                    T(21),
+                    J("RightElbow"),
+                    J("RightWrist"),
+                    "RightElbow",
+                    z,
+                ),
+                bone(
+                    20,
+                    20,
+                    T(LEFT_MIDDLE1),
+                    J("LeftWrist"),
+                    J("LFingers"),
+                    "lhand",
+                    z,
+                ),
+                bone(
+                    21,
+                    21,
+                    T(RIGHT_MIDDLE1),
+                    J("RightWrist"),
+                    J("RFingers"),
+                    "rhand",
+                    z,
+                ),
             ],
         }
     }
@@ -232,8 +338,24 @@ impl NameMap {
                 bone(17, 17, T(19), J("rhumerus"), J("rradius"), "rhumerus", z),
                 bone(18, 18, T(20), J("lradius"), J("lwrist"), "lradius", z),
                 bone(19, 19, T(21), J("rradius"), J("rwrist"), "rradius", z),
-                bone(20, 20, T(LEFT_MIDDLE1), J("lwrist"), J("lfingers"), "lhand", z),
-                bone(21, 21, T(RIGHT_MIDDLE1), J("rwrist"), J("rfingers"), "rhand", z),
+                bone(
+                    20,
+                    20,
+                    T(LEFT_MIDDLE1),
+                    J("lwrist"),
+                    J("lfingers"),
+                    "lhand",
+                    z,
+                ),
+                bone(
+                    21,
+                    21,
+                    T(RIGHT_MIDDLE1),
+                    J("rwrist"),
+                    J("rfingers"),
+                    "rhand",
+                    z,
+                ),
             ],
         }
     }
@@ -256,7 +378,13 @@ impl NameMap {
             what: what.into(),
             map: m.name.into(),
             missing,
-            present: motion.skeleton.joints.iter().map(|j| j.name.as_str()).collect::<Vec<_>>().join(", "),
+            present: motion
+                .skeleton
+                .joints
+                .iter()
+                .map(|j| j.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
         })
     }
 
@@ -298,7 +426,11 @@ struct Resolved {
 }
 
 fn src_point(m: &SkeletonMotion, pose: &crate::skeleton::Pose, p: (usize, bool)) -> DVec3 {
-    if p.1 { m.end_site_m(pose, p.0).unwrap_or(pose.positions_m[p.0]) } else { pose.positions_m[p.0] }
+    if p.1 {
+        m.end_site_m(pose, p.0).unwrap_or(pose.positions_m[p.0])
+    } else {
+        pose.positions_m[p.0]
+    }
 }
 
 /// Result of a retargeting: the SMPL-X motion (Z-up) and per-frame diagnostics.
@@ -310,14 +442,25 @@ pub struct Retargeted {
 }
 
 /// Retargets a CMU skeleton motion onto `target`. The output has the source frame rate.
-pub fn retarget(src: &SkeletonMotion, target: &TargetSkeleton, map: &NameMap, what: &str) -> Result<Retargeted> {
+pub fn retarget(
+    src: &SkeletonMotion,
+    target: &TargetSkeleton,
+    map: &NameMap,
+    what: &str,
+) -> Result<Retargeted> {
     let missing = map.missing(src);
     if !missing.is_empty() {
         return Err(MotionError::UnknownJoints {
             what: what.into(),
             map: map.name.into(),
             missing,
-            present: src.skeleton.joints.iter().map(|j| j.name.as_str()).collect::<Vec<_>>().join(", "),
+            present: src
+                .skeleton
+                .joints
+                .iter()
+                .map(|j| j.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
         });
     }
     let sk = &src.skeleton;
@@ -330,9 +473,13 @@ pub fn retarget(src: &SkeletonMotion, target: &TargetSkeleton, map: &NameMap, wh
     let rest = sk.rest_positions_m();
     let [lh, rh, lk, la, lt] = map.legs.map(idx);
     if rest[lh].x <= rest[rh].x || rest[lk].y >= rest[lh].y || rest[lt].z <= rest[la].z {
-        return Err(invalid(what, "source rest pose is not Y-up, facing +Z with left = +X (as CMU); not supported"));
+        return Err(invalid(
+            what,
+            "source rest pose is not Y-up, facing +Z with left = +X (as CMU); not supported",
+        ));
     }
-    let rest_end = |j: usize| rest[j] + sk.joints[j].end_site.unwrap_or(DVec3::ZERO) * sk.metres_per_unit;
+    let rest_end =
+        |j: usize| rest[j] + sk.joints[j].end_site.unwrap_or(DVec3::ZERO) * sk.metres_per_unit;
     let rest_pt = |p: (usize, bool)| if p.1 { rest_end(p.0) } else { rest[p.0] };
     let tj = &target.rest_joints;
     let resolved: Vec<Resolved> = map
@@ -343,13 +490,25 @@ pub fn retarget(src: &SkeletonMotion, target: &TargetSkeleton, map: &NameMap, wh
                 TgtPoint::Joint(c) => tj[c] - tj[b.target_from],
                 TgtPoint::Dir(d) => d,
             };
-            Resolved { map: *b, from: pt(b.src_from).0, to: pt(b.src_to), drv: idx(b.drv), correction_rest: frame(a_t, b.secondary).transpose() }
+            Resolved {
+                map: *b,
+                from: pt(b.src_from).0,
+                to: pt(b.src_to),
+                drv: idx(b.drv),
+                correction_rest: frame(a_t, b.secondary).transpose(),
+            }
         })
         .collect();
     for r in &resolved {
         let a = rest_pt(r.to) - rest[r.from];
         if a.length() < 1e-6 {
-            return Err(invalid(what, format!("source bone for SMPL-X `{}` has zero rest length", SMPLX_BODY_JOINTS[r.map.target])));
+            return Err(invalid(
+                what,
+                format!(
+                    "source bone for SMPL-X `{}` has zero rest length",
+                    SMPLX_BODY_JOINTS[r.map.target]
+                ),
+            ));
         }
     }
     // scale: leg lengths
@@ -377,7 +536,9 @@ pub fn retarget(src: &SkeletonMotion, target: &TargetSkeleton, map: &NameMap, wh
             let a = (src_point(src, &pose, r.to) - pose.positions_m[r.from]).normalize();
             let b = match r.map.target_to {
                 TgtPoint::Joint(c) if c < 22 => (posed[c] - posed[r.map.target_from]).normalize(),
-                TgtPoint::Joint(c) => (g[r.map.target_from] * (tj[c] - tj[r.map.target_from])).normalize(),
+                TgtPoint::Joint(c) => {
+                    (g[r.map.target_from] * (tj[c] - tj[r.map.target_from])).normalize()
+                }
                 TgtPoint::Dir(d) => (g[r.map.target_from] * d).normalize(),
             };
             e += a.dot(b).clamp(-1.0, 1.0).acos();
@@ -400,28 +561,32 @@ pub fn retarget(src: &SkeletonMotion, target: &TargetSkeleton, map: &NameMap, wh
     let mut m = SmplxMotion::zeros(n, src.fps, Gender::Neutral, vec![0.0; 10], UpAxis::Y);
     for t in 0..n {
         let g = &globals[t];
-        m.global_orient[3 * t..3 * t + 3].copy_from_slice(&mat_to_aa(g[0]));
+        m.global_orient[3 * t..3 * t + 3].copy_from_slice(&mat3_to_axis_angle(g[0]).to_array());
         for j in 1..22 {
             let p = SMPLX_BODY_PARENTS[j] as usize;
             let l = g[p].transpose() * g[j];
-            m.body_pose[63 * t + 3 * (j - 1)..63 * t + 3 * j].copy_from_slice(&mat_to_aa(l));
+            m.body_pose[63 * t + 3 * (j - 1)..63 * t + 3 * j]
+                .copy_from_slice(&mat3_to_axis_angle(l).to_array());
         }
         let tr = pelvis[t] + DVec3::new(0.0, dy, 0.0) - tj[0];
         m.transl[3 * t..3 * t + 3].copy_from_slice(&tr.to_array());
     }
     let motion = m.convert_up(UpAxis::Z, tj[0]);
     motion.validate(what)?;
-    Ok(Retargeted { motion, bone_error_rad: errors })
+    Ok(Retargeted {
+        motion,
+        bone_error_rad: errors,
+    })
 }
 
 /// Global rotations of the 22 body joints of frame `t` of a SMPL-X motion.
 pub fn body_globals(m: &SmplxMotion, t: usize) -> [DMat3; 22] {
     let mut g = [DMat3::IDENTITY; 22];
     let go = &m.global_orient[3 * t..3 * t + 3];
-    g[0] = crate::rot::aa_to_mat([go[0], go[1], go[2]]);
+    g[0] = axis_angle_to_mat3(DVec3::new(go[0], go[1], go[2]));
     for j in 1..22 {
         let b = &m.body_pose[63 * t + 3 * (j - 1)..63 * t + 3 * j];
-        g[j] = g[SMPLX_BODY_PARENTS[j] as usize] * crate::rot::aa_to_mat([b[0], b[1], b[2]]);
+        g[j] = g[SMPLX_BODY_PARENTS[j] as usize] * axis_angle_to_mat3(DVec3::new(b[0], b[1], b[2]));
     }
     g
 }
@@ -446,24 +611,59 @@ pub struct ImportOptions {
 
 impl Default for ImportOptions {
     fn default() -> Self {
-        ImportOptions { bvh_metres_per_unit: crate::bvh::CMU_METRES_PER_UNIT, amc_fps: 120.0, out_fps: Some(30.0) }
+        ImportOptions {
+            bvh_metres_per_unit: crate::bvh::CMU_METRES_PER_UNIT,
+            amc_fps: 120.0,
+            out_fps: Some(30.0),
+        }
     }
 }
 
 /// Reads a CMU BVH file, or an ASF skeleton with its AMC motion, and retargets it onto the body
 /// model `model` (SMPL-X layout `.npz`, betas 0). Returns the Z-up SMPL-X motion at
 /// `opts.out_fps` and the per-frame bone-direction error at the source rate.
-pub fn import_cmu(from: &Path, amc: Option<&Path>, model: &Path, opts: &ImportOptions) -> Result<Retargeted> {
-    let ext = from.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+pub fn import_cmu(
+    from: &Path,
+    amc: Option<&Path>,
+    model: &Path,
+    opts: &ImportOptions,
+) -> Result<Retargeted> {
+    let ext = from
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
     let src = match (ext.as_deref(), amc) {
-        (Some("bvh"), None) => crate::bvh::read_bvh(from, &crate::bvh::BvhOptions { metres_per_unit: opts.bvh_metres_per_unit })?.motion,
-        (Some("bvh"), Some(_)) => return Err(invalid(from.display().to_string(), "an AMC motion goes with an .asf skeleton, not a .bvh file")),
+        (Some("bvh"), None) => {
+            crate::bvh::read_bvh(
+                from,
+                &crate::bvh::BvhOptions {
+                    metres_per_unit: opts.bvh_metres_per_unit,
+                },
+            )?
+            .motion
+        }
+        (Some("bvh"), Some(_)) => {
+            return Err(invalid(
+                from.display().to_string(),
+                "an AMC motion goes with an .asf skeleton, not a .bvh file",
+            ));
+        }
         (Some("asf"), Some(a)) => {
             let asf = crate::asf::read_asf(from)?;
             crate::asf::read_amc(a, &asf, &crate::asf::AmcOptions { fps: opts.amc_fps })?
         }
-        (Some("asf"), None) => return Err(invalid(from.display().to_string(), "an .asf skeleton needs its motion: pass the .amc file")),
-        _ => return Err(invalid(from.display().to_string(), "expected a .bvh or an .asf file")),
+        (Some("asf"), None) => {
+            return Err(invalid(
+                from.display().to_string(),
+                "an .asf skeleton needs its motion: pass the .amc file",
+            ));
+        }
+        _ => {
+            return Err(invalid(
+                from.display().to_string(),
+                "expected a .bvh or an .asf file",
+            ));
+        }
     };
     let what = from.display().to_string();
     let map = NameMap::detect(&src, &what)?;

@@ -2,24 +2,18 @@
 
 use glam::{DMat3, DVec3};
 
-use crate::rot::{aa_to_mat, mat_to_aa};
 use crate::{MotionError, Result, invalid};
+use lemo_body::rotation::cpu::{axis_angle_to_mat3, mat3_to_axis_angle};
 
-/// The world's up axis. AMASS and PROX are Z-up; the SMPL-X/Anny model space is Y-up.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum UpAxis {
-    Y,
-    Z,
-}
+pub use lemo_io::UpAxis;
 
-impl UpAxis {
-    /// The rotation taking Y-up world coordinates to this axis' coordinates: identity for Y,
-    /// `Rx(+90°)` for Z (y → z, z → −y).
-    pub fn from_y_up(self) -> DMat3 {
-        match self {
-            UpAxis::Y => DMat3::IDENTITY,
-            UpAxis::Z => DMat3::from_rotation_x(std::f64::consts::FRAC_PI_2),
-        }
+/// The rotation taking Y-up world coordinates to `up`-up coordinates: identity for Y, `Rx(+90°)`
+/// for Z (y → z, z → −y), `Rz(−90°)` for X (y → x, x → −y).
+pub fn from_y_up(up: UpAxis) -> DMat3 {
+    match up {
+        UpAxis::X => DMat3::from_rotation_z(-std::f64::consts::FRAC_PI_2),
+        UpAxis::Y => DMat3::IDENTITY,
+        UpAxis::Z => DMat3::from_rotation_x(std::f64::consts::FRAC_PI_2),
     }
 }
 
@@ -35,8 +29,14 @@ impl Gender {
     /// Parses `male`/`female`/`neutral`, tolerating byte-string renderings (`b'male'`) and case.
     pub fn parse(s: &str) -> Option<Gender> {
         let t = s.trim();
-        let t = t.strip_prefix("b'").and_then(|x| x.strip_suffix('\'')).unwrap_or(t);
-        let t = t.strip_prefix("b\"").and_then(|x| x.strip_suffix('"')).unwrap_or(t);
+        let t = t
+            .strip_prefix("b'")
+            .and_then(|x| x.strip_suffix('\''))
+            .unwrap_or(t);
+        let t = t
+            .strip_prefix("b\"")
+            .and_then(|x| x.strip_suffix('"'))
+            .unwrap_or(t);
         match t.to_ascii_lowercase().as_str() {
             "male" => Some(Gender::Male),
             "female" => Some(Gender::Female),
@@ -108,19 +108,34 @@ impl SmplxMotion {
 
     /// Checks sizes, finiteness and the frame rate; `what` names the source in messages.
     pub fn validate(&self, what: &str) -> Result<()> {
-        if !(self.fps.is_finite() && self.fps > 0.0) {
-            return Err(MotionError::BadFps { what: what.to_string(), fps: self.fps });
-        }
+        crate::amass::check_fps(what, self.fps)?;
         let n = self.num_frames();
         if n == 0 || !self.transl.len().is_multiple_of(3) {
-            return Err(invalid(what, format!("transl has {} values: not a whole, non-empty number of frames", self.transl.len())));
+            return Err(invalid(
+                what,
+                format!(
+                    "transl has {} values: not a whole, non-empty number of frames",
+                    self.transl.len()
+                ),
+            ));
         }
         for (name, v, w) in self.groups() {
             if v.len() != n * w {
-                return Err(MotionError::Shape { what: format!("{what}: {name}"), expected: format!("[{n}, {w}]"), found: format!("{} values", v.len()) });
+                return Err(MotionError::Shape {
+                    what: format!("{what}: {name}"),
+                    expected: format!("[{n}, {w}]"),
+                    found: format!("{} values", v.len()),
+                });
             }
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(invalid(what, format!("{name} has a non-finite value at frame {}, component {}", i / w, i % w)));
+                return Err(invalid(
+                    what,
+                    format!(
+                        "{name} has a non-finite value at frame {}, component {}",
+                        i / w,
+                        i % w
+                    ),
+                ));
             }
         }
         if let Some(i) = self.betas.iter().position(|x| !x.is_finite()) {
@@ -165,7 +180,10 @@ impl SmplxMotion {
     pub fn select(&self, frames: &[usize]) -> SmplxMotion {
         let mut out = self.clone();
         for ((dst, w), (_, src, _)) in out.groups_mut().into_iter().zip(self.groups()) {
-            *dst = frames.iter().flat_map(|&f| src[f * w..(f + 1) * w].iter().copied()).collect();
+            *dst = frames
+                .iter()
+                .flat_map(|&f| src[f * w..(f + 1) * w].iter().copied())
+                .collect();
         }
         out
     }
@@ -192,14 +210,22 @@ impl SmplxMotion {
             return self.clone();
         }
         // world_to = A · world_from with A = to.from_y_up · from.from_y_upᵀ
-        let a = to.from_y_up() * self.up.from_y_up().transpose();
+        let a = from_y_up(to) * from_y_up(self.up).transpose();
         let mut out = self.clone();
         out.up = to;
         for t in 0..self.num_frames() {
-            let g = aa_to_mat([self.global_orient[3 * t], self.global_orient[3 * t + 1], self.global_orient[3 * t + 2]]);
-            let g2 = mat_to_aa(a * g);
-            out.global_orient[3 * t..3 * t + 3].copy_from_slice(&g2);
-            let tr = DVec3::new(self.transl[3 * t], self.transl[3 * t + 1], self.transl[3 * t + 2]);
+            let g = axis_angle_to_mat3(DVec3::new(
+                self.global_orient[3 * t],
+                self.global_orient[3 * t + 1],
+                self.global_orient[3 * t + 2],
+            ));
+            let g2 = mat3_to_axis_angle(a * g);
+            out.global_orient[3 * t..3 * t + 3].copy_from_slice(&g2.to_array());
+            let tr = DVec3::new(
+                self.transl[3 * t],
+                self.transl[3 * t + 1],
+                self.transl[3 * t + 2],
+            );
             let t2 = a * (tr + pelvis_rest) - pelvis_rest;
             out.transl[3 * t..3 * t + 3].copy_from_slice(&t2.to_array());
         }
@@ -229,7 +255,7 @@ mod tests {
         // pelvis world position: t + J0, rotated by Rx(90)
         let p_y = DVec3::new(0.3, 0.1, 0.9) + j0;
         let p_z = DVec3::new(z.transl[3], z.transl[4], z.transl[5]) + j0;
-        assert!((UpAxis::Z.from_y_up() * p_y - p_z).length() < 1e-12);
+        assert!((from_y_up(UpAxis::Z) * p_y - p_z).length() < 1e-12);
         let back = z.convert_up(UpAxis::Y, j0);
         for (a, b) in back.global_orient.iter().zip(&m.global_orient) {
             assert!((a - b).abs() < 1e-12);

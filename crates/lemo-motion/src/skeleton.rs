@@ -9,7 +9,7 @@
 
 use glam::{DMat3, DVec3};
 
-use crate::{MotionError, Result, invalid};
+use crate::{Result, invalid};
 
 /// One joint of a [`Skeleton`].
 #[derive(Clone, Debug, PartialEq)]
@@ -43,7 +43,12 @@ impl Skeleton {
     }
     /// Indices of the children of joint `j`.
     pub fn children(&self, j: usize) -> Vec<usize> {
-        self.joints.iter().enumerate().filter(|(_, c)| c.parent == Some(j)).map(|(i, _)| i).collect()
+        self.joints
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.parent == Some(j))
+            .map(|(i, _)| i)
+            .collect()
     }
     /// Checks that parents precede children and values are finite.
     pub fn validate(&self, what: &str) -> Result<()> {
@@ -51,18 +56,33 @@ impl Skeleton {
             return Err(invalid(what, "skeleton has no joints"));
         }
         if !(self.metres_per_unit.is_finite() && self.metres_per_unit > 0.0) {
-            return Err(invalid(what, format!("metres per unit {} must be positive", self.metres_per_unit)));
+            return Err(invalid(
+                what,
+                format!("metres per unit {} must be positive", self.metres_per_unit),
+            ));
         }
         for (i, j) in self.joints.iter().enumerate() {
             if let Some(p) = j.parent {
                 if p >= i {
-                    return Err(invalid(what, format!("joint `{}` comes before its parent", j.name)));
+                    return Err(invalid(
+                        what,
+                        format!("joint `{}` comes before its parent", j.name),
+                    ));
                 }
             } else if i != 0 {
-                return Err(invalid(what, format!("joint `{}` has no parent but is not the first joint", j.name)));
+                return Err(invalid(
+                    what,
+                    format!(
+                        "joint `{}` has no parent but is not the first joint",
+                        j.name
+                    ),
+                ));
             }
             if !j.offset.is_finite() {
-                return Err(invalid(what, format!("joint `{}` has a non-finite offset", j.name)));
+                return Err(invalid(
+                    what,
+                    format!("joint `{}` has a non-finite offset", j.name),
+                ));
             }
         }
         Ok(())
@@ -101,19 +121,35 @@ pub struct Pose {
 
 impl SkeletonMotion {
     /// Builds a motion, checking the sizes.
-    pub fn new(skeleton: Skeleton, fps: f64, local_rotations: Vec<DMat3>, local_translations: Vec<DVec3>, what: &str) -> Result<Self> {
+    pub fn new(
+        skeleton: Skeleton,
+        fps: f64,
+        local_rotations: Vec<DMat3>,
+        local_translations: Vec<DVec3>,
+        what: &str,
+    ) -> Result<Self> {
         skeleton.validate(what)?;
-        if !(fps.is_finite() && fps > 0.0) {
-            return Err(MotionError::BadFps { what: what.to_string(), fps });
-        }
+        crate::amass::check_fps(what, fps)?;
         let j = skeleton.len();
-        if !local_rotations.len().is_multiple_of(j) || local_rotations.len() != local_translations.len() || local_rotations.is_empty() {
+        if !local_rotations.len().is_multiple_of(j)
+            || local_rotations.len() != local_translations.len()
+            || local_rotations.is_empty()
+        {
             return Err(invalid(
                 what,
-                format!("{} rotations and {} translations do not make whole frames of {j} joints", local_rotations.len(), local_translations.len()),
+                format!(
+                    "{} rotations and {} translations do not make whole frames of {j} joints",
+                    local_rotations.len(),
+                    local_translations.len()
+                ),
             ));
         }
-        Ok(SkeletonMotion { skeleton, fps, local_rotations, local_translations })
+        Ok(SkeletonMotion {
+            skeleton,
+            fps,
+            local_rotations,
+            local_translations,
+        })
     }
 
     pub fn num_frames(&self) -> usize {
@@ -140,12 +176,17 @@ impl SkeletonMotion {
                 }
             }
         }
-        Pose { positions_m, rotations }
+        Pose {
+            positions_m,
+            rotations,
+        }
     }
 
     /// Joint positions (metres) of every frame, frame-major.
     pub fn positions_m(&self) -> Vec<DVec3> {
-        (0..self.num_frames()).flat_map(|t| self.pose(t).positions_m).collect()
+        (0..self.num_frames())
+            .flat_map(|t| self.pose(t).positions_m)
+            .collect()
     }
 
     /// End-site position (metres) of joint `j` in `pose`, if it has one.
@@ -163,15 +204,34 @@ mod tests {
     fn fk_of_a_two_bone_chain() {
         let sk = Skeleton {
             joints: vec![
-                Joint { name: "root".into(), parent: None, offset: DVec3::ZERO, end_site: None },
-                Joint { name: "a".into(), parent: Some(0), offset: DVec3::new(0.0, 2.0, 0.0), end_site: None },
-                Joint { name: "b".into(), parent: Some(1), offset: DVec3::new(0.0, 2.0, 0.0), end_site: Some(DVec3::new(1.0, 0.0, 0.0)) },
+                Joint {
+                    name: "root".into(),
+                    parent: None,
+                    offset: DVec3::ZERO,
+                    end_site: None,
+                },
+                Joint {
+                    name: "a".into(),
+                    parent: Some(0),
+                    offset: DVec3::new(0.0, 2.0, 0.0),
+                    end_site: None,
+                },
+                Joint {
+                    name: "b".into(),
+                    parent: Some(1),
+                    offset: DVec3::new(0.0, 2.0, 0.0),
+                    end_site: Some(DVec3::new(1.0, 0.0, 0.0)),
+                },
             ],
             metres_per_unit: 0.5,
         };
         let r90 = DMat3::from_rotation_z(std::f64::consts::FRAC_PI_2);
         let rots = vec![DMat3::IDENTITY, r90, DMat3::IDENTITY];
-        let tr = vec![DVec3::new(2.0, 0.0, 0.0), DVec3::new(0.0, 2.0, 0.0), DVec3::new(0.0, 2.0, 0.0)];
+        let tr = vec![
+            DVec3::new(2.0, 0.0, 0.0),
+            DVec3::new(0.0, 2.0, 0.0),
+            DVec3::new(0.0, 2.0, 0.0),
+        ];
         let m = SkeletonMotion::new(sk, 30.0, rots, tr, "test").expect("valid");
         let p = m.pose(0);
         assert!((p.positions_m[1] - DVec3::new(1.0, 1.0, 0.0)).length() < 1e-12);
@@ -183,8 +243,25 @@ mod tests {
 
     #[test]
     fn bad_frame_counts_are_rejected() {
-        let sk = Skeleton { joints: vec![Joint { name: "r".into(), parent: None, offset: DVec3::ZERO, end_site: None }], metres_per_unit: 1.0 };
-        assert!(SkeletonMotion::new(sk.clone(), 0.0, vec![DMat3::IDENTITY], vec![DVec3::ZERO], "x").is_err());
+        let sk = Skeleton {
+            joints: vec![Joint {
+                name: "r".into(),
+                parent: None,
+                offset: DVec3::ZERO,
+                end_site: None,
+            }],
+            metres_per_unit: 1.0,
+        };
+        assert!(
+            SkeletonMotion::new(
+                sk.clone(),
+                0.0,
+                vec![DMat3::IDENTITY],
+                vec![DVec3::ZERO],
+                "x"
+            )
+            .is_err()
+        );
         assert!(SkeletonMotion::new(sk, 30.0, vec![DMat3::IDENTITY], vec![], "x").is_err());
     }
 }

@@ -1,13 +1,12 @@
 //! The BVH and ASF/AMC readers on the real CMU files in ../shared/data/cmu.
-
-mod common;
+#![allow(clippy::unwrap_used)]
 
 use lemo_motion::asf::{AmcOptions, read_amc, read_asf};
 use lemo_motion::bvh::{BvhOptions, read_bvh};
 
 #[test]
 fn reads_cmu_bvh() {
-    let p = common::shared_data().join("cmu/131_01.bvh");
+    let p = lemo_testkit::fixtures().join("cmu/131_01.bvh");
     let b = read_bvh(&p, &BvhOptions::default()).expect("bvh");
     let m = &b.motion;
     assert_eq!(m.num_frames(), 994);
@@ -20,17 +19,26 @@ fn reads_cmu_bvh() {
     let h = rest[head].y - rest[toe].y;
     assert!((1.2..1.9).contains(&h), "head-to-toe height {h} m");
     // posed: hips mostly 0.8–1.0 m above the lowest toe point of the clip (a crouch mid-clip)
-    let mut hips: Vec<f64> = (0..m.num_frames()).step_by(50).map(|t| m.pose(t).positions_m[0].y).collect();
-    let feet: f64 = (0..m.num_frames()).step_by(10).map(|t| m.pose(t).positions_m[toe].y).fold(f64::INFINITY, f64::min);
+    let mut hips: Vec<f64> = (0..m.num_frames())
+        .step_by(50)
+        .map(|t| m.pose(t).positions_m[0].y)
+        .collect();
+    let feet: f64 = (0..m.num_frames())
+        .step_by(10)
+        .map(|t| m.pose(t).positions_m[toe].y)
+        .fold(f64::INFINITY, f64::min);
     hips.sort_by(f64::total_cmp);
     let median = hips[hips.len() / 2] - feet;
     assert!((0.8..1.0).contains(&median), "median hip height {median}");
-    assert!(hips.iter().all(|y| (0.4..1.2).contains(&(y - feet))), "{hips:?}");
+    assert!(
+        hips.iter().all(|y| (0.4..1.2).contains(&(y - feet))),
+        "{hips:?}"
+    );
 }
 
 #[test]
 fn reads_cmu_asf_amc() {
-    let dir = common::shared_data().join("cmu/01_playground");
+    let dir = lemo_testkit::fixtures().join("cmu/01_playground");
     let asf = read_asf(&dir.join("test.asf")).expect("asf");
     assert_eq!(asf.bones.len(), 30);
     assert!((asf.metres_per_unit - 0.056444).abs() < 1e-5);

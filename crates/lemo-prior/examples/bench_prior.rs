@@ -16,7 +16,10 @@ use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 fn arg(i: usize, d: i64) -> i64 {
-    std::env::args().nth(i).and_then(|s| s.parse().ok()).unwrap_or(d)
+    std::env::args()
+        .nth(i)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(d)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -36,13 +39,23 @@ fn rust_train(batch: i64, steps: i64, t: i64) -> f64 {
     cfg.checkpoint_every = 1_000_000;
     cfg.test_every = 1_000_000;
     let dir = tempfile::tempdir().expect("tempdir");
-    let run = RunDir { dir: dir.path().to_path_buf() };
+    let run = RunDir {
+        dir: dir.path().to_path_buf(),
+    };
     // the first step is the warm-up; time the rest through the per-run throughput of a second call
-    let s1 = train(&{
-        let mut c = cfg.clone();
-        c.max_steps = Some(1);
-        c
-    }, &data, None, &run, Device::Cpu, false, false)
+    let s1 = train(
+        &{
+            let mut c = cfg.clone();
+            c.max_steps = Some(1);
+            c
+        },
+        &data,
+        None,
+        &run,
+        Device::Cpu,
+        false,
+        false,
+    )
     .expect("warm-up");
     let _ = s1;
     let s = train(&cfg, &data, None, &run, Device::Cpu, true, false).expect("train");
@@ -50,15 +63,25 @@ fn rust_train(batch: i64, steps: i64, t: i64) -> f64 {
 }
 
 fn torch_train(batch: i64, steps: i64, t: i64, threads: i64) -> Option<f64> {
-    let py = std::env::var("LEMO_PYTHON").ok()?;
+    let py = lemo_testkit::python().ok()?;
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/py/bench_train.py");
-    let out = Command::new(py).args([script, &batch.to_string(), &steps.to_string(), &t.to_string(), &threads.to_string()]).output().ok()?;
+    let out = Command::new(py)
+        .args([
+            script,
+            &batch.to_string(),
+            &steps.to_string(),
+            &t.to_string(),
+            &threads.to_string(),
+        ])
+        .output()
+        .ok()?;
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).ok()?;
     v["clips_per_s"].as_f64()
 }
 
 fn main() {
-    let (batch, steps, t, threads, reps) = (arg(1, 2), arg(2, 3), arg(3, 120), arg(4, 2), arg(5, 4));
+    let (batch, steps, t, threads, reps) =
+        (arg(1, 2), arg(2, 3), arg(3, 120), arg(4, 2), arg(5, 4));
     tch::set_num_threads(threads as i32);
     let mut r = Vec::new();
     let mut p = Vec::new();
@@ -77,13 +100,30 @@ fn main() {
     // best of the repetitions (the machine is shared: the fastest run is the least disturbed one)
     let best = |v: &[f64]| v.iter().copied().fold(f64::NAN, f64::max);
     let (rm, pm) = (best(&r), best(&p));
-    println!("training (smooth prior, batch {batch}, {steps} timed steps, T = {t}, {threads} threads, best of {reps}): rust {rm:.3} clips/s {r:?}; pytorch {pm:.3} clips/s {p:?}; ratio {:.3}", rm / pm);
+    println!(
+        "training (smooth prior, batch {batch}, {steps} timed steps, T = {t}, {threads} threads, best of {reps}): rust {rm:.3} clips/s {r:?}; pytorch {pm:.3} clips/s {p:?}; ratio {:.3}",
+        rm / pm
+    );
 
     // encoder forward + backward on a 100-frame window: velocity image [1,1,245,115]
     let vs = VarStore::new(Device::Cpu);
     let prior = SmoothPrior::encoder_only(&vs.root(), 64).expect("enc");
     let x = Tensor::randn([1, 1, 245, 115], (Kind::Float, Device::Cpu));
-    let pairs: i64 = [(1, 32), (32, 32), (32, 64), (64, 64), (64, 64), (64, 64), (64, 64), (64, 64), (64, 64), (64, 64)].iter().map(|(a, b)| a * b).sum();
+    let pairs: i64 = [
+        (1, 32),
+        (32, 32),
+        (32, 64),
+        (64, 64),
+        (64, 64),
+        (64, 64),
+        (64, 64),
+        (64, 64),
+        (64, 64),
+        (64, 64),
+    ]
+    .iter()
+    .map(|(a, b)| a * b)
+    .sum();
     let fwd_flop = (2 * pairs * 9 * 245 * 115) as f64;
     let run = |with_weights: bool| {
         let mut times = Vec::new();

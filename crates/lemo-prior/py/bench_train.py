@@ -1,5 +1,5 @@
 """PyTorch reference timing for the lemo-prior benchmark (`cargo run --release -p lemo-prior
---example bench_prior`): LEMO smoothness-prior training steps (§3.2: velocity image, reflect pad,
+--example bench_prior`): LEMO smoothness-prior training steps (docs/method.md §4.4: velocity image, reflect pad,
 Enc/Dec, L1 + 1000·latent smoothness, Adam 1e-4) on synthetic [N,1,243,T] clips.
 
 usage: bench_train.py BATCH STEPS T THREADS   -> prints JSON {"clips_per_s": ...}

@@ -20,7 +20,10 @@ pub struct NamedTensors {
 }
 
 fn ckpt_err(path: &Path, message: impl Into<String>) -> PriorError {
-    PriorError::Checkpoint { path: path.to_path_buf(), message: message.into() }
+    PriorError::Checkpoint {
+        path: path.to_path_buf(),
+        message: message.into(),
+    }
 }
 
 impl NamedTensors {
@@ -44,7 +47,13 @@ impl NamedTensors {
 
     fn insert(&mut self, path: &Path, name: String, t: Tensor) -> Result<()> {
         if self.tensors.contains_key(&name) {
-            return Err(ckpt_err(path, format!("tensor `{name}` is also in an earlier file ({:?})", self.paths)));
+            return Err(ckpt_err(
+                path,
+                format!(
+                    "tensor `{name}` is also in an earlier file ({:?})",
+                    self.paths
+                ),
+            ));
         }
         self.tensors.insert(name, t);
         Ok(())
@@ -59,19 +68,32 @@ impl NamedTensors {
                     let shape: Vec<i64> = arr.shape.iter().map(|&s| s as i64).collect();
                     let t = match &arr.data {
                         lemo_io::Data::F32(v) => Tensor::from_slice(v).reshape(&shape[..]),
-                        lemo_io::Data::F64(v) => Tensor::from_slice(v).to_kind(Kind::Float).reshape(&shape[..]),
+                        lemo_io::Data::F64(v) => Tensor::from_slice(v)
+                            .to_kind(Kind::Float)
+                            .reshape(&shape[..]),
                         lemo_io::Data::I64(v) => Tensor::from_slice(v).reshape(&shape[..]),
                         _ => {
-                            return Err(ckpt_err(path, format!("array `{name}` has dtype {}, expected a float or int64 array", arr.dtype_name())));
+                            return Err(ckpt_err(
+                                path,
+                                format!(
+                                    "array `{name}` has dtype {}, expected a float or int64 array",
+                                    arr.dtype_name()
+                                ),
+                            ));
                         }
                     };
                     self.insert(path, name.clone(), t)?;
                 }
             }
             "safetensors" => {
-                let bytes = std::fs::read(path).map_err(|source| lemo_io::IoError::Io { path: path.to_path_buf(), source })?;
-                let st = SafeTensors::deserialize(&bytes).map_err(|e| ckpt_err(path, format!("not a valid safetensors file: {e}")))?;
-                let (_, meta) = SafeTensors::read_metadata(&bytes).map_err(|e| ckpt_err(path, format!("bad safetensors header: {e}")))?;
+                let bytes = std::fs::read(path).map_err(|source| lemo_io::IoError::Io {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
+                let st = SafeTensors::deserialize(&bytes)
+                    .map_err(|e| ckpt_err(path, format!("not a valid safetensors file: {e}")))?;
+                let (_, meta) = SafeTensors::read_metadata(&bytes)
+                    .map_err(|e| ckpt_err(path, format!("bad safetensors header: {e}")))?;
                 if let Some(m) = meta.metadata() {
                     for (k, v) in m {
                         self.metadata.insert(k.clone(), v.clone());
@@ -84,15 +106,31 @@ impl NamedTensors {
                         Dtype::F64 => Kind::Double,
                         Dtype::I64 => Kind::Int64,
                         Dtype::F16 => Kind::Half,
-                        d => return Err(ckpt_err(path, format!("tensor `{name}` has dtype {d:?}, expected F32, F16, F64 or I64"))),
+                        d => {
+                            return Err(ckpt_err(
+                                path,
+                                format!(
+                                    "tensor `{name}` has dtype {d:?}, expected F32, F16, F64 or I64"
+                                ),
+                            ));
+                        }
                     };
                     // half-precision files (compact shipped weights) are widened to f32
                     let t = Tensor::f_from_data_size(view.data(), &shape, kind)?;
-                    let t = if kind == Kind::Half { t.to_kind(Kind::Float) } else { t };
+                    let t = if kind == Kind::Half {
+                        t.to_kind(Kind::Float)
+                    } else {
+                        t
+                    };
                     self.insert(path, name, t)?;
                 }
             }
-            _ => return Err(ckpt_err(path, "unknown weight file type: expected a .safetensors or .npz file")),
+            _ => {
+                return Err(ckpt_err(
+                    path,
+                    "unknown weight file type: expected a .safetensors or .npz file",
+                ));
+            }
         }
         self.paths.push(path.to_path_buf());
         Ok(())
@@ -110,23 +148,40 @@ impl NamedTensors {
     /// Copies the tensors into `vs`'s variables of the same names. Every variable must be present
     /// with its shape; every file tensor must be a variable unless `ignore(name)` is true. On any
     /// mismatch nothing is copied and the error lists all problems.
-    pub fn load_into(&self, vs: &mut VarStore, net: &str, ignore: impl Fn(&str) -> bool) -> Result<()> {
+    pub fn load_into(
+        &self,
+        vs: &mut VarStore,
+        net: &str,
+        ignore: impl Fn(&str) -> bool,
+    ) -> Result<()> {
         let vars = vs.variables();
         let mut missing = Vec::new();
         let mut mis_shaped = Vec::new();
         for (name, var) in &vars {
             match self.tensors.get(name) {
                 None => missing.push(name.clone()),
-                Some(t) if t.size() != var.size() => mis_shaped.push((name.clone(), var.size(), t.size())),
+                Some(t) if t.size() != var.size() => {
+                    mis_shaped.push((name.clone(), var.size(), t.size()))
+                }
                 Some(_) => {}
             }
         }
-        let unexpected: Vec<String> =
-            self.tensors.keys().filter(|k| !vars.contains_key(*k) && !ignore(k)).cloned().collect();
+        let unexpected: Vec<String> = self
+            .tensors
+            .keys()
+            .filter(|k| !vars.contains_key(*k) && !ignore(k))
+            .cloned()
+            .collect();
         missing.sort();
         mis_shaped.sort();
         if !missing.is_empty() || !mis_shaped.is_empty() || !unexpected.is_empty() {
-            return Err(PriorError::WeightMismatch { path: self.describe_paths(), net: net.to_string(), missing, mis_shaped, unexpected });
+            return Err(PriorError::WeightMismatch {
+                path: self.describe_paths(),
+                net: net.to_string(),
+                missing,
+                mis_shaped,
+                unexpected,
+            });
         }
         tch::no_grad(|| -> Result<()> {
             for (name, var) in &vars {
@@ -143,7 +198,10 @@ impl NamedTensors {
     pub fn with_prefix(&self, prefix: &str) -> BTreeMap<String, Tensor> {
         self.tensors
             .iter()
-            .filter_map(|(k, v)| k.strip_prefix(prefix).map(|r| (r.to_string(), v.shallow_clone())))
+            .filter_map(|(k, v)| {
+                k.strip_prefix(prefix)
+                    .map(|r| (r.to_string(), v.shallow_clone()))
+            })
             .collect()
     }
 }
@@ -153,21 +211,51 @@ fn tensor_bytes(path: &Path, name: &str, t: &Tensor) -> Result<(Dtype, Vec<usize
     let shape: Vec<usize> = t.size().iter().map(|&s| s as usize).collect();
     let flat = t.flatten(0, -1);
     let (dtype, bytes) = match t.kind() {
-        Kind::Float => (Dtype::F32, Vec::<f32>::try_from(&flat)?.iter().flat_map(|x| x.to_le_bytes()).collect()),
-        Kind::Double => (Dtype::F64, Vec::<f64>::try_from(&flat)?.iter().flat_map(|x| x.to_le_bytes()).collect()),
-        Kind::Int64 => (Dtype::I64, Vec::<i64>::try_from(&flat)?.iter().flat_map(|x| x.to_le_bytes()).collect()),
+        Kind::Float => (
+            Dtype::F32,
+            Vec::<f32>::try_from(&flat)?
+                .iter()
+                .flat_map(|x| x.to_le_bytes())
+                .collect(),
+        ),
+        Kind::Double => (
+            Dtype::F64,
+            Vec::<f64>::try_from(&flat)?
+                .iter()
+                .flat_map(|x| x.to_le_bytes())
+                .collect(),
+        ),
+        Kind::Int64 => (
+            Dtype::I64,
+            Vec::<i64>::try_from(&flat)?
+                .iter()
+                .flat_map(|x| x.to_le_bytes())
+                .collect(),
+        ),
         Kind::Half => {
             // the raw f16 bits, via an int16 view of the same storage
             let bits = Vec::<i16>::try_from(&flat.view_dtype(Kind::Int16))?;
-            (Dtype::F16, bits.iter().flat_map(|x| x.to_le_bytes()).collect())
+            (
+                Dtype::F16,
+                bits.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            )
         }
-        k => return Err(ckpt_err(path, format!("cannot save tensor `{name}` of kind {k:?}"))),
+        k => {
+            return Err(ckpt_err(
+                path,
+                format!("cannot save tensor `{name}` of kind {k:?}"),
+            ));
+        }
     };
     Ok((dtype, shape, bytes))
 }
 
 /// Writes `tensors` (and string `metadata`) as a `.safetensors` file, atomically.
-pub fn save_safetensors(path: &Path, tensors: &BTreeMap<String, Tensor>, metadata: &BTreeMap<String, String>) -> Result<()> {
+pub fn save_safetensors(
+    path: &Path,
+    tensors: &BTreeMap<String, Tensor>,
+    metadata: &BTreeMap<String, String>,
+) -> Result<()> {
     let mut raw = Vec::with_capacity(tensors.len());
     for (name, t) in tensors {
         let (dtype, shape, bytes) = tensor_bytes(path, name, t)?;
@@ -175,7 +263,8 @@ pub fn save_safetensors(path: &Path, tensors: &BTreeMap<String, Tensor>, metadat
     }
     let mut views = Vec::with_capacity(raw.len());
     for (name, dtype, shape, bytes) in &raw {
-        let v = TensorView::new(*dtype, shape.clone(), bytes).map_err(|e| ckpt_err(path, format!("tensor `{name}`: {e}")))?;
+        let v = TensorView::new(*dtype, shape.clone(), bytes)
+            .map_err(|e| ckpt_err(path, format!("tensor `{name}`: {e}")))?;
         views.push((name.clone(), v));
     }
     let meta: HashMap<String, String> = metadata.clone().into_iter().collect();
@@ -228,7 +317,8 @@ mod tests {
         // loading into a fresh network of the same shape reproduces the weights
         let mut vs2 = VarStore::new(Device::Cpu);
         let _ = SmoothPrior::encoder_only(&vs2.root(), 64).expect("net");
-        nt.load_into(&mut vs2, "enc", |n| n.starts_with("extra.")).expect("load");
+        nt.load_into(&mut vs2, "enc", |n| n.starts_with("extra."))
+            .expect("load");
         for (k, v) in var_store_tensors(&vs) {
             assert!(vs2.variables()[&k].equal(&v), "{k}");
         }
@@ -244,23 +334,47 @@ mod tests {
         let _ = SmoothPrior::encoder_only(&vs.root(), 64).expect("net");
         let mut t = var_store_tensors(&vs);
         t.remove("enc_blc3.main.2.bias");
-        t.insert("enc_blc1.main.0.weight".into(), Tensor::zeros([32, 2, 3, 3], (Kind::Float, Device::Cpu)));
-        t.insert("enc_blc9.main.0.weight".into(), Tensor::zeros([1], (Kind::Float, Device::Cpu)));
+        t.insert(
+            "enc_blc1.main.0.weight".into(),
+            Tensor::zeros([32, 2, 3, 3], (Kind::Float, Device::Cpu)),
+        );
+        t.insert(
+            "enc_blc9.main.0.weight".into(),
+            Tensor::zeros([1], (Kind::Float, Device::Cpu)),
+        );
         save_safetensors(&path, &t, &BTreeMap::new()).expect("save");
         let mut vs2 = VarStore::new(Device::Cpu);
         let _ = SmoothPrior::encoder_only(&vs2.root(), 64).expect("net");
         let before = var_store_tensors(&vs2)["enc_blc2.main.0.weight"].copy();
-        let err = load_var_store(&mut vs2, std::slice::from_ref(&path), "smooth encoder").expect_err("must fail");
+        let err = load_var_store(&mut vs2, std::slice::from_ref(&path), "smooth encoder")
+            .expect_err("must fail");
         match &err {
-            PriorError::WeightMismatch { missing, mis_shaped, unexpected, .. } => {
+            PriorError::WeightMismatch {
+                missing,
+                mis_shaped,
+                unexpected,
+                ..
+            } => {
                 assert_eq!(missing, &vec!["enc_blc3.main.2.bias".to_string()]);
-                assert_eq!(mis_shaped, &vec![("enc_blc1.main.0.weight".to_string(), vec![32, 1, 3, 3], vec![32, 2, 3, 3])]);
+                assert_eq!(
+                    mis_shaped,
+                    &vec![(
+                        "enc_blc1.main.0.weight".to_string(),
+                        vec![32, 1, 3, 3],
+                        vec![32, 2, 3, 3]
+                    )]
+                );
                 assert_eq!(unexpected, &vec!["enc_blc9.main.0.weight".to_string()]);
             }
             e => panic!("wrong error {e}"),
         }
         let msg = err.to_string();
-        assert!(msg.contains("bad.safetensors") && msg.contains("enc_blc3.main.2.bias") && msg.contains("[32, 2, 3, 3]"), "{msg}");
+        assert!(
+            msg.contains("bad.safetensors")
+                && msg.contains("enc_blc3.main.2.bias")
+                && msg.contains("[32, 2, 3, 3]"),
+            "{msg}"
+        );
         // nothing was copied
         assert!(var_store_tensors(&vs2)["enc_blc2.main.0.weight"].equal(&before));
     }
@@ -270,7 +384,10 @@ mod tests {
         let dir = tempfile::tempdir().expect("tempdir");
         let p = dir.path().join("w.pkl");
         std::fs::write(&p, b"x").expect("write");
-        assert!(matches!(NamedTensors::read(&p), Err(PriorError::Checkpoint { .. })));
+        assert!(matches!(
+            NamedTensors::read(&p),
+            Err(PriorError::Checkpoint { .. })
+        ));
         let p = dir.path().join("w.safetensors");
         std::fs::write(&p, b"garbage!garbage!").expect("write");
         let e = NamedTensors::read(&p).expect_err("corrupt");

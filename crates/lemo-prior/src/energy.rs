@@ -1,4 +1,4 @@
-//! `E_smooth` (spec §4.5 steps 2–6) and the `global_markers` velocity image (§1.4), differentiable
+//! `E_smooth` (docs/method.md §4.1) and the `global_markers` velocity image (§3.3), differentiable
 //! with respect to the markers; the canonical frame (from joints of frame 0) and its origin (marker 0
 //! of frame 0) are detached, as in LEMO.
 
@@ -30,7 +30,17 @@ impl SmoothStats {
         let npz = lemo_io::Npz::open(path)?;
         let d = (SMOOTH_MARKERS * 3) as usize;
         let mean = match npz.get("Xmean")?.shape.len() {
-            3 => npz.f64("Xmean", &[lemo_io::Dim::Is(1), lemo_io::Dim::Is(1), lemo_io::Dim::Is(d)])?.1,
+            3 => {
+                npz.f64(
+                    "Xmean",
+                    &[
+                        lemo_io::Dim::Is(1),
+                        lemo_io::Dim::Is(1),
+                        lemo_io::Dim::Is(d),
+                    ],
+                )?
+                .1
+            }
             _ => npz.f64("Xmean", &[lemo_io::Dim::Is(d)])?.1,
         };
         let std = match npz.get("Xstd")?.shape.len() {
@@ -38,45 +48,71 @@ impl SmoothStats {
             _ => npz.f64("Xstd", &[lemo_io::Dim::Is(d)])?.1,
         };
         if let Some((i, s)) = std.iter().enumerate().find(|(_, s)| **s <= 0.0) {
-            return Err(PriorError::Invalid { what: format!("{}: Xstd[{i}]", path.display()), message: format!("must be > 0, got {s}") });
+            return Err(PriorError::Invalid {
+                what: format!("{}: Xstd[{i}]", path.display()),
+                message: format!("must be > 0, got {s}"),
+            });
         }
         let to = |v: &[f64]| Tensor::from_slice(v).to_kind(Kind::Float).to_device(device);
-        Ok(SmoothStats { xmean: to(&mean), xstd: to(&std) })
+        Ok(SmoothStats {
+            xmean: to(&mean),
+            xstd: to(&std),
+        })
     }
 }
 
-/// The canonical frame of §1.3 from joints of frame 0 `[>=3, 3]`: columns x̂ (right), ŷ (forward),
+/// The canonical frame of docs/method.md §3.2 from joints of frame 0 `[>=3, 3]`: columns x̂ (right), ŷ (forward),
 /// ẑ (up), as a `[3, 3]` matrix. Detached.
 pub fn canonical_rotation(j0: &Tensor) -> Tensor {
     let j0 = j0.detach();
     let x = j0.get(2) - j0.get(1);
-    let mask = Tensor::from_slice(&[1.0f64, 1.0, 0.0]).to_kind(x.kind()).to_device(x.device());
+    let mask = Tensor::from_slice(&[1.0f64, 1.0, 0.0])
+        .to_kind(x.kind())
+        .to_device(x.device());
     let x = &x * mask;
     let x = &x / x.norm().clamp_min(1e-12);
-    let z = Tensor::from_slice(&[0.0f64, 0.0, 1.0]).to_kind(x.kind()).to_device(x.device());
+    let z = Tensor::from_slice(&[0.0f64, 0.0, 1.0])
+        .to_kind(x.kind())
+        .to_device(x.device());
     let y = z.linalg_cross(&x, -1);
     let y = &y / y.norm().clamp_min(1e-12);
     Tensor::stack(&[x, y, z], 1)
 }
 
 fn check_inputs(markers: &Tensor, joints: &Tensor) -> Result<()> {
-    check_shape(markers, "markers [T, 81, 3]", &[None, Some(SMOOTH_MARKERS), Some(3)])?;
+    check_shape(
+        markers,
+        "markers [T, 81, 3]",
+        &[None, Some(SMOOTH_MARKERS), Some(3)],
+    )?;
     check_shape(joints, "joints [T, >=3, 3]", &[None, None, Some(3)])?;
     let (t, tj, nj) = (markers.size()[0], joints.size()[0], joints.size()[1]);
     if nj < 3 {
-        return Err(PriorError::InputShape { what: "joints (pelvis, left hip, right hip needed)".into(), expected: "[T, >=3, 3]".into(), found: joints.size() });
+        return Err(PriorError::InputShape {
+            what: "joints (pelvis, left hip, right hip needed)".into(),
+            expected: "[T, >=3, 3]".into(),
+            found: joints.size(),
+        });
     }
     if tj != t {
-        return Err(PriorError::InputShape { what: "joints (frame count must equal the markers')".into(), expected: format!("[{t}, _, 3]"), found: joints.size() });
+        return Err(PriorError::InputShape {
+            what: "joints (frame count must equal the markers')".into(),
+            expected: format!("[{t}, _, 3]"),
+            found: joints.size(),
+        });
     }
     // reflect padding by 8 along time needs T−1 > 8 velocity columns
     if t < 10 {
-        return Err(PriorError::InputShape { what: "markers (at least 10 frames for the reflect padding)".into(), expected: "[T >= 10, 81, 3]".into(), found: markers.size() });
+        return Err(PriorError::InputShape {
+            what: "markers (at least 10 frames for the reflect padding)".into(),
+            expected: "[T >= 10, 81, 3]".into(),
+            found: markers.size(),
+        });
     }
     Ok(())
 }
 
-/// The padded, normalised velocity image of §1.4: markers `[T, 81, 3]`, joints `[T, >=3, 3]` →
+/// The padded, normalised velocity image of docs/method.md §3.3: markers `[T, 81, 3]`, joints `[T, >=3, 3]` →
 /// `[1, 1, 245, T+15]` (f32).
 pub fn velocity_image(markers: &Tensor, joints: &Tensor, stats: &SmoothStats) -> Result<Tensor> {
     check_inputs(markers, joints)?;
@@ -96,7 +132,9 @@ pub fn velocity_image(markers: &Tensor, joints: &Tensor, stats: &SmoothStats) ->
 /// Mean squared first time difference of a latent map `[B, C, H, W]`.
 pub fn latent_time_diff_sq(z: &Tensor) -> Tensor {
     let w = z.size()[3];
-    (z.narrow(3, 1, w - 1) - z.narrow(3, 0, w - 1)).square().mean(Kind::Float)
+    (z.narrow(3, 1, w - 1) - z.narrow(3, 0, w - 1))
+        .square()
+        .mean(Kind::Float)
 }
 
 /// The frozen smoothness-prior encoder with its statistics.
@@ -114,9 +152,15 @@ impl SmoothEnergy {
         let mut vs = VarStore::new(device);
         let prior = SmoothPrior::encoder_only(&vs.root(), 64)?;
         let nt = crate::checkpoint::NamedTensors::read_all(weights)?;
-        nt.load_into(&mut vs, "smoothness-prior encoder (z = 64)", |n| n.starts_with("dec_blc"))?;
+        nt.load_into(&mut vs, "smoothness-prior encoder (z = 64)", |n| {
+            n.starts_with("dec_blc")
+        })?;
         vs.freeze();
-        Ok(SmoothEnergy { vs, prior, stats: SmoothStats::load(stats, device)? })
+        Ok(SmoothEnergy {
+            vs,
+            prior,
+            stats: SmoothStats::load(stats, device)?,
+        })
     }
 
     /// `E_smooth` as a scalar tensor, differentiable w.r.t. `markers` (world metres `[T, 81, 3]`).
@@ -132,15 +176,17 @@ mod tests {
     use super::*;
 
     fn lemo() -> PathBuf {
-        std::env::var("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lemo"))
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/lemo")
     }
 
     #[test]
     fn canonical_frame_is_right_forward_up() {
         // hips along world +y: right = +y, forward = ẑ × x̂ = −x
-        let j0 = Tensor::from_slice(&[0.0f32, 0.0, 1.0, 0.0, -0.1, 0.9, 0.0, 0.1, 0.95]).reshape([3, 3]);
+        let j0 =
+            Tensor::from_slice(&[0.0f32, 0.0, 1.0, 0.0, -0.1, 0.9, 0.0, 0.1, 0.95]).reshape([3, 3]);
         let r = canonical_rotation(&j0);
-        let want = Tensor::from_slice(&[0.0f32, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]).reshape([3, 3]);
+        let want =
+            Tensor::from_slice(&[0.0f32, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]).reshape([3, 3]);
         assert!((r - want).abs().max().double_value(&[]) < 1e-6);
     }
 
@@ -148,7 +194,7 @@ mod tests {
     fn energy_is_invariant_to_world_pose_and_rejects_bad_shapes() {
         let l = lemo();
         let e = SmoothEnergy::load(
-            &[l.join("weights/smooth_prior/Enc_last_model.npz")],
+            &[l.join("smooth_prior/Enc_last_model.safetensors")],
             &l.join("preprocess_stats/preprocess_stats_smooth_withHand_global_markers.npz"),
             Device::Cpu,
         )

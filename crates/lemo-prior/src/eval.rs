@@ -12,10 +12,10 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use tch::{Kind, Tensor};
 
-use crate::energy::{latent_time_diff_sq, PAD};
+use crate::energy::{PAD, latent_time_diff_sq};
 use crate::nets::{InfillAe, SmoothPrior};
 use crate::train::MaskPool;
-use crate::{check_shape, Result};
+use crate::{Result, check_shape};
 
 /// Mean marker errors (metres, in the clips' local frame) on the occluded entries.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -30,30 +30,61 @@ pub struct InfillComparison {
 /// `clips` `[N, 4, 208, W]` normalised (as `lemo prior dataset infill` writes), `marker_std` the
 /// statistics' `Xstd_local[3..204]` (one per row; metres per normalised unit). Each clip is occluded
 /// with `draws` masks from `masks` (seeded).
-pub fn infill_vs_linear(net: &InfillAe, clips: &Tensor, masks: &MaskPool, draws: usize, seed: u64, marker_std: &[f64]) -> Result<InfillComparison> {
+pub fn infill_vs_linear(
+    net: &InfillAe,
+    clips: &Tensor,
+    masks: &MaskPool,
+    draws: usize,
+    seed: u64,
+    marker_std: &[f64],
+) -> Result<InfillComparison> {
     check_shape(clips, "infill clips", &[None, Some(4), Some(208), None])?;
     let (n, w) = (clips.size()[0], clips.size()[3]);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let std = Tensor::from_slice(marker_std).to_kind(Kind::Float).reshape([1, 201, 1]);
+    let std = Tensor::from_slice(marker_std)
+        .to_kind(Kind::Float)
+        .reshape([1, 201, 1]);
     let (mut e_net, mut e_lin, mut count) = (0.0, 0.0, 0usize);
     for _ in 0..draws {
         let mask = masks.draw(&mut rng, n as usize, w)?; // [N, 208, W]
         let x0 = clips.select(1, 0) * &mask;
         let x = Tensor::cat(&[x0.unsqueeze(1), clips.narrow(1, 1, 3)], 1).reflection_pad2d(PAD);
-        let out = tch::no_grad(|| net.forward(&x))?.select(1, 0).narrow(1, 1, 208).narrow(2, 8, w);
+        let out = tch::no_grad(|| net.forward(&x))?
+            .select(1, 0)
+            .narrow(1, 1, 208)
+            .narrow(2, 8, w);
         let gt = clips.select(1, 0).narrow(1, 3, 201);
         let pred = out.narrow(1, 3, 201);
         let lin = linear_fill(&gt, &mask.narrow(1, 3, 201))?;
         // per marker: Euclidean over its 3 rows, on frames where it is occluded
-        let occ = mask.narrow(1, 3, 201).reshape([n, 67, 3, w]).select(2, 0).lt(0.5); // [N, 67, W]
-        let dist = |p: &Tensor| ((p - &gt) * &std).reshape([n, 67, 3, w]).square().sum_dim_intlist([2i64].as_slice(), false, Kind::Float).sqrt();
+        let occ = mask
+            .narrow(1, 3, 201)
+            .reshape([n, 67, 3, w])
+            .select(2, 0)
+            .lt(0.5); // [N, 67, W]
+        let dist = |p: &Tensor| {
+            ((p - &gt) * &std)
+                .reshape([n, 67, 3, w])
+                .square()
+                .sum_dim_intlist([2i64].as_slice(), false, Kind::Float)
+                .sqrt()
+        };
         let k = occ.to_kind(Kind::Float).sum(Kind::Float).double_value(&[]);
-        e_net += (dist(&pred) * occ.to_kind(Kind::Float)).sum(Kind::Float).double_value(&[]);
-        e_lin += (dist(&lin) * occ.to_kind(Kind::Float)).sum(Kind::Float).double_value(&[]);
+        e_net += (dist(&pred) * occ.to_kind(Kind::Float))
+            .sum(Kind::Float)
+            .double_value(&[]);
+        e_lin += (dist(&lin) * occ.to_kind(Kind::Float))
+            .sum(Kind::Float)
+            .double_value(&[]);
         count += k as usize;
     }
     let c = count.max(1) as f64;
-    Ok(InfillComparison { infill_m: e_net / c, linear_m: e_lin / c, occluded: count, clips: n as usize })
+    Ok(InfillComparison {
+        infill_m: e_net / c,
+        linear_m: e_lin / c,
+        occluded: count,
+        clips: n as usize,
+    })
 }
 
 /// Per-row linear interpolation in time of the masked entries of `x` `[N, R, W]` (mask 0 = missing).
@@ -86,7 +117,7 @@ fn linear_fill(x: &Tensor, mask: &Tensor) -> Result<Tensor> {
     Ok(Tensor::from_slice(&out).reshape([n as i64, r as i64, w as i64]))
 }
 
-/// Mean `E_smooth` of normalised `global_markers` clips `[N, 1, 243, T]` (LEMO §4.5 on prepared
+/// Mean `E_smooth` of normalised `global_markers` clips `[N, 1, 243, T]` (docs/method.md §4.1 on prepared
 /// images), and of the same clips with Gaussian jitter of `jitter_std` normalised units added to
 /// the positions.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -96,7 +127,12 @@ pub struct SmoothComparison {
     pub clips: usize,
 }
 
-pub fn smooth_real_vs_jittered(prior: &SmoothPrior, clips: &Tensor, jitter_std: f64, seed: i64) -> Result<SmoothComparison> {
+pub fn smooth_real_vs_jittered(
+    prior: &SmoothPrior,
+    clips: &Tensor,
+    jitter_std: f64,
+    seed: i64,
+) -> Result<SmoothComparison> {
     check_shape(clips, "smooth clips", &[None, Some(1), Some(243), None])?;
     let t = clips.size()[3];
     tch::manual_seed(seed);
@@ -106,5 +142,9 @@ pub fn smooth_real_vs_jittered(prior: &SmoothPrior, clips: &Tensor, jitter_std: 
         Ok(latent_time_diff_sq(&z).double_value(&[]))
     };
     let noisy = clips + clips.randn_like() * jitter_std;
-    Ok(SmoothComparison { real: energy(clips)?, jittered: energy(&noisy)?, clips: clips.size()[0] as usize })
+    Ok(SmoothComparison {
+        real: energy(clips)?,
+        jittered: energy(&noisy)?,
+        clips: clips.size()[0] as usize,
+    })
 }

@@ -5,8 +5,8 @@
 //! `[cin, cout, 3, 3]`, `Linear` weights `[out, in]`. Initialisation follows PyTorch's defaults
 //! (uniform in ±1/√fan_in for weights and biases), so that fresh networks train like LEMO's.
 
-use tch::nn::{Init, Path};
 use tch::Tensor;
+use tch::nn::{Init, Path};
 
 use crate::{PriorError, Result, check_shape};
 
@@ -14,7 +14,9 @@ use crate::{PriorError, Result, check_shape};
 /// (tch's `leaky_relu` has no slope argument; PReLU with a constant, non-trainable slope runs the
 /// same fused kernel shape: one pass forward, one pass backward.)
 pub fn leaky_relu_02(x: &Tensor) -> Tensor {
-    let slope = Tensor::from_slice(&[0.2f64]).to_kind(x.kind()).to_device(x.device());
+    let slope = Tensor::from_slice(&[0.2f64])
+        .to_kind(x.kind())
+        .to_device(x.device());
     x.prelu(&slope)
 }
 
@@ -29,20 +31,40 @@ impl ConvParams {
     /// `Conv2d(cin, cout, 3)`: weight `[cout, cin, 3, 3]`.
     fn conv(p: &Path, cin: i64, cout: i64) -> ConvParams {
         let bound = 1.0 / ((cin * 9) as f64).sqrt();
-        let init = Init::Uniform { lo: -bound, up: bound };
-        ConvParams { weight: p.var("weight", &[cout, cin, 3, 3], init), bias: p.var("bias", &[cout], init) }
+        let init = Init::Uniform {
+            lo: -bound,
+            up: bound,
+        };
+        ConvParams {
+            weight: p.var("weight", &[cout, cin, 3, 3], init),
+            bias: p.var("bias", &[cout], init),
+        }
     }
     /// `ConvTranspose2d(cin, cout, 3)`: weight `[cin, cout, 3, 3]` (PyTorch's fan-in is `cout·9`).
     fn deconv(p: &Path, cin: i64, cout: i64) -> ConvParams {
         let bound = 1.0 / ((cout * 9) as f64).sqrt();
-        let init = Init::Uniform { lo: -bound, up: bound };
-        ConvParams { weight: p.var("weight", &[cin, cout, 3, 3], init), bias: p.var("bias", &[cout], init) }
+        let init = Init::Uniform {
+            lo: -bound,
+            up: bound,
+        };
+        ConvParams {
+            weight: p.var("weight", &[cin, cout, 3, 3], init),
+            bias: p.var("bias", &[cout], init),
+        }
     }
     fn conv_forward(&self, x: &Tensor) -> Tensor {
         x.conv2d(&self.weight, Some(&self.bias), [1, 1], [1, 1], [1, 1], 1)
     }
     fn deconv_forward(&self, x: &Tensor, stride: i64, output_padding: [i64; 2]) -> Tensor {
-        x.conv_transpose2d(&self.weight, Some(&self.bias), [stride, stride], [1, 1], output_padding, 1, [1, 1])
+        x.conv_transpose2d(
+            &self.weight,
+            Some(&self.bias),
+            [stride, stride],
+            [1, 1],
+            output_padding,
+            1,
+            [1, 1],
+        )
     }
 }
 
@@ -56,8 +78,14 @@ struct LinearParams {
 impl LinearParams {
     fn new(p: &Path, cin: i64, cout: i64) -> LinearParams {
         let bound = 1.0 / (cin as f64).sqrt();
-        let init = Init::Uniform { lo: -bound, up: bound };
-        LinearParams { weight: p.var("weight", &[cout, cin], init), bias: p.var("bias", &[cout], init) }
+        let init = Init::Uniform {
+            lo: -bound,
+            up: bound,
+        };
+        LinearParams {
+            weight: p.var("weight", &[cout, cin], init),
+            bias: p.var("bias", &[cout], init),
+        }
     }
     fn forward(&self, x: &Tensor) -> Tensor {
         x.linear(&self.weight, Some(&self.bias))
@@ -73,7 +101,7 @@ pub struct ChannelPlan {
 
 impl ChannelPlan {
     /// LEMO's plan for `in_channels` and `z_channels` ∈ {64, 256}: channel_2 = channel_3 = 64 for
-    /// z = 64, and 128 / 256 for z = 256 (§2.2).
+    /// z = 64, and 128 / 256 for z = 256 (docs/method.md §4.1).
     pub fn lemo(in_channels: i64, z_channels: i64) -> Result<ChannelPlan> {
         let (c2, c3) = match z_channels {
             64 => (64, 64),
@@ -81,12 +109,17 @@ impl ChannelPlan {
             z => {
                 return Err(PriorError::Invalid {
                     what: "z_channels".into(),
-                    message: format!("LEMO defines the channel plan for z = 64 or 256 only, got {z}"),
+                    message: format!(
+                        "LEMO defines the channel plan for z = 64 or 256 only, got {z}"
+                    ),
                 });
             }
         };
         if in_channels < 1 {
-            return Err(PriorError::Invalid { what: "in_channels".into(), message: format!("must be >= 1, got {in_channels}") });
+            return Err(PriorError::Invalid {
+                what: "in_channels".into(),
+                message: format!("must be >= 1, got {in_channels}"),
+            });
         }
         let z = z_channels;
         Ok(ChannelPlan {
@@ -123,21 +156,36 @@ impl ConvEncoder {
             .enumerate()
             .map(|(i, &(cin, cout))| {
                 let b = p / format!("enc_blc{}", i + 1) / "main";
-                EncBlock { conv0: ConvParams::conv(&(&b / "0"), cin, cout), conv2: ConvParams::conv(&(&b / "2"), cout, cout) }
+                EncBlock {
+                    conv0: ConvParams::conv(&(&b / "0"), cin, cout),
+                    conv2: ConvParams::conv(&(&b / "2"), cout, cout),
+                }
             })
             .collect();
-        ConvEncoder { blocks, downsample, in_channels: plan.enc[0].0 }
+        ConvEncoder {
+            blocks,
+            downsample,
+            in_channels: plan.enc[0].0,
+        }
     }
 
     /// `x` `[B, C, H, W]` → (latent, sizes).
     pub fn forward(&self, x: &Tensor) -> Result<(Tensor, EncoderSizes)> {
-        check_shape(x, "encoder input", &[None, Some(self.in_channels), None, None])?;
+        check_shape(
+            x,
+            "encoder input",
+            &[None, Some(self.in_channels), None, None],
+        )?;
         let mut sizes = [[0i64; 2]; 5];
         let mut h = x.shallow_clone();
         for (i, b) in self.blocks.iter().enumerate() {
             let s = h.size();
             if s[2] < 1 || s[3] < 1 {
-                return Err(PriorError::InputShape { what: format!("input of enc_blc{}", i + 1), expected: "H, W >= 1".into(), found: s });
+                return Err(PriorError::InputShape {
+                    what: format!("input of enc_blc{}", i + 1),
+                    expected: "H, W >= 1".into(),
+                    found: s,
+                });
             }
             sizes[i] = [s[2], s[3]];
             h = leaky_relu_02(&b.conv0.conv_forward(&h));
@@ -175,16 +223,27 @@ impl ConvDecoder {
             .enumerate()
             .map(|(i, &(cin, cout))| {
                 let b = p / format!("dec_blc{}", i + 1);
-                DecBlock { deconv1: ConvParams::deconv(&(&b / "deconv1"), cin, cout), deconv2: ConvParams::deconv(&(&b / "deconv2"), cout, cout) }
+                DecBlock {
+                    deconv1: ConvParams::deconv(&(&b / "deconv1"), cin, cout),
+                    deconv2: ConvParams::deconv(&(&b / "deconv2"), cout, cout),
+                }
             })
             .collect();
-        ConvDecoder { blocks, stride: if upsample { 2 } else { 1 }, z_channels: plan.dec[0].0 }
+        ConvDecoder {
+            blocks,
+            stride: if upsample { 2 } else { 1 },
+            z_channels: plan.dec[0].0,
+        }
     }
 
     /// `z` → output with the encoder input's size. Block i's first transposed conv produces
     /// `sizes[4 - i]` through a per-axis output padding `target − ((n−1)·s + 1)` ∈ [0, s).
     pub fn forward(&self, z: &Tensor, sizes: &EncoderSizes) -> Result<Tensor> {
-        check_shape(z, "decoder input", &[None, Some(self.z_channels), None, None])?;
+        check_shape(
+            z,
+            "decoder input",
+            &[None, Some(self.z_channels), None, None],
+        )?;
         let mut h = z.shallow_clone();
         let last = self.blocks.len() - 1;
         for (i, b) in self.blocks.iter().enumerate() {
@@ -197,7 +256,12 @@ impl ConvDecoder {
                 if op[a] < 0 || op[a] >= self.stride {
                     return Err(PriorError::InputShape {
                         what: format!("dec_blc{} output size", i + 1),
-                        expected: format!("{} or up to {} (from input {})", natural, natural + self.stride - 1, s[2 + a]),
+                        expected: format!(
+                            "{} or up to {} (from input {})",
+                            natural,
+                            natural + self.stride - 1,
+                            s[2 + a]
+                        ),
                         found: target.to_vec(),
                     });
                 }
@@ -224,12 +288,18 @@ impl SmoothPrior {
     /// Encoder and decoder (for training); both live at the root of `p`'s var store.
     pub fn new(p: &Path, z_channels: i64) -> Result<SmoothPrior> {
         let plan = ChannelPlan::lemo(1, z_channels)?;
-        Ok(SmoothPrior { enc: ConvEncoder::new(p, &plan, false), dec: Some(ConvDecoder::new(p, &plan, false)) })
+        Ok(SmoothPrior {
+            enc: ConvEncoder::new(p, &plan, false),
+            dec: Some(ConvDecoder::new(p, &plan, false)),
+        })
     }
     /// Encoder only (what fitting needs; LEMO's `Enc_last_model`).
     pub fn encoder_only(p: &Path, z_channels: i64) -> Result<SmoothPrior> {
         let plan = ChannelPlan::lemo(1, z_channels)?;
-        Ok(SmoothPrior { enc: ConvEncoder::new(p, &plan, false), dec: None })
+        Ok(SmoothPrior {
+            enc: ConvEncoder::new(p, &plan, false),
+            dec: None,
+        })
     }
     pub fn encode(&self, v: &Tensor) -> Result<Tensor> {
         Ok(self.enc.forward(v)?.0)
@@ -260,7 +330,10 @@ impl InfillAe {
             enc: [(4, 32), (32, 64), (64, 128), (128, 256), (256, 256)],
             dec: [(256, 256), (256, 128), (128, 64), (64, 32), (32, 1)],
         };
-        InfillAe { enc: ConvEncoder::new(p, &plan, true), dec: ConvDecoder::new(p, &plan, true) }
+        InfillAe {
+            enc: ConvEncoder::new(p, &plan, true),
+            dec: ConvDecoder::new(p, &plan, true),
+        }
     }
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
         let (z, sizes) = self.enc.forward(x)?;
@@ -287,12 +360,22 @@ impl BatchNorm {
         }
     }
     fn forward(&self, x: &Tensor, train: bool) -> Tensor {
-        Tensor::batch_norm(x, Some(&self.weight), Some(&self.bias), Some(&self.running_mean), Some(&self.running_var), train, 0.1, 1e-5, false)
+        Tensor::batch_norm(
+            x,
+            Some(&self.weight),
+            Some(&self.bias),
+            Some(&self.running_mean),
+            Some(&self.running_var),
+            train,
+            0.1,
+            1e-5,
+            false,
+        )
     }
 }
 
 /// VPoser v1.0 (`human_body_prior` `VPoser(num_neurons=512, latentD=32, data_shape=[1,21,3],
-/// use_cont_repr=True)`). The decoder is §4.3 of the spec; the encoder is VPoser v1.0's
+/// use_cont_repr=True)`). The decoder is docs/method.md §4.3; the encoder is VPoser v1.0's
 /// (BatchNorm → Linear → LReLU → BatchNorm → Dropout → Linear → LReLU → (μ, softplus(σ-head)));
 /// see docs/priors.md. Dropout (p = 0.25 in v1.0's code, 0.1 in the spec's decoder description) only
 /// acts in training; [`VPoserV1::decode`] is the evaluation path.
@@ -355,7 +438,8 @@ impl VPoserV1 {
         let b = z.size()[0];
         let r6 = self.decode_6d(z, false)?.reshape([b, self.num_joints, 6]);
         let matrot = lemo_body::rotation::rot6d_to_matrix(&r6);
-        let body_pose = lemo_body::rotation::matrix_to_axis_angle(&matrot).reshape([b, self.num_joints * 3]);
+        let body_pose =
+            lemo_body::rotation::matrix_to_axis_angle(&matrot).reshape([b, self.num_joints * 3]);
         Ok(VPoserDecoded { matrot, body_pose })
     }
 
@@ -367,13 +451,19 @@ impl VPoserV1 {
         let h = leaky_relu_02(&self.enc_fc1.forward(&h));
         let h = self.enc_bn2.forward(&h, train).dropout(0.25, train);
         let h = leaky_relu_02(&self.enc_fc2.forward(&h));
-        Ok((self.enc_mu.forward(&h), self.enc_logvar.forward(&h).softplus()))
+        Ok((
+            self.enc_mu.forward(&h),
+            self.enc_logvar.forward(&h).softplus(),
+        ))
     }
 }
 
 /// Number of elements of all trainable variables of a var store.
 pub fn num_parameters(vs: &tch::nn::VarStore) -> i64 {
-    vs.trainable_variables().iter().map(|t| t.numel() as i64).sum()
+    vs.trainable_variables()
+        .iter()
+        .map(|t| t.numel() as i64)
+        .sum()
 }
 
 #[cfg(test)]
@@ -400,13 +490,21 @@ mod tests {
 
         let vs = VarStore::new(Device::Cpu);
         let _ = SmoothPrior::new(&vs.root(), 256).expect("z256");
-        assert_eq!(vs.variables()["enc_blc4.main.0.weight"].size(), [256, 128, 3, 3]);
-        assert_eq!(vs.variables()["dec_blc2.deconv1.weight"].size(), [256, 128, 3, 3]);
+        assert_eq!(
+            vs.variables()["enc_blc4.main.0.weight"].size(),
+            [256, 128, 3, 3]
+        );
+        assert_eq!(
+            vs.variables()["dec_blc2.deconv1.weight"].size(),
+            [256, 128, 3, 3]
+        );
         assert!(SmoothPrior::new(&VarStore::new(Device::Cpu).root(), 100).is_err());
 
         let vs = VarStore::new(Device::Cpu);
         let vp = VPoserV1::new(&vs.root());
-        let d = vp.decode(&Tensor::zeros([3, 32], (Kind::Float, Device::Cpu))).expect("decode");
+        let d = vp
+            .decode(&Tensor::zeros([3, 32], (Kind::Float, Device::Cpu)))
+            .expect("decode");
         assert_eq!(d.body_pose.size(), [3, 63]);
         assert_eq!(d.matrot.size(), [3, 21, 3, 3]);
         assert!(vs.variables().contains_key("bodyprior_enc_bn1.running_var"));
@@ -417,12 +515,20 @@ mod tests {
     fn bad_inputs_are_errors() {
         let vs = VarStore::new(Device::Cpu);
         let ae = InfillAe::new(&vs.root());
-        let e = ae.forward(&Tensor::zeros([1, 3, 210, 135], (Kind::Float, Device::Cpu))).expect_err("3 channels");
+        let e = ae
+            .forward(&Tensor::zeros([1, 3, 210, 135], (Kind::Float, Device::Cpu)))
+            .expect_err("3 channels");
         assert!(e.to_string().contains("encoder input"), "{e}");
-        let (z, mut sizes) = ae.enc.forward(&Tensor::zeros([1, 4, 20, 20], (Kind::Float, Device::Cpu))).expect("enc");
+        let (z, mut sizes) = ae
+            .enc
+            .forward(&Tensor::zeros([1, 4, 20, 20], (Kind::Float, Device::Cpu)))
+            .expect("enc");
         sizes[4] = [25, 20]; // not reachable from 10 rows with stride 2
         assert!(ae.dec.forward(&z, &sizes).is_err());
         let vp = VPoserV1::new(&VarStore::new(Device::Cpu).root());
-        assert!(vp.decode(&Tensor::zeros([3, 31], (Kind::Float, Device::Cpu))).is_err());
+        assert!(
+            vp.decode(&Tensor::zeros([3, 31], (Kind::Float, Device::Cpu)))
+                .is_err()
+        );
     }
 }

@@ -1,4 +1,4 @@
-//! Training recipes of spec §3: losses, PyTorch-exact Adam with savable state, and the training loop.
+//! Training recipes of docs/method.md §4.4: losses, PyTorch-exact Adam with savable state, and the training loop.
 
 use std::collections::BTreeMap;
 
@@ -27,19 +27,22 @@ impl Loss {
 /// Weight of the latent smoothness term of the smoothness prior (`weight_loss_z_smooth`).
 pub const SMOOTH_Z_WEIGHT: f64 = 1000.0;
 
-/// §3.2: `mean|V̂ − V| + 1000 · mean((z[…,1:] − z[…,:−1])²)` on the padded velocity image `v`.
+/// Smoothness prior (docs/method.md §4.4): `mean|V̂ − V| + 1000 · mean((z[…,1:] − z[…,:−1])²)` on the padded velocity image `v`.
 pub fn smooth_loss(prior: &SmoothPrior, v: &Tensor) -> Result<Loss> {
     let (rec, z) = prior.forward(v)?;
     let rec_l = (rec - v).abs().mean(Kind::Float);
     let zs = crate::energy::latent_time_diff_sq(&z);
     let total = &rec_l + &zs * SMOOTH_Z_WEIGHT;
-    Ok(Loss { total, parts: vec![("rec_v", rec_l), ("z_smooth", zs)] })
+    Ok(Loss {
+        total,
+        parts: vec![("rec_v", rec_l), ("z_smooth", zs)],
+    })
 }
 
-/// §3.3 loss weights: body rows, their time difference, contact BCE.
+/// Infilling-prior loss weights (docs/method.md §4.4): body rows, their time difference, contact BCE.
 pub const INFILL_WEIGHTS: [f64; 3] = [10.0, 10.0, 1.0];
 
-/// §3.3: `10·mean|Ŷ−Y|` over padded rows 0..205 + `10·mean|ΔŶ−ΔY|` (time differences, same rows) +
+/// Infilling prior (docs/method.md §4.4): `10·mean|Ŷ−Y|` over padded rows 0..205 + `10·mean|ΔŶ−ΔY|` (time differences, same rows) +
 /// `BCEWithLogits` on rows 205..210. `x` = masked padded input `[B, 4, 210, W]`, `y` = unmasked
 /// padded target (channel 0 is used).
 pub fn infill_loss(ae: &InfillAe, x: &Tensor, y: &Tensor) -> Result<Loss> {
@@ -53,10 +56,20 @@ pub fn infill_loss(ae: &InfillAe, x: &Tensor, y: &Tensor) -> Result<Loss> {
     let body = (&ob - &yb).abs().mean(Kind::Float);
     let d = |t: &Tensor| t.narrow(2, 1, w - 1) - t.narrow(2, 0, w - 1);
     let vel = (d(&ob) - d(&yb)).abs().mean(Kind::Float);
-    let cont = out.narrow(1, 205, 5).binary_cross_entropy_with_logits::<Tensor>(&y0.narrow(1, 205, 5), None, None, tch::Reduction::Mean);
+    let cont = out
+        .narrow(1, 205, 5)
+        .binary_cross_entropy_with_logits::<Tensor>(
+            &y0.narrow(1, 205, 5),
+            None,
+            None,
+            tch::Reduction::Mean,
+        );
     let [wb, wv, wc] = INFILL_WEIGHTS;
     let total = &body * wb + &vel * wv + &cont * wc;
-    Ok(Loss { total, parts: vec![("body", body), ("body_v", vel), ("contact", cont)] })
+    Ok(Loss {
+        total,
+        parts: vec![("body", body), ("body_v", vel), ("contact", cont)],
+    })
 }
 
 /// Adam exactly as `torch.optim.Adam` (single-tensor path, no weight decay, no amsgrad), with its
@@ -75,12 +88,23 @@ pub struct Adam {
 
 /// Trainable variables of a var store, by name.
 pub fn trainable(vs: &VarStore) -> BTreeMap<String, Tensor> {
-    vs.variables().into_iter().filter(|(_, t)| t.requires_grad()).collect()
+    vs.variables()
+        .into_iter()
+        .filter(|(_, t)| t.requires_grad())
+        .collect()
 }
 
 impl Adam {
     pub fn new(lr: f64) -> Adam {
-        Adam { lr, beta1: 0.9, beta2: 0.999, eps: 1e-8, step: 0, m: BTreeMap::new(), v: BTreeMap::new() }
+        Adam {
+            lr,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+            step: 0,
+            m: BTreeMap::new(),
+            v: BTreeMap::new(),
+        }
     }
 
     /// Sets every gradient to zero (or drops it).
@@ -120,8 +144,17 @@ impl Adam {
 
     /// A deep copy of the state, for rolling back after a non-finite loss.
     pub fn snapshot(&self) -> Adam {
-        let copy = |m: &BTreeMap<String, Tensor>| m.iter().map(|(k, t)| (k.clone(), t.copy())).collect();
-        Adam { lr: self.lr, beta1: self.beta1, beta2: self.beta2, eps: self.eps, step: self.step, m: copy(&self.m), v: copy(&self.v) }
+        let copy =
+            |m: &BTreeMap<String, Tensor>| m.iter().map(|(k, t)| (k.clone(), t.copy())).collect();
+        Adam {
+            lr: self.lr,
+            beta1: self.beta1,
+            beta2: self.beta2,
+            eps: self.eps,
+            step: self.step,
+            m: copy(&self.m),
+            v: copy(&self.v),
+        }
     }
 
     /// The state as named tensors (`adam.m.<param>`, `adam.v.<param>`) for a checkpoint.
@@ -137,7 +170,12 @@ impl Adam {
     }
 
     /// Restores the state from a checkpoint (`step` from its metadata).
-    pub fn load_state(&mut self, nt: &NamedTensors, params: &BTreeMap<String, Tensor>, step: u64) -> Result<()> {
+    pub fn load_state(
+        &mut self,
+        nt: &NamedTensors,
+        params: &BTreeMap<String, Tensor>,
+        step: u64,
+    ) -> Result<()> {
         let m = nt.with_prefix("adam.m.");
         let v = nt.with_prefix("adam.v.");
         self.m.clear();
@@ -146,9 +184,19 @@ impl Adam {
             for (name, p) in params {
                 let path = nt.paths.first().cloned().unwrap_or_default();
                 let get = |map: &BTreeMap<String, Tensor>, which: &str| -> Result<Tensor> {
-                    let t = map.get(name).ok_or_else(|| PriorError::Checkpoint { path: path.clone(), message: format!("optimizer state adam.{which}.{name} is missing") })?;
+                    let t = map.get(name).ok_or_else(|| PriorError::Checkpoint {
+                        path: path.clone(),
+                        message: format!("optimizer state adam.{which}.{name} is missing"),
+                    })?;
                     if t.size() != p.size() {
-                        return Err(PriorError::Checkpoint { path: path.clone(), message: format!("optimizer state adam.{which}.{name} has shape {:?}, expected {:?}", t.size(), p.size()) });
+                        return Err(PriorError::Checkpoint {
+                            path: path.clone(),
+                            message: format!(
+                                "optimizer state adam.{which}.{name} has shape {:?}, expected {:?}",
+                                t.size(),
+                                p.size()
+                            ),
+                        });
                     }
                     Ok(t.to_kind(p.kind()).to_device(p.device()))
                 };
@@ -176,14 +224,16 @@ use tch::Device;
 use crate::checkpoint::save_safetensors;
 use crate::energy::PAD;
 use crate::nets::VPoserV1;
+use lemo_body::MarkerMask;
 
 /// Which prior to train.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
 #[serde(rename_all = "lowercase")]
 pub enum PriorKind {
-    /// Smoothness prior: images `[N, 1, 243, T]` of normalised `global_markers` (§1.4 steps 1–2).
+    /// Smoothness prior: images `[N, 1, 243, T]` of normalised `global_markers` (docs/method.md §3.3).
     Smooth,
-    /// Infilling prior: images `[N, 4, 208, W]` of normalised `local_markers_4chan` (§1.5, unpadded).
+    /// Infilling prior: images `[N, 4, 208, W]` of normalised `local_markers_4chan` (docs/method.md §3.4, unpadded).
     Infill,
     /// Pose prior (VPoser v1 shape): rows `[N, 63]` of axis-angle body poses.
     Pose,
@@ -199,20 +249,32 @@ impl PriorKind {
     }
     fn check(self, t: &Tensor, what: &str) -> Result<()> {
         match self {
-            PriorKind::Smooth => check_shape(t, what, &[None, Some(1), Some(243), None]).and_then(|_| {
-                if t.size()[3] < 10 {
-                    Err(PriorError::InputShape { what: what.into(), expected: "[N, 1, 243, T >= 10]".into(), found: t.size() })
-                } else {
-                    Ok(())
-                }
-            }),
-            PriorKind::Infill => check_shape(t, what, &[None, Some(4), Some(208), None]).and_then(|_| {
-                if t.size()[3] < 9 {
-                    Err(PriorError::InputShape { what: what.into(), expected: "[N, 4, 208, W >= 9]".into(), found: t.size() })
-                } else {
-                    Ok(())
-                }
-            }),
+            PriorKind::Smooth => {
+                check_shape(t, what, &[None, Some(1), Some(243), None]).and_then(|_| {
+                    if t.size()[3] < 10 {
+                        Err(PriorError::InputShape {
+                            what: what.into(),
+                            expected: "[N, 1, 243, T >= 10]".into(),
+                            found: t.size(),
+                        })
+                    } else {
+                        Ok(())
+                    }
+                })
+            }
+            PriorKind::Infill => {
+                check_shape(t, what, &[None, Some(4), Some(208), None]).and_then(|_| {
+                    if t.size()[3] < 9 {
+                        Err(PriorError::InputShape {
+                            what: what.into(),
+                            expected: "[N, 4, 208, W >= 9]".into(),
+                            found: t.size(),
+                        })
+                    } else {
+                        Ok(())
+                    }
+                })
+            }
             PriorKind::Pose => check_shape(t, what, &[None, Some(63)]),
         }
     }
@@ -231,36 +293,68 @@ impl Dataset {
         let npz = lemo_io::Npz::open(path)?;
         let get = |key: &str| -> Result<Tensor> {
             let arr = npz.get(key)?;
-            let v = arr.to_f64().ok_or_else(|| PriorError::Invalid { what: format!("{}: {key}", path.display()), message: "not a numeric array".into() })?;
+            let v = arr.to_f64().ok_or_else(|| PriorError::Invalid {
+                what: format!("{}: {key}", path.display()),
+                message: "not a numeric array".into(),
+            })?;
             lemo_io::check_finite(path, key, &v)?;
             let shape: Vec<i64> = arr.shape.iter().map(|&s| s as i64).collect();
-            Ok(Tensor::from_slice(&v).to_kind(Kind::Float).reshape(&shape[..]))
+            Ok(Tensor::from_slice(&v)
+                .to_kind(Kind::Float)
+                .reshape(&shape[..]))
         };
-        let ds = Dataset { train: get("train")?, test: get("test")? };
+        let ds = Dataset {
+            train: get("train")?,
+            test: get("test")?,
+        };
         ds.validate(kind, &path.display().to_string())?;
         Ok(ds)
     }
 
     /// Stacks per-clip arrays (e.g. `lemo_motion::repr::Image::to_array()`, shape `[C, H, W]`, or
     /// `[63]` poses) into `[N, …]` train and test tensors, validated for `kind`.
-    pub fn from_arrays(train: &[lemo_io::Array], test: &[lemo_io::Array], kind: PriorKind) -> Result<Dataset> {
+    pub fn from_arrays(
+        train: &[lemo_io::Array],
+        test: &[lemo_io::Array],
+        kind: PriorKind,
+    ) -> Result<Dataset> {
         let stack = |items: &[lemo_io::Array], split: &str| -> Result<Tensor> {
-            let first = items.first().ok_or_else(|| PriorError::Invalid { what: format!("{split} clips"), message: "none given".into() })?;
+            let first = items.first().ok_or_else(|| PriorError::Invalid {
+                what: format!("{split} clips"),
+                message: "none given".into(),
+            })?;
             let mut parts = Vec::with_capacity(items.len());
             for (i, a) in items.iter().enumerate() {
                 if a.shape != first.shape {
-                    return Err(PriorError::InputShape { what: format!("{split} clip {i}"), expected: format!("{:?}", first.shape), found: a.shape.iter().map(|&s| s as i64).collect() });
+                    return Err(PriorError::InputShape {
+                        what: format!("{split} clip {i}"),
+                        expected: format!("{:?}", first.shape),
+                        found: a.shape.iter().map(|&s| s as i64).collect(),
+                    });
                 }
-                let v = a.to_f64().ok_or_else(|| PriorError::Invalid { what: format!("{split} clip {i}"), message: "not numeric".into() })?;
+                let v = a.to_f64().ok_or_else(|| PriorError::Invalid {
+                    what: format!("{split} clip {i}"),
+                    message: "not numeric".into(),
+                })?;
                 if let Some(j) = v.iter().position(|x| !x.is_finite()) {
-                    return Err(PriorError::Invalid { what: format!("{split} clip {i}"), message: format!("non-finite value at flat index {j}") });
+                    return Err(PriorError::Invalid {
+                        what: format!("{split} clip {i}"),
+                        message: format!("non-finite value at flat index {j}"),
+                    });
                 }
                 let shape: Vec<i64> = a.shape.iter().map(|&s| s as i64).collect();
-                parts.push(Tensor::from_slice(&v).to_kind(Kind::Float).reshape(&shape[..]));
+                parts.push(
+                    Tensor::from_slice(&v)
+                        .to_kind(Kind::Float)
+                        .reshape(&shape[..]),
+                );
             }
             Ok(Tensor::stack(&parts, 0))
         };
-        let ds = Dataset { train: stack(train, "train")?, test: stack(test, "test")? };
+        let ds = Dataset {
+            train: stack(train, "train")?,
+            test: stack(test, "test")?,
+        };
         ds.validate(kind, "clip arrays")?;
         Ok(ds)
     }
@@ -270,83 +364,130 @@ impl Dataset {
         kind.check(&self.test, &format!("{origin}: test"))?;
         let (a, b) = (self.train.size(), self.test.size());
         if a[1..] != b[1..] {
-            return Err(PriorError::InputShape { what: format!("{origin}: test (must match train's sample shape)"), expected: format!("{:?}", &a[1..]), found: b });
+            return Err(PriorError::InputShape {
+                what: format!("{origin}: test (must match train's sample shape)"),
+                expected: format!("{:?}", &a[1..]),
+                found: b,
+            });
         }
         Ok(())
     }
 }
 
-/// Real occlusion masks for the infilling prior (§3.3, epochs > 20): 120-frame windows of
-/// `mask_markers.npy` files (`[frames, 67]`, 1 = visible) with an occluded fraction >= 0.05.
+/// Real occlusion masks for the infilling prior (docs/method.md §4.4, epochs > 20): 120-frame windows of PROX
+/// marker masks (`[frames, 67]`, 1 = visible) with an occluded fraction >= 0.05.
 #[derive(Debug)]
 pub struct MaskPool {
     /// `[P, 120, 67]` 0/1
     pub windows: Tensor,
 }
 
+/// The `mask_markers.npy` files under `dir` (searched recursively), sorted by path.
+fn mask_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let rd = std::fs::read_dir(&d).map_err(|source| lemo_io::IoError::Io {
+            path: d.clone(),
+            source,
+        })?;
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p.file_name().is_some_and(|n| n == "mask_markers.npy") {
+                files.push(p);
+            }
+        }
+    }
+    files.sort();
+    Ok(files)
+}
+
 impl MaskPool {
     pub const WINDOW: i64 = 120;
     pub const MIN_OCCLUDED: f64 = 0.05;
 
-    /// Every `mask_markers.npy` under `dir` (searched recursively, sorted paths).
-    pub fn load_dir(dir: &Path) -> Result<MaskPool> {
-        let mut files = Vec::new();
-        let mut stack = vec![dir.to_path_buf()];
-        while let Some(d) = stack.pop() {
-            let rd = std::fs::read_dir(&d).map_err(|source| lemo_io::IoError::Io { path: d.clone(), source })?;
-            for e in rd.flatten() {
-                let p = e.path();
-                if p.is_dir() {
-                    stack.push(p);
-                } else if p.file_name().is_some_and(|n| n == "mask_markers.npy") {
-                    files.push(p);
-                }
-            }
-        }
-        files.sort();
+    /// The masks of `path`: a folder holding `<rec>/mask_markers.npy` files (LEMO's layout,
+    /// searched recursively, sorted by path) or an `.npz` archive with one mask per key
+    /// (`fixtures/lemo/mask_markers.npz`, sorted by key).
+    pub fn load(path: &Path) -> Result<MaskPool> {
+        let masks: Vec<MarkerMask> = if path.is_dir() {
+            mask_files(path)?
+                .iter()
+                .map(|f| MarkerMask::load(f))
+                .collect::<Result<_, _>>()?
+        } else {
+            MarkerMask::load_archive(path)?
+                .into_iter()
+                .map(|(_, m)| m)
+                .collect()
+        };
         let mut wins = Vec::new();
-        for f in &files {
-            let arr = lemo_io::read_npy(f)?;
-            if arr.shape.len() != 2 || arr.shape[1] != 67 {
-                return Err(PriorError::InputShape { what: f.display().to_string(), expected: "[frames, 67]".into(), found: arr.shape.iter().map(|&s| s as i64).collect() });
+        for m in &masks {
+            if m.markers != 67 {
+                return Err(PriorError::InputShape {
+                    what: path.display().to_string(),
+                    expected: "masks [frames, 67]".into(),
+                    found: vec![m.frames as i64, m.markers as i64],
+                });
             }
-            let v = arr.to_f64().ok_or_else(|| PriorError::Invalid { what: f.display().to_string(), message: "not numeric".into() })?;
-            let t = Tensor::from_slice(&v).to_kind(Kind::Float).reshape([arr.shape[0] as i64, 67]);
-            for i in 0..(arr.shape[0] as i64 / Self::WINDOW) {
-                let w = t.narrow(0, i * Self::WINDOW, Self::WINDOW);
-                let occluded = 1.0 - w.mean(Kind::Double).double_value(&[]);
-                if occluded >= Self::MIN_OCCLUDED {
-                    wins.push(w);
-                }
+            for w in m.windows(Self::WINDOW as usize, Self::MIN_OCCLUDED) {
+                let v: Vec<f32> = w
+                    .visible
+                    .iter()
+                    .map(|&b| if b { 1.0 } else { 0.0 })
+                    .collect();
+                wins.push(Tensor::from_slice(&v).reshape([Self::WINDOW, 67]));
             }
         }
         if wins.is_empty() {
-            return Err(PriorError::Invalid { what: dir.display().to_string(), message: "no mask_markers.npy window with >= 5% occlusion found".into() });
+            return Err(PriorError::Invalid {
+                what: path.display().to_string(),
+                message: "no 120-frame mask window with >= 5% occlusion found".into(),
+            });
         }
-        Ok(MaskPool { windows: Tensor::stack(&wins, 0) })
+        Ok(MaskPool {
+            windows: Tensor::stack(&wins, 0),
+        })
     }
 
-    /// Channel-0 masks `[B, 208, width]` from `b` distinct windows drawn with `rng` (§3.3).
+    /// Channel-0 masks `[B, 208, width]` from `b` distinct windows drawn with `rng` (docs/method.md §4.4).
     /// `b` distinct windows cropped to `width` frames as channel-0 masks `[b, 208, width]`.
     pub fn draw(&self, rng: &mut ChaCha8Rng, b: usize, width: i64) -> Result<Tensor> {
         let p = self.windows.size()[0] as usize;
         if b > p || width > Self::WINDOW {
-            return Err(PriorError::Invalid { what: "occlusion masks".into(), message: format!("need {b} windows of {width} frames, the pool has {p} of {}", Self::WINDOW) });
+            return Err(PriorError::Invalid {
+                what: "occlusion masks".into(),
+                message: format!(
+                    "need {b} windows of {width} frames, the pool has {p} of {}",
+                    Self::WINDOW
+                ),
+            });
         }
         let mut idx: Vec<i64> = (0..p as i64).collect();
         idx.shuffle(rng);
-        let w = self.windows.index_select(0, &Tensor::from_slice(&idx[..b])).narrow(1, 0, width); // [B, W, 67]
+        let w = self
+            .windows
+            .index_select(0, &Tensor::from_slice(&idx[..b]))
+            .narrow(1, 0, width); // [B, W, 67]
         let w = w.transpose(1, 2); // [B, 67, W]
-        let markers = w.unsqueeze(2).expand([b as i64, 67, 3, width], false).reshape([b as i64, 201, width]);
+        let markers = w
+            .unsqueeze(2)
+            .expand([b as i64, 67, 3, width], false)
+            .reshape([b as i64, 201, width]);
         let ones = Tensor::ones([b as i64, 3, width], (Kind::Float, Device::Cpu));
         let left = w.select(1, 16) * w.select(1, 30);
         let right = w.select(1, 47) * w.select(1, 60);
-        let contact = Tensor::stack(&[left.shallow_clone(), right.shallow_clone(), left, right], 1);
+        let contact = Tensor::stack(
+            &[left.shallow_clone(), right.shallow_clone(), left, right],
+            1,
+        );
         Ok(Tensor::cat(&[ones, markers, contact], 1))
     }
 }
 
-/// Random-marker masks of §3.3 (epochs 0–20 and the test loss): one `n ∈ [1, 6]` per batch, `n`
+/// Random-marker masks of docs/method.md §4.4 (epochs 0–20 and the test loss): one `n ∈ [1, 6]` per batch, `n`
 /// markers per sample (repeats allowed) zeroed in all frames, plus the matching contact rows.
 fn random_marker_masks(rng: &mut ChaCha8Rng, b: usize) -> Tensor {
     let n = rng.random_range(1..=6usize);
@@ -392,7 +533,7 @@ pub struct TrainConfig {
 }
 
 impl TrainConfig {
-    /// LEMO's defaults for `kind` (§3): lr 1e-4; batch 60 (smooth), 120 (infill, released run).
+    /// LEMO's defaults for `kind` (docs/method.md §4.4): lr 1e-4; batch 60 (smooth), 120 (infill, released run).
     pub fn lemo(kind: PriorKind) -> TrainConfig {
         TrainConfig {
             kind,
@@ -417,7 +558,12 @@ impl TrainConfig {
     }
 
     pub fn validate(&self) -> Result<()> {
-        let bad = |what: &str, message: String| Err(PriorError::Invalid { what: format!("training config: {what}"), message });
+        let bad = |what: &str, message: String| {
+            Err(PriorError::Invalid {
+                what: format!("training config: {what}"),
+                message,
+            })
+        };
         if self.batch_size == 0 {
             return bad("batch_size", "must be >= 1".into());
         }
@@ -428,7 +574,10 @@ impl TrainConfig {
             return bad("checkpoint_every / test_every", "must be >= 1".into());
         }
         if self.kind == PriorKind::Smooth && self.z_channels != 64 && self.z_channels != 256 {
-            return bad("z_channels", format!("must be 64 or 256, got {}", self.z_channels));
+            return bad(
+                "z_channels",
+                format!("must be 64 or 256, got {}", self.z_channels),
+            );
         }
         Ok(())
     }
@@ -466,7 +615,11 @@ fn init_params(vs: &VarStore, seed: u64) {
             if stem.contains("_bn") {
                 continue; // batch norm keeps 1 / 0
             }
-            let weight = if leaf == "bias" { vars.get(&format!("{stem}.weight")) } else { Some(var) };
+            let weight = if leaf == "bias" {
+                vars.get(&format!("{stem}.weight"))
+            } else {
+                Some(var)
+            };
             let Some(w) = weight else { continue };
             let size = w.size();
             if size.len() < 2 {
@@ -475,9 +628,15 @@ fn init_params(vs: &VarStore, seed: u64) {
             let fan_in: i64 = size[1] * size[2..].iter().product::<i64>();
             let bound = 1.0 / (fan_in as f64).sqrt();
             let n = var.numel();
-            let vals: Vec<f32> = (0..n).map(|_| rng.random_range(-bound..bound) as f32).collect();
+            let vals: Vec<f32> = (0..n)
+                .map(|_| rng.random_range(-bound..bound) as f32)
+                .collect();
             let mut v = var.shallow_clone();
-            v.copy_(&Tensor::from_slice(&vals).reshape(var.size()).to_device(var.device()));
+            v.copy_(
+                &Tensor::from_slice(&vals)
+                    .reshape(var.size())
+                    .to_device(var.device()),
+            );
         }
     });
 }
@@ -491,7 +650,15 @@ fn step_rng(seed: u64, stream: u64, step: u64) -> ChaCha8Rng {
 }
 
 /// Loss of one batch (`train` selects the training masking schedule and dropout).
-pub fn batch_loss(net: &Net, cfg: &TrainConfig, batch: &Tensor, epoch: u64, rng: &mut ChaCha8Rng, masks: Option<&MaskPool>, train: bool) -> Result<Loss> {
+pub fn batch_loss(
+    net: &Net,
+    cfg: &TrainConfig,
+    batch: &Tensor,
+    epoch: u64,
+    rng: &mut ChaCha8Rng,
+    masks: Option<&MaskPool>,
+    train: bool,
+) -> Result<Loss> {
     let device = batch.device();
     match net {
         Net::Smooth(p) => {
@@ -515,21 +682,35 @@ pub fn batch_loss(net: &Net, cfg: &TrainConfig, batch: &Tensor, epoch: u64, rng:
         Net::Pose(vp) => {
             let b = batch.size()[0];
             let (mu, sigma) = vp.encode(batch, train)?;
-            let z = if train { &mu + &sigma * mu.randn_like() } else { mu.shallow_clone() };
+            let z = if train {
+                &mu + &sigma * mu.randn_like()
+            } else {
+                mu.shallow_clone()
+            };
             let r6 = vp.decode_6d(&z, train)?.reshape([b, vp.num_joints, 6]);
             let rec = lemo_body::rotation::rot6d_to_matrix(&r6);
-            let gt = lemo_body::rotation::axis_angle_to_matrix(&batch.reshape([b, vp.num_joints, 3]));
+            let gt =
+                lemo_body::rotation::axis_angle_to_matrix(&batch.reshape([b, vp.num_joints, 3]));
             let rec_l = (rec - gt).square().mean(Kind::Float);
             // KL(N(mu, sigma) || N(0, 1)), mean over latent entries
-            let kl = ((&sigma.square() + mu.square() - 1.0) * 0.5 - sigma.clamp_min(1e-12).log()).mean(Kind::Float);
+            let kl = ((&sigma.square() + mu.square() - 1.0) * 0.5 - sigma.clamp_min(1e-12).log())
+                .mean(Kind::Float);
             let total = &rec_l + &kl * cfg.kl_weight;
-            Ok(Loss { total, parts: vec![("matrot", rec_l), ("kl", kl)] })
+            Ok(Loss {
+                total,
+                parts: vec![("matrot", rec_l), ("kl", kl)],
+            })
         }
     }
 }
 
 /// Mean losses over the whole test split (every sample once, fixed masks).
-pub fn test_losses(net: &Net, cfg: &TrainConfig, test: &Tensor, device: Device) -> Result<Vec<(&'static str, f64)>> {
+pub fn test_losses(
+    net: &Net,
+    cfg: &TrainConfig,
+    test: &Tensor,
+    device: Device,
+) -> Result<Vec<(&'static str, f64)>> {
     let n = test.size()[0];
     let bs = cfg.batch_size as i64;
     let mut rng = step_rng(cfg.seed, 2, 0);
@@ -547,7 +728,10 @@ pub fn test_losses(net: &Net, cfg: &TrainConfig, test: &Tensor, device: Device) 
         }
         i += len;
     }
-    Ok(sums.into_iter().map(|(k, v)| (k, v / n.max(1) as f64)).collect())
+    Ok(sums
+        .into_iter()
+        .map(|(k, v)| (k, v / n.max(1) as f64))
+        .collect())
 }
 
 /// Where a run keeps its files.
@@ -581,15 +765,27 @@ pub struct TrainSummary {
     pub last_test: Vec<(&'static str, f64)>,
 }
 
-fn save_checkpoint(run: &RunDir, vs: &VarStore, adam: &Adam, cfg: &TrainConfig, epoch: u64) -> Result<()> {
+fn save_checkpoint(
+    run: &RunDir,
+    vs: &VarStore,
+    adam: &Adam,
+    cfg: &TrainConfig,
+    epoch: u64,
+) -> Result<()> {
     let params = crate::checkpoint::var_store_tensors(vs);
-    let mut all: BTreeMap<String, Tensor> = params.iter().map(|(k, t)| (k.clone(), t.shallow_clone())).collect();
+    let mut all: BTreeMap<String, Tensor> = params
+        .iter()
+        .map(|(k, t)| (k.clone(), t.shallow_clone()))
+        .collect();
     all.extend(adam.state_tensors());
     let mut meta = BTreeMap::new();
     meta.insert("step".to_string(), adam.step.to_string());
     meta.insert("epoch".to_string(), epoch.to_string());
     meta.insert("kind".to_string(), cfg.kind.name().to_string());
-    meta.insert("config".to_string(), serde_json::to_string(cfg).unwrap_or_default());
+    meta.insert(
+        "config".to_string(),
+        serde_json::to_string(cfg).unwrap_or_default(),
+    );
     save_safetensors(&run.checkpoint(), &all, &meta)?;
     let mut wmeta = BTreeMap::new();
     wmeta.insert("kind".to_string(), cfg.kind.name().to_string());
@@ -604,49 +800,93 @@ fn append_log(run: &RunDir, line: &serde_json::Value) -> Result<()> {
         .create(true)
         .append(true)
         .open(&path)
-        .map_err(|source| lemo_io::IoError::Io { path: path.clone(), source })?;
+        .map_err(|source| lemo_io::IoError::Io {
+            path: path.clone(),
+            source,
+        })?;
     writeln!(f, "{line}").map_err(|source| lemo_io::IoError::Io { path, source })?;
     Ok(())
 }
 
 fn losses_json(v: &[(&'static str, f64)]) -> serde_json::Value {
-    serde_json::Value::Object(v.iter().map(|(k, x)| (k.to_string(), serde_json::json!(x))).collect())
+    serde_json::Value::Object(
+        v.iter()
+            .map(|(k, x)| (k.to_string(), serde_json::json!(x)))
+            .collect(),
+    )
 }
 
 /// Trains `cfg.kind` on `data`, writing into `run`. With `resume`, continues from
 /// `run/checkpoint.safetensors` exactly (parameters, Adam state, step; data order and masks are
 /// functions of (seed, step)). A non-finite loss stops the run with
 /// [`PriorError::NonFiniteLoss`], leaving the last checkpoint as it was.
-pub fn train(cfg: &TrainConfig, data: &Dataset, masks: Option<&MaskPool>, run: &RunDir, device: Device, resume: bool, progress: bool) -> Result<TrainSummary> {
+pub fn train(
+    cfg: &TrainConfig,
+    data: &Dataset,
+    masks: Option<&MaskPool>,
+    run: &RunDir,
+    device: Device,
+    resume: bool,
+    progress: bool,
+) -> Result<TrainSummary> {
     cfg.validate()?;
     data.validate(cfg.kind, "training data")?;
     if cfg.kind == PriorKind::Infill && masks.is_none() && cfg.epochs > cfg.random_mask_epochs + 1 {
-        eprintln!("warning: no occlusion masks given: all epochs of the infilling prior use random-marker masks");
+        eprintln!(
+            "warning: no occlusion masks given: all epochs of the infilling prior use random-marker masks"
+        );
     }
     let n = data.train.size()[0] as u64;
     let bs = cfg.batch_size as u64;
     let per_epoch = n / bs; // drop_last
     if per_epoch == 0 {
-        return Err(PriorError::Invalid { what: "training data".into(), message: format!("{n} training samples < batch size {bs}") });
+        return Err(PriorError::Invalid {
+            what: "training data".into(),
+            message: format!("{n} training samples < batch size {bs}"),
+        });
     }
-    std::fs::create_dir_all(&run.dir).map_err(|source| lemo_io::IoError::Io { path: run.dir.clone(), source })?;
+    std::fs::create_dir_all(&run.dir).map_err(|source| lemo_io::IoError::Io {
+        path: run.dir.clone(),
+        source,
+    })?;
     let (mut vs, net) = build_net(cfg, device)?;
     let params = trainable(&vs);
     let mut adam = Adam::new(cfg.lr);
     if resume {
         let path = run.checkpoint();
         let nt = NamedTensors::read(&path)?;
-        let step: u64 = nt.metadata.get("step").and_then(|s| s.parse().ok()).ok_or_else(|| PriorError::Checkpoint { path: path.clone(), message: "metadata `step` is missing".into() })?;
+        let step: u64 = nt
+            .metadata
+            .get("step")
+            .and_then(|s| s.parse().ok())
+            .ok_or_else(|| PriorError::Checkpoint {
+                path: path.clone(),
+                message: "metadata `step` is missing".into(),
+            })?;
         if nt.metadata.get("kind").map(String::as_str) != Some(cfg.kind.name()) {
-            return Err(PriorError::Checkpoint { path, message: format!("is a {:?} checkpoint, not {}", nt.metadata.get("kind"), cfg.kind.name()) });
+            return Err(PriorError::Checkpoint {
+                path,
+                message: format!(
+                    "is a {:?} checkpoint, not {}",
+                    nt.metadata.get("kind"),
+                    cfg.kind.name()
+                ),
+            });
         }
         nt.load_into(&mut vs, cfg.kind.name(), |k| k.starts_with("adam."))?;
         adam.load_state(&nt, &params, step)?;
     }
     let total = (cfg.epochs * per_epoch).min(cfg.max_steps.unwrap_or(u64::MAX));
     let start = adam.step;
-    let bar = if progress { ProgressBar::new(total) } else { ProgressBar::hidden() };
-    bar.set_style(ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {per_sec} ETA {eta} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    let bar = if progress {
+        ProgressBar::new(total)
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_style(
+        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {per_sec} ETA {eta} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
     bar.set_prefix(format!("train {}", cfg.kind.name()));
     bar.set_position(start);
     let clock = std::time::Instant::now();
@@ -672,8 +912,17 @@ pub fn train(cfg: &TrainConfig, data: &Dataset, masks: Option<&MaskPool>, run: &
         if let Some((which, v)) = values.iter().find(|(_, v)| !v.is_finite()) {
             bar.abandon();
             let ck = run.checkpoint();
-            let ck = if ck.exists() { ck.display().to_string() } else { "none (no checkpoint was written yet)".to_string() };
-            return Err(PriorError::NonFiniteLoss { which: which.to_string(), value: *v, step, checkpoint: ck });
+            let ck = if ck.exists() {
+                ck.display().to_string()
+            } else {
+                "none (no checkpoint was written yet)".to_string()
+            };
+            return Err(PriorError::NonFiniteLoss {
+                which: which.to_string(),
+                value: *v,
+                step,
+                checkpoint: ck,
+            });
         }
         Adam::zero_grad(&params);
         loss.total.backward();
@@ -683,10 +932,19 @@ pub fn train(cfg: &TrainConfig, data: &Dataset, masks: Option<&MaskPool>, run: &
         bar.set_position(done);
         if done.is_multiple_of(cfg.test_every) || done == total {
             last_test = test_losses(&net, cfg, &data.test, device)?;
-            append_log(run, &serde_json::json!({"step": done, "epoch": epoch, "train": losses_json(&last_train), "test": losses_json(&last_test)}))?;
+            append_log(
+                run,
+                &serde_json::json!({"step": done, "epoch": epoch, "train": losses_json(&last_train), "test": losses_json(&last_test)}),
+            )?;
         }
-        let msg: Vec<String> = last_train.iter().map(|(k, v)| format!("{k} {v:.4e}")).collect();
-        let tmsg = last_test.first().map(|(_, v)| format!(" | test {v:.4e}")).unwrap_or_default();
+        let msg: Vec<String> = last_train
+            .iter()
+            .map(|(k, v)| format!("{k} {v:.4e}"))
+            .collect();
+        let tmsg = last_test
+            .first()
+            .map(|(_, v)| format!(" | test {v:.4e}"))
+            .unwrap_or_default();
         bar.set_message(format!("{}{tmsg}", msg.join(" ")));
         if done.is_multiple_of(cfg.checkpoint_every) || done == total {
             save_checkpoint(run, &vs, &adam, cfg, epoch)?;

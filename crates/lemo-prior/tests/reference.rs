@@ -1,5 +1,6 @@
 //! Reference tests: the Rust networks, losses, Adam step, rotations and E_smooth against the PyTorch
 //! re-expression in `tests/reference/nets_ref.py` (run with `$LEMO_PYTHON`).
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -12,11 +13,11 @@ use tch::nn::VarStore;
 use tch::{Device, Tensor};
 
 fn lemo_dir() -> PathBuf {
-    std::env::var("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|_| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lemo"))
+    lemo_testkit::lemo_fixtures()
 }
 
 fn run_ref(args: &[&str]) -> NamedTensors {
-    let py = std::env::var("LEMO_PYTHON").expect("LEMO_PYTHON must point to the set-up venv's python (torch + numpy)");
+    let py = lemo_testkit::python().expect("the set-up venv's python (torch + numpy)");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/reference/nets_ref.py");
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("ref.npz");
@@ -40,24 +41,43 @@ fn rel_err(a: &Tensor, b: &Tensor) -> f64 {
 }
 
 fn get<'a>(nt: &'a NamedTensors, k: &str) -> &'a Tensor {
-    nt.get(k).unwrap_or_else(|| panic!("reference output lacks {k}"))
+    nt.get(k)
+        .unwrap_or_else(|| panic!("reference output lacks {k}"))
 }
 
 /// Loads reference tensors named `<prefix><param>` into `vs`.
 fn load_prefixed(vs: &mut VarStore, nt: &NamedTensors, prefix: &str) {
-    let sub = NamedTensors { paths: nt.paths.clone(), tensors: nt.with_prefix(prefix), metadata: Default::default() };
-    sub.load_into(vs, "test", |_| false).expect("loading reference weights");
+    let sub = NamedTensors {
+        paths: nt.paths.clone(),
+        tensors: nt.with_prefix(prefix),
+        metadata: Default::default(),
+    };
+    sub.load_into(vs, "test", |_| false)
+        .expect("loading reference weights");
 }
 
-fn check_step(vs: &VarStore, nt: &NamedTensors, loss: &lemo_prior::train::Loss, names: &[&str], tol: f64) {
+fn check_step(
+    vs: &VarStore,
+    nt: &NamedTensors,
+    loss: &lemo_prior::train::Loss,
+    names: &[&str],
+    tol: f64,
+) {
     let ref_loss = get(nt, "train.loss");
     for (i, (name, v)) in loss.values().iter().enumerate() {
         let r = ref_loss.double_value(&[i as i64]);
         let rel = (v - r).abs() / r.abs().max(1e-30);
-        assert!(rel < tol, "{} {name}: rust {v} vs torch {r} (rel {rel:e})", names[0]);
+        assert!(
+            rel < tol,
+            "{} {name}: rust {v} vs torch {r} (rel {rel:e})",
+            names[0]
+        );
     }
     let params = trainable(vs);
-    let before: std::collections::BTreeMap<String, Tensor> = params.iter().map(|(k, t)| (k.clone(), t.detach().copy())).collect();
+    let before: std::collections::BTreeMap<String, Tensor> = params
+        .iter()
+        .map(|(k, t)| (k.clone(), t.detach().copy()))
+        .collect();
     Adam::zero_grad(&params);
     loss.total.backward();
     let mut max_g = 0.0f64;
@@ -73,24 +93,42 @@ fn check_step(vs: &VarStore, nt: &NamedTensors, loss: &lemo_prior::train::Loss, 
         let after = get(nt, &format!("after.{k}"));
         let e = rel_err(p, after);
         max_p = max_p.max(e);
-        assert!(e < tol, "{} parameter {k} after Adam: rel err {e:e}", names[0]);
+        assert!(
+            e < tol,
+            "{} parameter {k} after Adam: rel err {e:e}",
+            names[0]
+        );
         // the update itself (≈ lr per entry) must match too, to 1% of lr
         let d = (p.detach() - &before[k]) - (after - &before[k]);
         let md = d.abs().max().double_value(&[]);
-        assert!(md < 1e-6, "{} Adam update of {k} differs by {md:e}", names[0]);
+        assert!(
+            md < 1e-6,
+            "{} Adam update of {k} differs by {md:e}",
+            names[0]
+        );
     }
-    eprintln!("{}: max rel err gradients {max_g:e}, parameters {max_p:e}", names[0]);
+    eprintln!(
+        "{}: max rel err gradients {max_g:e}, parameters {max_p:e}",
+        names[0]
+    );
 }
 
 #[test]
-fn smoothness_prior_matches_pytorch_with_lemo_weights() {
+fn python_smoothness_prior_matches_pytorch_with_lemo_weights() {
     tch::set_num_threads(2);
-    let wdir = lemo_dir().join("weights/smooth_prior");
+    let wdir = lemo_dir().join("smooth_prior");
     let nt = run_ref(&["smooth", wdir.to_str().expect("utf-8 path")]);
     let mut vs = VarStore::new(Device::Cpu);
     let prior = SmoothPrior::new(&vs.root(), 64).expect("net");
-    lemo_prior::checkpoint::load_var_store(&mut vs, &[wdir.join("Enc_last_model.npz"), wdir.join("Dec_last_model.npz")], "smooth")
-        .expect("LEMO weights load");
+    lemo_prior::checkpoint::load_var_store(
+        &mut vs,
+        &[
+            wdir.join("Enc_last_model.safetensors"),
+            wdir.join("Dec_last_model.safetensors"),
+        ],
+        "smooth",
+    )
+    .expect("LEMO weights load");
     assert_eq!(lemo_prior::nets::num_parameters(&vs), 286_560 + 249_579);
     for case in ["real", "odd"] {
         let x = get(&nt, &format!("{case}.x"));
@@ -105,7 +143,7 @@ fn smoothness_prior_matches_pytorch_with_lemo_weights() {
 }
 
 #[test]
-fn infilling_prior_matches_pytorch_with_random_weights() {
+fn python_infilling_prior_matches_pytorch_with_random_weights() {
     tch::set_num_threads(2);
     let nt = run_ref(&["infill"]);
     let mut vs = VarStore::new(Device::Cpu);
@@ -126,7 +164,7 @@ fn infilling_prior_matches_pytorch_with_random_weights() {
 }
 
 #[test]
-fn vposer_v1_matches_pytorch() {
+fn python_vposer_v1_matches_pytorch() {
     tch::set_num_threads(2);
     let nt = run_ref(&["vposer"]);
     let mut vs = VarStore::new(Device::Cpu);
@@ -138,31 +176,60 @@ fn vposer_v1_matches_pytorch() {
     // axis-angle from the quaternion route vs the reference's log map (f64), where the log map is
     // well conditioned (angle < 3.0 rad); everywhere: Rodrigues(aa) gives the matrix back, angle <= π
     let aa = dec.body_pose.reshape([7, 21, 3]).to_kind(tch::Kind::Double);
-    let ref_aa = get(&nt, "aa").reshape([7, 21, 3]).to_kind(tch::Kind::Double);
+    let ref_aa = get(&nt, "aa")
+        .reshape([7, 21, 3])
+        .to_kind(tch::Kind::Double);
     let ang = ref_aa.norm_scalaropt_dim(2.0, [-1], false);
     let ok = ang.lt(3.0).unsqueeze(-1).to_kind(tch::Kind::Double);
     let ea = ((&aa - &ref_aa) * &ok).abs().max().double_value(&[]);
-    assert!(ok.sum(tch::Kind::Double).double_value(&[]) > 100.0, "too few generic rotations");
+    assert!(
+        ok.sum(tch::Kind::Double).double_value(&[]) > 100.0,
+        "too few generic rotations"
+    );
     assert!(ea < 1e-4, "axis-angle max abs err {ea:e}");
     let back = lemo_body::rotation::axis_angle_to_matrix(&aa);
-    let eb = (&back - dec.matrot.to_kind(tch::Kind::Double)).abs().max().double_value(&[]);
+    let eb = (&back - dec.matrot.to_kind(tch::Kind::Double))
+        .abs()
+        .max()
+        .double_value(&[]);
     assert!(eb < 1e-5, "Rodrigues(aa) vs matrot {eb:e}");
-    let max_ang = aa.norm_scalaropt_dim(2.0, [-1], false).max().double_value(&[]);
-    assert!(max_ang <= std::f64::consts::PI + 1e-6, "angle {max_ang} > π");
+    let max_ang = aa
+        .norm_scalaropt_dim(2.0, [-1], false)
+        .max()
+        .double_value(&[]);
+    assert!(
+        max_ang <= std::f64::consts::PI + 1e-6,
+        "angle {max_ang} > π"
+    );
     let (mu, sigma) = tch::no_grad(|| vp.encode(get(&nt, "pose"), false)).expect("encode");
-    let (e_mu, e_s) = (rel_err(&mu, get(&nt, "mu")), rel_err(&sigma, get(&nt, "sigma")));
+    let (e_mu, e_s) = (
+        rel_err(&mu, get(&nt, "mu")),
+        rel_err(&sigma, get(&nt, "sigma")),
+    );
     eprintln!("vposer: matrot {em:e}, aa {ea:e}, rodrigues {eb:e}, mu {e_mu:e}, sigma {e_s:e}");
-    assert!(e_mu < 1e-5 && e_s < 1e-5, "encoder: mu {e_mu:e} sigma {e_s:e}");
+    assert!(
+        e_mu < 1e-5 && e_s < 1e-5,
+        "encoder: mu {e_mu:e} sigma {e_s:e}"
+    );
 }
 
 #[test]
-fn e_smooth_matches_pytorch_pipeline_with_lemo_encoder() {
+fn python_e_smooth_matches_pytorch_pipeline_with_lemo_encoder() {
     tch::set_num_threads(2);
     let lemo = lemo_dir();
-    let wdir = lemo.join("weights/smooth_prior");
+    let wdir = lemo.join("smooth_prior");
     let stats = lemo.join("preprocess_stats/preprocess_stats_smooth_withHand_global_markers.npz");
-    let nt = run_ref(&["energy", wdir.to_str().expect("utf-8"), stats.to_str().expect("utf-8")]);
-    let energy = SmoothEnergy::load(&[wdir.join("Enc_last_model.npz")], &stats, Device::Cpu).expect("load");
+    let nt = run_ref(&[
+        "energy",
+        wdir.to_str().expect("utf-8"),
+        stats.to_str().expect("utf-8"),
+    ]);
+    let energy = SmoothEnergy::load(
+        &[wdir.join("Enc_last_model.safetensors")],
+        &stats,
+        Device::Cpu,
+    )
+    .expect("load");
     let markers = get(&nt, "markers").detach().copy().set_requires_grad(true);
     let e = energy.energy(&markers, get(&nt, "joints")).expect("energy");
     let ev = e.double_value(&[]);

@@ -1,22 +1,28 @@
 //! Training loop behaviour: exact resume (parameters, Adam state, data order, masks), NaN stop that
 //! keeps the last good checkpoint, real-mask schedule, bad input.
+#![allow(clippy::unwrap_used)]
 
 use std::path::Path;
 
+use lemo_prior::PriorError;
 use lemo_prior::checkpoint::NamedTensors;
 use lemo_prior::train::{Dataset, MaskPool, PriorKind, RunDir, TrainConfig, train};
-use lemo_prior::PriorError;
 use tch::{Device, Kind, Tensor};
 
 fn infill_data(n: i64, w: i64) -> Dataset {
     tch::manual_seed(11);
     let mk = |n: i64| {
         let t = Tensor::randn([n, 4, 208, w], (Kind::Float, Device::Cpu));
-        let c = Tensor::rand([n, 4, w], (Kind::Float, Device::Cpu)).gt(0.5).to_kind(Kind::Float);
+        let c = Tensor::rand([n, 4, w], (Kind::Float, Device::Cpu))
+            .gt(0.5)
+            .to_kind(Kind::Float);
         t.select(1, 0).narrow(1, 204, 4).copy_(&c);
         t
     };
-    Dataset { train: mk(n), test: mk(3) }
+    Dataset {
+        train: mk(n),
+        test: mk(3),
+    }
 }
 
 fn write_masks(dir: &Path) {
@@ -32,7 +38,11 @@ fn write_masks(dir: &Path) {
     for (name, data) in [("s1", a), ("s2", vec![1.0f64; 250 * 67])] {
         let d = dir.join(name);
         std::fs::create_dir_all(&d).expect("mkdir");
-        lemo_io::write_npy(d.join("mask_markers.npy"), &lemo_io::Array::f64(&[250, 67], data)).expect("npy");
+        lemo_io::write_npy(
+            d.join("mask_markers.npy"),
+            &lemo_io::Array::f64(&[250, 67], data),
+        )
+        .expect("npy");
     }
 }
 
@@ -57,15 +67,19 @@ fn resume_continues_exactly() {
     let data = infill_data(4, 20);
     let mdir = tempfile::tempdir().expect("tempdir");
     write_masks(mdir.path());
-    let pool = MaskPool::load_dir(mdir.path()).expect("masks");
+    let pool = MaskPool::load(mdir.path()).expect("masks");
     assert_eq!(pool.windows.size(), [2, 120, 67]);
 
-    let a = RunDir { dir: tempfile::tempdir().expect("tempdir").keep() };
+    let a = RunDir {
+        dir: tempfile::tempdir().expect("tempdir").keep(),
+    };
     let c = cfg(PriorKind::Infill);
     let sa = train(&c, &data, Some(&pool), &a, Device::Cpu, false, false).expect("run A");
     assert_eq!(sa.steps, 4);
 
-    let b = RunDir { dir: tempfile::tempdir().expect("tempdir").keep() };
+    let b = RunDir {
+        dir: tempfile::tempdir().expect("tempdir").keep(),
+    };
     let mut c2 = c.clone();
     c2.max_steps = Some(2);
     let sb1 = train(&c2, &data, Some(&pool), &b, Device::Cpu, false, false).expect("run B part 1");
@@ -77,12 +91,20 @@ fn resume_continues_exactly() {
     assert_eq!(wa.tensors.len(), wb.tensors.len());
     assert!(wa.tensors.keys().any(|k| k.starts_with("adam.m.")));
     for (k, t) in &wa.tensors {
-        assert!(t.equal(&wb.tensors[k]), "{k} differs between the straight and the resumed run");
+        assert!(
+            t.equal(&wb.tensors[k]),
+            "{k} differs between the straight and the resumed run"
+        );
     }
     assert_eq!(sa.last_test, sb2.last_test);
     assert_eq!(wb.metadata["step"], "4");
     // the trained weights differ from the initial ones (training happened)
-    let (_, fresh) = (0, lemo_prior::train::build_net(&c, Device::Cpu).expect("net").0);
+    let (_, fresh) = (
+        0,
+        lemo_prior::train::build_net(&c, Device::Cpu)
+            .expect("net")
+            .0,
+    );
     let v = fresh.variables();
     assert!(!v["enc_blc1.main.0.weight"].equal(&wa.tensors["enc_blc1.main.0.weight"]));
     // log written at steps 2 and 4, in both runs
@@ -95,15 +117,22 @@ fn resume_continues_exactly() {
 fn non_finite_loss_stops_and_keeps_the_last_checkpoint() {
     tch::set_num_threads(2);
     let data = infill_data(4, 12);
-    let run = RunDir { dir: tempfile::tempdir().expect("tempdir").keep() };
+    let run = RunDir {
+        dir: tempfile::tempdir().expect("tempdir").keep(),
+    };
     let mut c = cfg(PriorKind::Infill);
     c.lr = 1e30; // the first update blows the weights up; the second loss is not finite
     c.checkpoint_every = 1;
     let err = train(&c, &data, None, &run, Device::Cpu, false, false).expect_err("must stop");
     match &err {
-        PriorError::NonFiniteLoss { step, checkpoint, .. } => {
+        PriorError::NonFiniteLoss {
+            step, checkpoint, ..
+        } => {
             assert_eq!(*step, 1);
-            assert!(checkpoint.contains("checkpoint.safetensors"), "{checkpoint}");
+            assert!(
+                checkpoint.contains("checkpoint.safetensors"),
+                "{checkpoint}"
+            );
         }
         e => panic!("wrong error: {e}"),
     }
@@ -111,7 +140,10 @@ fn non_finite_loss_stops_and_keeps_the_last_checkpoint() {
     let nt = NamedTensors::read(&run.checkpoint()).expect("kept");
     assert_eq!(nt.metadata["step"], "1");
     for (k, t) in &nt.tensors {
-        assert!(t.isfinite().all().int64_value(&[]) == 1, "{k} not finite in the kept checkpoint");
+        assert!(
+            t.isfinite().all().int64_value(&[]) == 1,
+            "{k} not finite in the kept checkpoint"
+        );
     }
 }
 
@@ -120,10 +152,16 @@ fn smooth_and_pose_priors_train_and_bad_input_is_rejected() {
     tch::set_num_threads(2);
     // smoothness prior: two steps on tiny clips (T = 10); loss decreases on a repeated batch
     tch::manual_seed(2);
-    let clip = (Tensor::arange(10, (Kind::Float, Device::Cpu)) * 0.01).expand([2, 1, 243, 10], false)
+    let clip = (Tensor::arange(10, (Kind::Float, Device::Cpu)) * 0.01)
+        .expand([2, 1, 243, 10], false)
         + Tensor::randn([2, 1, 243, 10], (Kind::Float, Device::Cpu)) * 0.01;
-    let data = Dataset { train: clip.copy(), test: clip.narrow(0, 0, 1).copy() };
-    let run = RunDir { dir: tempfile::tempdir().expect("tempdir").keep() };
+    let data = Dataset {
+        train: clip.copy(),
+        test: clip.narrow(0, 0, 1).copy(),
+    };
+    let run = RunDir {
+        dir: tempfile::tempdir().expect("tempdir").keep(),
+    };
     let mut c = cfg(PriorKind::Smooth);
     c.epochs = 3;
     c.lr = 1e-3;
@@ -132,17 +170,32 @@ fn smooth_and_pose_priors_train_and_bad_input_is_rejected() {
     let log = std::fs::read_to_string(run.log()).expect("log");
     let tests: Vec<f64> = log
         .lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("json")["test"]["loss"].as_f64().expect("f64"))
+        .map(|l| {
+            serde_json::from_str::<serde_json::Value>(l).expect("json")["test"]["loss"]
+                .as_f64()
+                .expect("f64")
+        })
         .collect();
     assert_eq!(tests.len(), 3);
     assert!(tests[2] < tests[0], "test loss did not decrease: {tests:?}");
-    assert_eq!(s.last_train.iter().map(|(k, _)| *k).collect::<Vec<_>>(), ["loss", "rec_v", "z_smooth"]);
+    assert_eq!(
+        s.last_train.iter().map(|(k, _)| *k).collect::<Vec<_>>(),
+        ["loss", "rec_v", "z_smooth"]
+    );
 
     // pose prior
     let poses = Tensor::randn([16, 63], (Kind::Float, Device::Cpu)) * 0.3;
-    let data = Dataset { train: poses.copy(), test: poses.narrow(0, 0, 4).copy() };
+    let data = Dataset {
+        train: poses.copy(),
+        test: poses.narrow(0, 0, 4).copy(),
+    };
     // a run folder that does not exist yet is created
-    let run = RunDir { dir: tempfile::tempdir().expect("tempdir").keep().join("runs/new") };
+    let run = RunDir {
+        dir: tempfile::tempdir()
+            .expect("tempdir")
+            .keep()
+            .join("runs/new"),
+    };
     let mut c = cfg(PriorKind::Pose);
     c.batch_size = 8;
     let s = train(&c, &data, None, &run, Device::Cpu, false, false).expect("pose");
@@ -150,23 +203,59 @@ fn smooth_and_pose_priors_train_and_bad_input_is_rejected() {
     assert!(s.last_test.iter().all(|(_, v)| v.is_finite()));
 
     // bad input
-    let bad = Dataset { train: Tensor::zeros([4, 1, 201, 10], (Kind::Float, Device::Cpu)), test: Tensor::zeros([1, 1, 201, 10], (Kind::Float, Device::Cpu)) };
-    let e = train(&cfg(PriorKind::Smooth), &bad, None, &run, Device::Cpu, false, false).expect_err("201 rows");
+    let bad = Dataset {
+        train: Tensor::zeros([4, 1, 201, 10], (Kind::Float, Device::Cpu)),
+        test: Tensor::zeros([1, 1, 201, 10], (Kind::Float, Device::Cpu)),
+    };
+    let e = train(
+        &cfg(PriorKind::Smooth),
+        &bad,
+        None,
+        &run,
+        Device::Cpu,
+        false,
+        false,
+    )
+    .expect_err("201 rows");
     assert!(e.to_string().contains("243"), "{e}");
     let mut c = cfg(PriorKind::Smooth);
     c.batch_size = 0;
     assert!(c.validate().is_err());
-    let small = Dataset { train: Tensor::zeros([1, 63], (Kind::Float, Device::Cpu)), test: Tensor::zeros([1, 63], (Kind::Float, Device::Cpu)) };
-    assert!(train(&cfg(PriorKind::Pose), &small, None, &run, Device::Cpu, false, false).is_err());
+    let small = Dataset {
+        train: Tensor::zeros([1, 63], (Kind::Float, Device::Cpu)),
+        test: Tensor::zeros([1, 63], (Kind::Float, Device::Cpu)),
+    };
+    assert!(
+        train(
+            &cfg(PriorKind::Pose),
+            &small,
+            None,
+            &run,
+            Device::Cpu,
+            false,
+            false
+        )
+        .is_err()
+    );
     // resume from a checkpoint of another prior kind
-    let e = train(&cfg(PriorKind::Infill), &infill_data(4, 12), None, &run, Device::Cpu, true, false).expect_err("kind");
+    let e = train(
+        &cfg(PriorKind::Infill),
+        &infill_data(4, 12),
+        None,
+        &run,
+        Device::Cpu,
+        true,
+        false,
+    )
+    .expect_err("kind");
     assert!(e.to_string().contains("pose"), "{e}");
 }
 
 #[test]
 fn dataset_from_arrays_and_npz() {
     let img = |x: f64| lemo_io::Array::f64(&[1, 243, 12], vec![x; 243 * 12]);
-    let ds = Dataset::from_arrays(&[img(0.0), img(1.0)], &[img(2.0)], PriorKind::Smooth).expect("ok");
+    let ds =
+        Dataset::from_arrays(&[img(0.0), img(1.0)], &[img(2.0)], PriorKind::Smooth).expect("ok");
     assert_eq!(ds.train.size(), [2, 1, 243, 12]);
     assert_eq!(ds.test.double_value(&[0, 0, 5, 5]), 2.0);
     let bad = lemo_io::Array::f64(&[1, 243, 11], vec![0.0; 243 * 11]);
@@ -176,12 +265,24 @@ fn dataset_from_arrays_and_npz() {
     // .npz round trip, and a missing key names the file
     let dir = tempfile::tempdir().expect("tempdir");
     let p = dir.path().join("d.npz");
-    lemo_io::NpzWriter::new().add("train", lemo_io::Array::f32(&[3, 63], vec![0.1; 189])).add("test", lemo_io::Array::f32(&[1, 63], vec![0.2; 63])).write(&p).expect("write");
+    lemo_io::NpzWriter::new()
+        .add("train", lemo_io::Array::f32(&[3, 63], vec![0.1; 189]))
+        .add("test", lemo_io::Array::f32(&[1, 63], vec![0.2; 63]))
+        .write(&p)
+        .expect("write");
     let ds = Dataset::load(&p, PriorKind::Pose).expect("load");
     assert_eq!(ds.train.size(), [3, 63]);
     let e = Dataset::load(&p, PriorKind::Smooth).expect_err("wrong kind");
     assert!(e.to_string().contains("d.npz"), "{e}");
     let p2 = dir.path().join("e.npz");
-    lemo_io::NpzWriter::new().add("train", lemo_io::Array::f32(&[3, 63], vec![0.1; 189])).write(&p2).expect("write");
-    assert!(Dataset::load(&p2, PriorKind::Pose).expect_err("no test").to_string().contains("test"));
+    lemo_io::NpzWriter::new()
+        .add("train", lemo_io::Array::f32(&[3, 63], vec![0.1; 189]))
+        .write(&p2)
+        .expect("write");
+    assert!(
+        Dataset::load(&p2, PriorKind::Pose)
+            .expect_err("no test")
+            .to_string()
+            .contains("test")
+    );
 }

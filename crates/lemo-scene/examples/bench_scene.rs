@@ -14,10 +14,10 @@
 
 use std::time::Instant;
 
-use lemo_io::{write_npy, Array};
-use lemo_scene::losses::{friction, penetration, FrictionConfig, PenetrationConfig};
-use lemo_scene::mesh_sdf::{mesh_sdf, padded_bounds, MeshSdfOptions};
-use lemo_scene::scenes::{uv_sphere, Layout, SyntheticScene};
+use lemo_io::{Array, write_npy};
+use lemo_scene::losses::{FrictionConfig, PenetrationConfig, friction, penetration};
+use lemo_scene::mesh_sdf::{MeshSdfOptions, mesh_sdf, padded_bounds};
+use lemo_scene::scenes::{Layout, SyntheticScene, uv_sphere};
 use tch::{Device, Kind, Tensor};
 
 /// CPU time of the whole process (all threads), ms, from /proc/self/stat (10 ms ticks); 0 elsewhere.
@@ -25,18 +25,24 @@ fn process_cpu_ms() -> f64 {
     let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
     let rest = s.rsplit(')').next().unwrap_or("");
     // after ")": state (not numeric, dropped), ppid, …, utime (index 10), stime (index 11)
-    let f: Vec<f64> = rest.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+    let f: Vec<f64> = rest
+        .split_whitespace()
+        .filter_map(|x| x.parse().ok())
+        .collect();
     (f.get(10).copied().unwrap_or(0.0) + f.get(11).copied().unwrap_or(0.0)) * 10.0
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let (mut dim, mut frames, mut nverts, mut repeats, mut threads) = (256usize, 100i64, 13718i64, 10usize, 2usize);
+    let (mut dim, mut frames, mut nverts, mut repeats, mut threads) =
+        (256usize, 100i64, 13718i64, 10usize, 2usize);
     let mut torch_threads = 1usize;
     let mut dump: Option<std::path::PathBuf> = None;
     let mut i = 0;
     while i < args.len() {
-        let val = args.get(i + 1).ok_or_else(|| format!("{} needs a value", args[i]))?;
+        let val = args
+            .get(i + 1)
+            .ok_or_else(|| format!("{} needs a value", args[i]))?;
         match args[i].as_str() {
             "--dim" => dim = val.parse()?,
             "--frames" => frames = val.parse()?,
@@ -50,7 +56,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         i += 2;
     }
     if frames < 2 || nverts < 307 || repeats == 0 || threads == 0 || dim < 2 {
-        return Err("need --frames >= 2, --vertices >= 307, --repeats >= 1, --threads >= 1, --dim >= 2".into());
+        return Err(
+            "need --frames >= 2, --vertices >= 307, --repeats >= 1, --threads >= 1, --dim >= 2"
+                .into(),
+        );
     }
 
     // 1. SDF of a ~10k-triangle mesh.
@@ -71,7 +80,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     sdf.threads = threads;
     // Body-like point sets: per frame, 13,718 points in a 0.5 × 0.35 × 1.7 m box (a standing
     // person's extent) walking through the room, its lower part inside the furniture at times.
-    let offsets = Tensor::rand([1, nverts, 3], (Kind::Float, Device::Cpu)) * Tensor::from_slice(&[0.5f32, 0.35, 1.7])
+    let offsets = Tensor::rand([1, nverts, 3], (Kind::Float, Device::Cpu))
+        * Tensor::from_slice(&[0.5f32, 0.35, 1.7])
         - Tensor::from_slice(&[0.25f32, 0.175, 0.05]);
     let s = Tensor::linspace(0.0, 1.0, frames, (Kind::Float, Device::Cpu)).reshape([frames, 1, 1]);
     let start = Tensor::from_slice(&[-1.6f32, -1.8, 0.0]);
@@ -79,15 +89,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = &start + (&end - &start) * s;
     let jitter = Tensor::randn([frames, nverts, 3], (Kind::Float, Device::Cpu)) * 0.002;
     let verts = (offsets + path + jitter).detach();
-    let ids = Tensor::arange_start_step(0, 307 * 40, 40, (Kind::Int64, Device::Cpu)).remainder(nverts);
+    let ids =
+        Tensor::arange_start_step(0, 307 * 40, 40, (Kind::Int64, Device::Cpu)).remainder(nverts);
     let pen = PenetrationConfig::default();
     let fric = FrictionConfig::lemo_s2();
     if let Some(d) = &dump {
         std::fs::create_dir_all(d)?;
-        write_npy(d.join("grid.npy"), &Array::f32(&grid.dims, grid.values.clone()))?;
+        write_npy(
+            d.join("grid.npy"),
+            &Array::f32(&grid.dims, grid.values.clone()),
+        )?;
         write_npy(d.join("box.npy"), &Array::f64(&[2, 3], [min, max].concat()))?;
         let v: Vec<f32> = Vec::try_from(&verts.reshape([-1]))?;
-        write_npy(d.join("verts.npy"), &Array::f32(&[frames as usize, nverts as usize, 3], v))?;
+        write_npy(
+            d.join("verts.npy"),
+            &Array::f32(&[frames as usize, nverts as usize, 3], v),
+        )?;
         let iv: Vec<i64> = Vec::try_from(&ids)?;
         write_npy(d.join("ids.npy"), &Array::i64(&[iv.len()], iv))?;
     }
@@ -110,7 +127,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let f = friction(&sdf, &x, &ids, &fric)?;
             (f.normal + f.tangent).backward();
             let e = t.elapsed().as_secs_f64() * 1e3;
-            eprintln!("sample no-grad {a:.1} ms, with grad {b:.1}, penetration fwd {c:.1}, bwd {d:.1}, friction fwd+bwd {e:.1}");
+            eprintln!(
+                "sample no-grad {a:.1} ms, with grad {b:.1}, penetration fwd {c:.1}, bwd {d:.1}, friction fwd+bwd {e:.1}"
+            );
             drop((s, s2));
         }
     }
@@ -134,7 +153,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let cpu_ms_per_run = (process_cpu_ms() - cpu0) / repeats as f64;
     times.sort_by(f64::total_cmp);
-    let penetrating = sdf.sample(&verts)?.lt(0.0).to_kind(Kind::Float).mean(Kind::Float).double_value(&[]);
+    let penetrating = sdf
+        .sample(&verts)?
+        .lt(0.0)
+        .to_kind(Kind::Float)
+        .mean(Kind::Float)
+        .double_value(&[]);
     println!(
         "{}",
         serde_json::json!({

@@ -127,14 +127,23 @@ fn ray_box(o: DVec3, inv_d: DVec3, lo: DVec3, hi: DVec3, t_max: f64) -> bool {
 
 impl Bvh {
     pub fn build(mesh: &TriMesh) -> Bvh {
-        let mut tris: Vec<[DVec3; 3]> = mesh.faces.iter().map(|f| f.map(|i| mesh.vertices[i as usize])).collect();
+        let mut tris: Vec<[DVec3; 3]> = mesh
+            .faces
+            .iter()
+            .map(|f| f.map(|i| mesh.vertices[i as usize]))
+            .collect();
         let mut ids: Vec<u32> = (0..tris.len() as u32).collect();
         let mut centroids: Vec<DVec3> = tris.iter().map(|t| (t[0] + t[1] + t[2]) / 3.0).collect();
         let mut nodes = Vec::with_capacity(2 * tris.len() / LEAF_SIZE + 1);
         if tris.is_empty() {
             return Bvh { nodes, tris, ids };
         }
-        nodes.push(Node { lo: DVec3::ZERO, hi: DVec3::ZERO, start: 0, count: tris.len() as u32 });
+        nodes.push(Node {
+            lo: DVec3::ZERO,
+            hi: DVec3::ZERO,
+            start: 0,
+            count: tris.len() as u32,
+        });
         let mut stack = vec![0usize];
         while let Some(ni) = stack.pop() {
             let start = nodes[ni].start as usize;
@@ -157,14 +166,22 @@ impl Bvh {
                 continue;
             }
             let ext = chi - clo;
-            let axis = if ext.x >= ext.y && ext.x >= ext.z { 0 } else if ext.y >= ext.z { 1 } else { 2 };
+            let axis = if ext.x >= ext.y && ext.x >= ext.z {
+                0
+            } else if ext.y >= ext.z {
+                1
+            } else {
+                2
+            };
             if ext[axis] <= 0.0 {
                 continue; // all centroids coincide: keep as a (large) leaf
             }
             // Median split along the axis.
             let mid = count / 2;
             let mut order: Vec<usize> = (start..start + count).collect();
-            order.select_nth_unstable_by(mid, |&a, &b| centroids[a][axis].total_cmp(&centroids[b][axis]));
+            order.select_nth_unstable_by(mid, |&a, &b| {
+                centroids[a][axis].total_cmp(&centroids[b][axis])
+            });
             let t2: Vec<[DVec3; 3]> = order.iter().map(|&k| tris[k]).collect();
             let i2: Vec<u32> = order.iter().map(|&k| ids[k]).collect();
             let c2: Vec<DVec3> = order.iter().map(|&k| centroids[k]).collect();
@@ -172,8 +189,18 @@ impl Bvh {
             ids[start..start + count].copy_from_slice(&i2);
             centroids[start..start + count].copy_from_slice(&c2);
             let left = nodes.len();
-            nodes.push(Node { lo, hi, start: start as u32, count: mid as u32 });
-            nodes.push(Node { lo, hi, start: (start + mid) as u32, count: (count - mid) as u32 });
+            nodes.push(Node {
+                lo,
+                hi,
+                start: start as u32,
+                count: mid as u32,
+            });
+            nodes.push(Node {
+                lo,
+                hi,
+                start: (start + mid) as u32,
+                count: (count - mid) as u32,
+            });
             nodes[ni].start = left as u32;
             nodes[ni].count = 0;
             stack.push(left);
@@ -244,10 +271,24 @@ impl Bvh {
                 }
             }
         }
-        Some((Closest { dist_sq: best, point: best_pt, face: self.ids[best_k] }, best_k))
+        Some((
+            Closest {
+                dist_sq: best,
+                point: best_pt,
+                face: self.ids[best_k],
+            },
+            best_k,
+        ))
     }
 
-    fn scan_subtree(&self, p: DVec3, node: usize, best: &mut f64, best_pt: &mut DVec3, best_k: &mut usize) {
+    fn scan_subtree(
+        &self,
+        p: DVec3,
+        node: usize,
+        best: &mut f64,
+        best_pt: &mut DVec3,
+        best_k: &mut usize,
+    ) {
         let mut stack = vec![node];
         while let Some(ni) = stack.pop() {
             let n = self.nodes[ni];
@@ -286,7 +327,11 @@ impl Bvh {
             if n.count > 0 {
                 for k in n.start as usize..(n.start + n.count) as usize {
                     if let Some((t, det)) = ray_triangle(o, d, &self.tris[k], 0.0) {
-                        out.push(Hit { t, entering: det > 0.0, face: self.ids[k] });
+                        out.push(Hit {
+                            t,
+                            entering: det > 0.0,
+                            face: self.ids[k],
+                        });
                     }
                 }
             } else {
@@ -316,7 +361,11 @@ impl Bvh {
                         && t < t_best
                     {
                         t_best = t;
-                        best = Some(Hit { t, entering: det > 0.0, face: self.ids[k] });
+                        best = Some(Hit {
+                            t,
+                            entering: det > 0.0,
+                            face: self.ids[k],
+                        });
                     }
                 }
             } else {

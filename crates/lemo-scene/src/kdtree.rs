@@ -13,7 +13,8 @@ pub struct KdTree {
 
 impl KdTree {
     pub fn build(points: &[DVec3]) -> KdTree {
-        let mut items: Vec<(DVec3, u32)> = points.iter().copied().zip(0..points.len() as u32).collect();
+        let mut items: Vec<(DVec3, u32)> =
+            points.iter().copied().zip(0..points.len() as u32).collect();
         fn rec(items: &mut [(DVec3, u32)], depth: usize) {
             if items.len() <= 1 {
                 return;
@@ -26,7 +27,10 @@ impl KdTree {
             rec(&mut hi[1..], depth + 1);
         }
         rec(&mut items, 0);
-        KdTree { points: items.iter().map(|x| x.0).collect(), ids: items.iter().map(|x| x.1).collect() }
+        KdTree {
+            points: items.iter().map(|x| x.0).collect(),
+            ids: items.iter().map(|x| x.1).collect(),
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -62,7 +66,11 @@ impl KdTree {
         }
         let axis = depth % 3;
         let diff = q[axis] - p[axis];
-        let (near, far) = if diff < 0.0 { ((lo, mid), (mid + 1, hi)) } else { ((mid + 1, hi), (lo, mid)) };
+        let (near, far) = if diff < 0.0 {
+            ((lo, mid), (mid + 1, hi))
+        } else {
+            ((mid + 1, hi), (lo, mid))
+        };
         self.search(q, near.0, near.1, depth + 1, best);
         if diff * diff < best.1 {
             self.search(q, far.0, far.1, depth + 1, best);

@@ -11,9 +11,17 @@
 //!   heuristic foot baseline (appendix Eq. 14), all differentiable.
 //! * [`prox`]: PROX recordings: camera, cam2world, OpenPose keypoints, the SMPL-X → OpenPose joint
 //!   mapping, per-frame fits, and a reader of the recording layout.
-//! * [`synth`]: writes synthetic recordings in the PROX layout from a motion.
 //!
-//! Conventions: the world frame is z-up, metres. SDF values are negative inside geometry.
+//! Conventions: the world frame is z-up, metres. SDF values are negative inside geometry.//!
+//! ```
+//! use lemo_scene::scenes::{Layout, SyntheticScene};
+//! let scene = SyntheticScene::build("counter", &Layout::default())?;
+//! let grid = scene.sdf_grid(48, 0.5)?;
+//! // negative inside geometry (the counter stands 1.6 m in front of the area), positive outside
+//! assert!(grid.sample([0.0, 0.0, 1.5]) > 0.0);
+//! assert!(grid.sample([0.0, -1.6, 0.2]) < 0.0);
+//! # Ok::<(), lemo_scene::SceneError>(())
+//! ```
 
 use std::path::PathBuf;
 
@@ -24,9 +32,8 @@ pub mod mesh;
 pub mod mesh_sdf;
 pub mod prox;
 pub mod scenes;
-pub mod segments;
 pub mod sdf;
-pub mod synth;
+pub mod segments;
 
 pub use mesh::{MeshReport, TriMesh};
 pub use sdf::{SdfGrid, SdfTensor};
@@ -36,22 +43,47 @@ pub use sdf::{SdfGrid, SdfTensor};
 pub enum SceneError {
     #[error(transparent)]
     Npy(#[from] lemo_io::IoError),
+    #[error(transparent)]
+    Body(#[from] lemo_body::BodyError),
     #[error("{path}: {source}")]
-    File { path: PathBuf, source: std::io::Error },
+    File {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{path}: invalid JSON: {message}")]
     Json { path: PathBuf, message: String },
     #[error("{path}: field `{field}`: {message}")]
-    Field { path: PathBuf, field: String, message: String },
-    #[error("SDF grid dimensions disagree: {json} says dim {json_dims:?} ({json_count} values) but {npy} holds shape {npy_shape:?}")]
-    DimMismatch { json: PathBuf, npy: PathBuf, json_dims: [usize; 3], json_count: usize, npy_shape: Vec<usize> },
+    Field {
+        path: PathBuf,
+        field: String,
+        message: String,
+    },
+    #[error(
+        "SDF grid dimensions disagree: {json} says dim {json_dims:?} ({json_count} values) but {npy} holds shape {npy_shape:?}"
+    )]
+    DimMismatch {
+        json: PathBuf,
+        npy: PathBuf,
+        json_dims: [usize; 3],
+        json_count: usize,
+        npy_shape: Vec<usize>,
+    },
     #[error("{path}:{line}: {message}")]
-    Parse { path: PathBuf, line: usize, message: String },
+    Parse {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
     #[error("{path}: missing {what}")]
     Missing { path: PathBuf, what: String },
     #[error("{what}: {message}")]
     Invalid { what: String, message: String },
     #[error("shape mismatch in {what}: expected {expected}, found {found:?}")]
-    Shape { what: String, expected: String, found: Vec<i64> },
+    Shape {
+        what: String,
+        expected: String,
+        found: Vec<i64>,
+    },
     #[error("torch: {0}")]
     Torch(#[from] tch::TchError),
 }
@@ -59,20 +91,31 @@ pub enum SceneError {
 pub type Result<T, E = SceneError> = std::result::Result<T, E>;
 
 pub(crate) fn invalid(what: impl Into<String>, message: impl Into<String>) -> SceneError {
-    SceneError::Invalid { what: what.into(), message: message.into() }
+    SceneError::Invalid {
+        what: what.into(),
+        message: message.into(),
+    }
 }
 
 pub(crate) fn read_text(path: &std::path::Path) -> Result<String> {
-    std::fs::read_to_string(path).map_err(|source| SceneError::File { path: path.to_path_buf(), source })
+    std::fs::read_to_string(path).map_err(|source| SceneError::File {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 pub(crate) fn read_json(path: &std::path::Path) -> Result<serde_json::Value> {
     let text = read_text(path)?;
-    serde_json::from_str(&text).map_err(|e| SceneError::Json { path: path.to_path_buf(), message: e.to_string() })
+    serde_json::from_str(&text).map_err(|e| SceneError::Json {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
 }
 
 pub(crate) fn write_json(path: &std::path::Path, value: &serde_json::Value) -> Result<()> {
-    let text = serde_json::to_string_pretty(value)
-        .map_err(|e| SceneError::Json { path: path.to_path_buf(), message: e.to_string() })?;
+    let text = serde_json::to_string_pretty(value).map_err(|e| SceneError::Json {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
     Ok(lemo_io::write_atomic_bytes(path, text.as_bytes())?)
 }

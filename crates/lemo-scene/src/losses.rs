@@ -2,7 +2,7 @@
 //!
 //! All inputs are in the **world** frame (z-up, metres): map camera-frame bodies with cam2world
 //! first. Sequences are `[T, V, 3]` with T frames. Formulas follow
-//! `lemo-prox-fitting.md` §2.2 / §3.3(c)(d)(f), `lemo-priors.md` §4.5 and the appendix Eq. 14; see
+//! docs/method.md §5.2, §6.3(c)(d), §6.4 and §7 (the appendix's Eq. 14); see
 //! each function. Every loss returns a 0-d tensor of the points' kind; "mean over an empty set" is 0.
 
 use glam::DVec3;
@@ -16,7 +16,11 @@ use crate::{Result, SceneError};
 fn check_seq(what: &str, t: &Tensor, min_frames: i64) -> Result<(i64, i64)> {
     let s = t.size();
     if s.len() != 3 || s[2] != 3 || s[0] < min_frames {
-        return Err(SceneError::Shape { what: what.into(), expected: format!("[T >= {min_frames}, N, 3]"), found: s });
+        return Err(SceneError::Shape {
+            what: what.into(),
+            expected: format!("[T >= {min_frames}, N, 3]"),
+            found: s,
+        });
     }
     Ok((s[0], s[1]))
 }
@@ -24,13 +28,20 @@ fn check_seq(what: &str, t: &Tensor, min_frames: i64) -> Result<(i64, i64)> {
 fn check_ids(what: &str, ids: &Tensor, n: i64) -> Result<()> {
     let s = ids.size();
     if s.len() != 1 || ids.kind() != Kind::Int64 {
-        return Err(SceneError::Shape { what: format!("{what} (int64 index vector)"), expected: "[K]".into(), found: s });
+        return Err(SceneError::Shape {
+            what: format!("{what} (int64 index vector)"),
+            expected: "[K]".into(),
+            found: s,
+        });
     }
     if s[0] > 0 {
         let lo = ids.min().int64_value(&[]);
         let hi = ids.max().int64_value(&[]);
         if lo < 0 || hi >= n {
-            return Err(crate::invalid(what, format!("indices span {lo}..={hi}, outside 0..{n}")));
+            return Err(crate::invalid(
+                what,
+                format!("indices span {lo}..={hi}, outside 0..{n}"),
+            ));
         }
     }
     Ok(())
@@ -38,7 +49,10 @@ fn check_ids(what: &str, ids: &Tensor, n: i64) -> Result<()> {
 
 fn check_weight(what: &str, field: &str, x: f64) -> Result<()> {
     if !(x.is_finite() && x >= 0.0) {
-        return Err(crate::invalid(what, format!("`{field}` must be finite and >= 0, got {x}")));
+        return Err(crate::invalid(
+            what,
+            format!("`{field}` must be finite and >= 0, got {x}"),
+        ));
     }
     Ok(())
 }
@@ -53,7 +67,7 @@ fn masked_mean(x: &Tensor, mask: &Tensor) -> Tensor {
 // ---------------------------------------------------------------------------------------------
 // Penetration
 
-/// Scene penetration (`E_sdf`, §3.3(c)): `λ · Σ_{t,v: s<0} |s_{t,v}|`, `s = SDF(V_{t,v})`.
+/// Scene penetration (`E_sdf`, docs/method.md §6.3(c)): `λ · Σ_{t,v: s<0} |s_{t,v}|`, `s = SDF(V_{t,v})`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PenetrationConfig {
     /// λ_sdf; LEMO S2/S3: 0.003.
@@ -81,7 +95,7 @@ pub fn penetration(sdf: &SdfTensor, vertices: &Tensor, cfg: &PenetrationConfig) 
 // ---------------------------------------------------------------------------------------------
 // Friction
 
-/// LEMO's contact friction term (§3.3(d)) on the friction vertices (feet soles + buttocks).
+/// LEMO's contact friction term (docs/method.md §6.3(d)) on the friction vertices (feet soles + buttocks).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FrictionConfig {
     /// λ_n (no sinking); S2: 10, S3: 1.
@@ -96,16 +110,29 @@ pub struct FrictionConfig {
 
 impl FrictionConfig {
     pub fn lemo_s2() -> Self {
-        FrictionConfig { normal_weight: 10.0, tangent_weight: 20.0, contact_threshold_m: 0.01, tangent_min_speed_m_per_frame: 1e-4 }
+        FrictionConfig {
+            normal_weight: 10.0,
+            tangent_weight: 20.0,
+            contact_threshold_m: 0.01,
+            tangent_min_speed_m_per_frame: 1e-4,
+        }
     }
     pub fn lemo_s3() -> Self {
-        FrictionConfig { normal_weight: 1.0, tangent_weight: 1.0, ..Self::lemo_s2() }
+        FrictionConfig {
+            normal_weight: 1.0,
+            tangent_weight: 1.0,
+            ..Self::lemo_s2()
+        }
     }
     pub fn validate(&self) -> Result<()> {
         let w = "friction config";
         check_weight(w, "normal_weight", self.normal_weight)?;
         check_weight(w, "tangent_weight", self.tangent_weight)?;
-        check_weight(w, "tangent_min_speed_m_per_frame", self.tangent_min_speed_m_per_frame)?;
+        check_weight(
+            w,
+            "tangent_min_speed_m_per_frame",
+            self.tangent_min_speed_m_per_frame,
+        )?;
         if !self.contact_threshold_m.is_finite() {
             return Err(crate::invalid(w, "`contact_threshold_m` must be finite"));
         }
@@ -125,7 +152,12 @@ pub struct FrictionTerms {
 /// `vertices` [T, V, 3] world, `ids` [K] int64 (the friction vertex set). Velocity
 /// `v_t = V_{t+1} − V_t` (m/frame, t < T−1); contact set C = {(t,i): SDF(V_{t,i}) < threshold} at the
 /// earlier frame; normal n = +z; `a = v·n`, `v_tan = v − a·n`.
-pub fn friction(sdf: &SdfTensor, vertices: &Tensor, ids: &Tensor, cfg: &FrictionConfig) -> Result<FrictionTerms> {
+pub fn friction(
+    sdf: &SdfTensor,
+    vertices: &Tensor,
+    ids: &Tensor,
+    cfg: &FrictionConfig,
+) -> Result<FrictionTerms> {
     cfg.validate()?;
     let (t, v) = check_seq("friction vertices", vertices, 2)?;
     check_ids("friction vertex ids", ids, v)?;
@@ -135,7 +167,9 @@ pub fn friction(sdf: &SdfTensor, vertices: &Tensor, ids: &Tensor, cfg: &Friction
     let s = sdf.sample(&prev.detach())?;
     let contact = s.lt(cfg.contact_threshold_m);
     let a = vel.select(2, 2);
-    let tan = vel.narrow(2, 0, 2).norm_scalaropt_dim(2.0, [2i64].as_slice(), false);
+    let tan = vel
+        .narrow(2, 0, 2)
+        .norm_scalaropt_dim(2.0, [2i64].as_slice(), false);
     let m_t = contact.logical_and(&tan.gt(cfg.tangent_min_speed_m_per_frame));
     let m_n = contact.logical_and(&a.lt(0.0));
     Ok(FrictionTerms {
@@ -147,7 +181,7 @@ pub fn friction(sdf: &SdfTensor, vertices: &Tensor, ids: &Tensor, cfg: &Friction
 // ---------------------------------------------------------------------------------------------
 // Contact-aware foot term (E_foot / E_infill,contact)
 
-/// The contact-aware foot term (`lemo-priors.md` §4.5, `lemo-prox-fitting.md` §3.3(f)).
+/// The contact-aware foot term (docs/method.md §6.4).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FootContactConfig {
     /// λ_c; PROX S3: 0.1, AMASS temporal fitting: 0.03.
@@ -160,7 +194,11 @@ pub struct FootContactConfig {
 
 impl Default for FootContactConfig {
     fn default() -> Self {
-        FootContactConfig { weight: 0.1, speed_threshold_mps: 0.1, fps: 30.0 }
+        FootContactConfig {
+            weight: 0.1,
+            speed_threshold_mps: 0.1,
+            fps: 30.0,
+        }
     }
 }
 
@@ -170,7 +208,10 @@ impl FootContactConfig {
         check_weight(w, "weight", self.weight)?;
         check_weight(w, "speed_threshold_mps", self.speed_threshold_mps)?;
         if !(self.fps.is_finite() && self.fps > 0.0) {
-            return Err(crate::invalid(w, format!("`fps` must be > 0, got {}", self.fps)));
+            return Err(crate::invalid(
+                w,
+                format!("`fps` must be > 0, got {}", self.fps),
+            ));
         }
         Ok(())
     }
@@ -179,12 +220,21 @@ impl FootContactConfig {
 /// `λ · Σ_k mean{ s : s = fps·‖V_{t+1,i} − V_{t,i}‖, i ∈ part k, label[t,k] = 1, s > threshold }`.
 /// `parts` = the vertex sets (LEMO order: left heel, right heel, left toe, right toe),
 /// `labels` [T−1, parts.len()] with 1 = contact (any numeric kind; > 0.5 counts).
-pub fn foot_contact(vertices: &Tensor, parts: &[Tensor], labels: &Tensor, cfg: &FootContactConfig) -> Result<Tensor> {
+pub fn foot_contact(
+    vertices: &Tensor,
+    parts: &[Tensor],
+    labels: &Tensor,
+    cfg: &FootContactConfig,
+) -> Result<Tensor> {
     cfg.validate()?;
     let (t, v) = check_seq("foot vertices", vertices, 2)?;
     let ls = labels.size();
     if ls != [t - 1, parts.len() as i64] {
-        return Err(SceneError::Shape { what: "foot contact labels".into(), expected: format!("[{}, {}]", t - 1, parts.len()), found: ls });
+        return Err(SceneError::Shape {
+            what: "foot contact labels".into(),
+            expected: format!("[{}, {}]", t - 1, parts.len()),
+            found: ls,
+        });
     }
     let mut total = Tensor::zeros([0i64; 0], (vertices.kind(), vertices.device()));
     for (k, ids) in parts.iter().enumerate() {
@@ -192,7 +242,11 @@ pub fn foot_contact(vertices: &Tensor, parts: &[Tensor], labels: &Tensor, cfg: &
         let sel = vertices.index_select(1, ids);
         let vel = (sel.narrow(0, 1, t - 1) - sel.narrow(0, 0, t - 1)) * cfg.fps;
         let speed = vel.norm_scalaropt_dim(2.0, [2i64].as_slice(), false);
-        let on = labels.select(1, k as i64).to_kind(Kind::Double).gt(0.5).unsqueeze(1);
+        let on = labels
+            .select(1, k as i64)
+            .to_kind(Kind::Double)
+            .gt(0.5)
+            .unsqueeze(1);
         let mask = speed.gt(cfg.speed_threshold_mps).logical_and(&on);
         total += masked_mean(&speed, &mask);
     }
@@ -236,10 +290,16 @@ impl HeuristicFootConfig {
         check_weight(w, "weight", self.weight)?;
         check_weight(w, "speed_threshold_mps", self.speed_threshold_mps)?;
         if !(self.fps.is_finite() && self.fps > 0.0) {
-            return Err(crate::invalid(w, format!("`fps` must be > 0, got {}", self.fps)));
+            return Err(crate::invalid(
+                w,
+                format!("`fps` must be > 0, got {}", self.fps),
+            ));
         }
         if !self.height_threshold_m.is_finite() || !self.floor_z_m.is_finite() {
-            return Err(crate::invalid(w, "`height_threshold_m` and `floor_z_m` must be finite"));
+            return Err(crate::invalid(
+                w,
+                "`height_threshold_m` and `floor_z_m` must be finite",
+            ));
         }
         if self.joint_ids.is_empty() {
             return Err(crate::invalid(w, "`joint_ids` is empty"));
@@ -258,17 +318,24 @@ pub fn heuristic_foot(joints: &Tensor, cfg: &HeuristicFootConfig) -> Result<Tens
     check_ids("heuristic foot joint ids", &ids, j)?;
     let sel = joints.index_select(1, &ids);
     let prev = sel.narrow(0, 0, t - 1);
-    let speed = ((sel.narrow(0, 1, t - 1) - &prev) * cfg.fps).norm_scalaropt_dim(2.0, [2i64].as_slice(), false);
+    let speed = ((sel.narrow(0, 1, t - 1) - &prev) * cfg.fps).norm_scalaropt_dim(
+        2.0,
+        [2i64].as_slice(),
+        false,
+    );
     let low = (prev.select(2, 2) - cfg.floor_z_m).le(cfg.height_threshold_m);
     let mask = low.logical_and(&speed.ge(cfg.speed_threshold_mps));
     let excess = speed - cfg.speed_threshold_mps;
-    Ok(excess.where_self(&mask, &excess.zeros_like()).sum(excess.kind()) * cfg.weight)
+    Ok(excess
+        .where_self(&mask, &excess.zeros_like())
+        .sum(excess.kind())
+        * cfg.weight)
 }
 
 // ---------------------------------------------------------------------------------------------
 // PROX contact term
 
-/// The PROX contact term (§2.2): robust distance of the contact vertices to the scene.
+/// The PROX contact term (docs/method.md §5.2): robust distance of the contact vertices to the scene.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ContactConfig {
     /// λ_contact (PROX-D last stage: 1e4; LEMO: off, 1.0 if enabled).
@@ -284,7 +351,12 @@ pub struct ContactConfig {
 
 impl Default for ContactConfig {
     fn default() -> Self {
-        ContactConfig { weight: 1.0, rho_m: 0.05, angle_deg: 45.0, max_distance_m: f64::INFINITY }
+        ContactConfig {
+            weight: 1.0,
+            rho_m: 0.05,
+            angle_deg: 45.0,
+            max_distance_m: f64::INFINITY,
+        }
     }
 }
 
@@ -293,13 +365,22 @@ impl ContactConfig {
         let w = "contact config";
         check_weight(w, "weight", self.weight)?;
         if !(self.rho_m.is_finite() && self.rho_m > 0.0) {
-            return Err(crate::invalid(w, format!("`rho_m` must be > 0, got {}", self.rho_m)));
+            return Err(crate::invalid(
+                w,
+                format!("`rho_m` must be > 0, got {}", self.rho_m),
+            ));
         }
         if !(0.0..=90.0).contains(&self.angle_deg) {
-            return Err(crate::invalid(w, format!("`angle_deg` must be in [0, 90], got {}", self.angle_deg)));
+            return Err(crate::invalid(
+                w,
+                format!("`angle_deg` must be in [0, 90], got {}", self.angle_deg),
+            ));
         }
         if self.max_distance_m.is_nan() || self.max_distance_m <= 0.0 {
-            return Err(crate::invalid(w, format!("`max_distance_m` must be > 0, got {}", self.max_distance_m)));
+            return Err(crate::invalid(
+                w,
+                format!("`max_distance_m` must be > 0, got {}", self.max_distance_m),
+            ));
         }
         Ok(())
     }
@@ -321,10 +402,21 @@ impl ContactScene {
 
     pub fn new(points: Vec<DVec3>, normals: Vec<DVec3>) -> Result<ContactScene> {
         if points.is_empty() || points.len() != normals.len() {
-            return Err(crate::invalid("contact scene", format!("{} points and {} normals (need equal, > 0)", points.len(), normals.len())));
+            return Err(crate::invalid(
+                "contact scene",
+                format!(
+                    "{} points and {} normals (need equal, > 0)",
+                    points.len(),
+                    normals.len()
+                ),
+            ));
         }
         let tree = KdTree::build(&points);
-        Ok(ContactScene { points, normals, tree })
+        Ok(ContactScene {
+            points,
+            normals,
+            tree,
+        })
     }
 }
 
@@ -334,7 +426,11 @@ pub fn vertex_normals(vertices: &Tensor, faces: &Tensor) -> Result<Tensor> {
     let (_, v) = check_seq("mesh vertices", vertices, 1)?;
     let fs = faces.size();
     if fs.len() != 2 || fs[1] != 3 || faces.kind() != Kind::Int64 {
-        return Err(SceneError::Shape { what: "faces (int64)".into(), expected: "[F, 3]".into(), found: fs });
+        return Err(SceneError::Shape {
+            what: "faces (int64)".into(),
+            expected: "[F, 3]".into(),
+            found: fs,
+        });
     }
     check_ids("faces", &faces.reshape([-1]), v)?;
     let corner = |k: i64| vertices.index_select(1, &faces.select(1, k));
@@ -344,7 +440,9 @@ pub fn vertex_normals(vertices: &Tensor, faces: &Tensor) -> Result<Tensor> {
     for k in 0..3 {
         n = n.index_add(1, &faces.select(1, k), &fnrm);
     }
-    let len = n.norm_scalaropt_dim(2.0, [2i64].as_slice(), true).clamp_min(1e-12);
+    let len = n
+        .norm_scalaropt_dim(2.0, [2i64].as_slice(), true)
+        .clamp_min(1e-12);
     Ok(n / len)
 }
 
@@ -353,7 +451,13 @@ pub fn vertex_normals(vertices: &Tensor, faces: &Tensor) -> Result<Tensor> {
 /// parallel or antiparallel, PROX's `asin` test) and `r < max_distance`. The nearest neighbour and
 /// the validity mask are computed without gradient; r is differentiable w.r.t. the vertices.
 /// `vertices` [T, V, 3] world, `faces` [F, 3] int64 (body mesh, for the normals), `ids` [K].
-pub fn contact(vertices: &Tensor, faces: &Tensor, ids: &Tensor, scene: &ContactScene, cfg: &ContactConfig) -> Result<Tensor> {
+pub fn contact(
+    vertices: &Tensor,
+    faces: &Tensor,
+    ids: &Tensor,
+    scene: &ContactScene,
+    cfg: &ContactConfig,
+) -> Result<Tensor> {
     cfg.validate()?;
     let (t, v) = check_seq("contact vertices", vertices, 1)?;
     check_ids("contact vertex ids", ids, v)?;
@@ -361,19 +465,33 @@ pub fn contact(vertices: &Tensor, faces: &Tensor, ids: &Tensor, scene: &ContactS
     let kind = vertices.kind();
     let dev = vertices.device();
     let sel = vertices.index_select(1, ids); // [T,K,3]
-    let body_n = tch::no_grad(|| vertex_normals(&vertices.detach(), faces).map(|n| n.index_select(1, ids)))?;
+    let body_n =
+        tch::no_grad(|| vertex_normals(&vertices.detach(), faces).map(|n| n.index_select(1, ids)))?;
     let flat: Vec<f64> = Vec::try_from(&sel.detach().to_kind(Kind::Double).reshape([-1]))?;
     let mut sp = Vec::with_capacity((t * k * 3) as usize);
     let mut sn = Vec::with_capacity((t * k * 3) as usize);
     for q in flat.chunks_exact(3) {
-        let (i, _) = scene.tree.nearest(DVec3::new(q[0], q[1], q[2])).ok_or_else(|| crate::invalid("contact scene", "empty"))?;
+        let (i, _) = scene
+            .tree
+            .nearest(DVec3::new(q[0], q[1], q[2]))
+            .ok_or_else(|| crate::invalid("contact scene", "empty"))?;
         sp.extend_from_slice(&scene.points[i].to_array());
         sn.extend_from_slice(&scene.normals[i].to_array());
     }
-    let sp = Tensor::from_slice(&sp).reshape([t, k, 3]).to_kind(kind).to_device(dev);
-    let sn = Tensor::from_slice(&sn).reshape([t, k, 3]).to_kind(kind).to_device(dev);
-    let r2 = (&sel - &sp).square().sum_dim_intlist([2i64].as_slice(), false, kind);
-    let cross = body_n.linalg_cross(&sn, 2).norm_scalaropt_dim(2.0, [2i64].as_slice(), false);
+    let sp = Tensor::from_slice(&sp)
+        .reshape([t, k, 3])
+        .to_kind(kind)
+        .to_device(dev);
+    let sn = Tensor::from_slice(&sn)
+        .reshape([t, k, 3])
+        .to_kind(kind)
+        .to_device(dev);
+    let r2 = (&sel - &sp)
+        .square()
+        .sum_dim_intlist([2i64].as_slice(), false, kind);
+    let cross = body_n
+        .linalg_cross(&sn, 2)
+        .norm_scalaropt_dim(2.0, [2i64].as_slice(), false);
     let angle_ok = cross.le(cfg.angle_deg.to_radians().sin() + 1e-12);
     let valid = angle_ok.logical_and(&r2.detach().lt(cfg.max_distance_m * cfg.max_distance_m));
     let rho2 = cfg.rho_m * cfg.rho_m;

@@ -41,18 +41,31 @@ impl TriMesh {
     /// Checks indices and finiteness; `what` names the mesh in errors.
     pub fn new(vertices: Vec<DVec3>, faces: Vec<[u32; 3]>, what: &str) -> Result<TriMesh> {
         if let Some(i) = vertices.iter().position(|v| !v.is_finite()) {
-            return Err(crate::invalid(what, format!("vertex {i} is not finite: {:?}", vertices[i])));
+            return Err(crate::invalid(
+                what,
+                format!("vertex {i} is not finite: {:?}", vertices[i]),
+            ));
         }
         let n = vertices.len();
-        if let Some((fi, f)) = faces.iter().enumerate().find(|(_, f)| f.iter().any(|&i| i as usize >= n)) {
-            return Err(crate::invalid(what, format!("face {fi} {f:?} indexes past the {n} vertices")));
+        if let Some((fi, f)) = faces
+            .iter()
+            .enumerate()
+            .find(|(_, f)| f.iter().any(|&i| i as usize >= n))
+        {
+            return Err(crate::invalid(
+                what,
+                format!("face {fi} {f:?} indexes past the {n} vertices"),
+            ));
         }
         Ok(TriMesh { vertices, faces })
     }
 
     /// Reads a `.ply` or `.obj` file (by extension) and checks it.
     pub fn load(path: &Path) -> Result<(TriMesh, MeshReport)> {
-        let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase);
         let mesh = match ext.as_deref() {
             Some("ply") => read_ply(path)?,
             Some("obj") => read_obj(path)?,
@@ -68,7 +81,9 @@ impl TriMesh {
         let mut report = mesh.check();
         report.degenerate_faces = degenerate;
         if degenerate > 0 {
-            report.warnings.push(format!("{degenerate} degenerate faces (repeated vertex) dropped"));
+            report.warnings.push(format!(
+                "{degenerate} degenerate faces (repeated vertex) dropped"
+            ));
         }
         for w in &report.warnings {
             tracing::warn!("{}: {w}", path.display());
@@ -78,10 +93,19 @@ impl TriMesh {
 
     fn drop_degenerate(self) -> (TriMesh, usize) {
         let before = self.faces.len();
-        let faces: Vec<[u32; 3]> =
-            self.faces.into_iter().filter(|f| f[0] != f[1] && f[1] != f[2] && f[0] != f[2]).collect();
+        let faces: Vec<[u32; 3]> = self
+            .faces
+            .into_iter()
+            .filter(|f| f[0] != f[1] && f[1] != f[2] && f[0] != f[2])
+            .collect();
         let dropped = before - faces.len();
-        (TriMesh { vertices: self.vertices, faces }, dropped)
+        (
+            TriMesh {
+                vertices: self.vertices,
+                faces,
+            },
+            dropped,
+        )
     }
 
     /// Edge-manifoldness and boundary check.
@@ -97,19 +121,33 @@ impl TriMesh {
         let boundary_edges = edges.values().filter(|&&c| c == 1).count();
         let mut warnings = Vec::new();
         if non_manifold_edges > 0 {
-            warnings.push(format!("non-manifold mesh: {non_manifold_edges} edges are shared by more than two faces"));
+            warnings.push(format!(
+                "non-manifold mesh: {non_manifold_edges} edges are shared by more than two faces"
+            ));
         }
         if boundary_edges > 0 {
-            warnings.push(format!("open mesh: {boundary_edges} boundary edges (inside/outside may be ill-defined)"));
+            warnings.push(format!(
+                "open mesh: {boundary_edges} boundary edges (inside/outside may be ill-defined)"
+            ));
         }
-        MeshReport { non_manifold_edges, boundary_edges, degenerate_faces: 0, warnings }
+        MeshReport {
+            non_manifold_edges,
+            boundary_edges,
+            degenerate_faces: 0,
+            warnings,
+        }
     }
 
     /// Appends `other` (re-indexing its faces).
     pub fn append(&mut self, other: &TriMesh) {
         let off = self.vertices.len() as u32;
         self.vertices.extend_from_slice(&other.vertices);
-        self.faces.extend(other.faces.iter().map(|f| [f[0] + off, f[1] + off, f[2] + off]));
+        self.faces.extend(
+            other
+                .faces
+                .iter()
+                .map(|f| [f[0] + off, f[1] + off, f[2] + off]),
+        );
     }
 
     /// Applies `x ↦ R·x + t` (R row-major 3×3).
@@ -125,7 +163,10 @@ impl TriMesh {
                 )
             })
             .collect();
-        TriMesh { vertices, faces: self.faces.clone() }
+        TriMesh {
+            vertices,
+            faces: self.faces.clone(),
+        }
     }
 
     /// Axis-aligned bounds (min, max); zeros for an empty mesh.
@@ -209,7 +250,11 @@ impl TriMesh {
 }
 
 fn parse_err(path: &Path, line: usize, message: impl Into<String>) -> SceneError {
-    SceneError::Parse { path: path.to_path_buf(), line, message: message.into() }
+    SceneError::Parse {
+        path: path.to_path_buf(),
+        line,
+        message: message.into(),
+    }
 }
 
 fn fan(poly: &[u32], faces: &mut Vec<[u32; 3]>) {
@@ -232,10 +277,18 @@ pub fn read_obj(path: &Path) -> Result<TriMesh> {
             Some("v") => {
                 let mut c = [0.0; 3];
                 for (k, o) in c.iter_mut().enumerate() {
-                    let tok = it.next().ok_or_else(|| parse_err(path, ln, format!("vertex needs 3 coordinates, found {k}")))?;
-                    *o = tok.parse::<f64>().map_err(|_| parse_err(path, ln, format!("bad vertex coordinate `{tok}`")))?;
+                    let tok = it.next().ok_or_else(|| {
+                        parse_err(path, ln, format!("vertex needs 3 coordinates, found {k}"))
+                    })?;
+                    *o = tok.parse::<f64>().map_err(|_| {
+                        parse_err(path, ln, format!("bad vertex coordinate `{tok}`"))
+                    })?;
                     if !o.is_finite() {
-                        return Err(parse_err(path, ln, format!("non-finite vertex coordinate `{tok}`")));
+                        return Err(parse_err(
+                            path,
+                            ln,
+                            format!("non-finite vertex coordinate `{tok}`"),
+                        ));
                     }
                 }
                 vertices.push(DVec3::from_array(c));
@@ -244,16 +297,32 @@ pub fn read_obj(path: &Path) -> Result<TriMesh> {
                 let mut poly = Vec::with_capacity(4);
                 for tok in it {
                     let idx = tok.split('/').next().unwrap_or("");
-                    let i: i64 = idx.parse().map_err(|_| parse_err(path, ln, format!("bad face index `{tok}`")))?;
+                    let i: i64 = idx
+                        .parse()
+                        .map_err(|_| parse_err(path, ln, format!("bad face index `{tok}`")))?;
                     let n = vertices.len() as i64;
-                    let abs = if i > 0 { i - 1 } else if i < 0 { n + i } else { -1 };
+                    let abs = if i > 0 {
+                        i - 1
+                    } else if i < 0 {
+                        n + i
+                    } else {
+                        -1
+                    };
                     if abs < 0 || abs >= n {
-                        return Err(parse_err(path, ln, format!("face index {i} out of range (1..={n} vertices so far)")));
+                        return Err(parse_err(
+                            path,
+                            ln,
+                            format!("face index {i} out of range (1..={n} vertices so far)"),
+                        ));
                     }
                     poly.push(abs as u32);
                 }
                 if poly.len() < 3 {
-                    return Err(parse_err(path, ln, format!("face needs at least 3 corners, found {}", poly.len())));
+                    return Err(parse_err(
+                        path,
+                        ln,
+                        format!("face needs at least 3 corners, found {}", poly.len()),
+                    ));
                 }
                 fan(&poly, &mut faces);
             }
@@ -302,7 +371,11 @@ impl Scalar {
             ($t:ty, $n:expr) => {{
                 let mut a = [0u8; $n];
                 a.copy_from_slice(&b[..$n]);
-                (if little { <$t>::from_le_bytes(a) } else { <$t>::from_be_bytes(a) }) as f64
+                (if little {
+                    <$t>::from_le_bytes(a)
+                } else {
+                    <$t>::from_be_bytes(a)
+                }) as f64
             }};
         }
         match self {
@@ -320,8 +393,15 @@ impl Scalar {
 
 #[derive(Debug)]
 enum Prop {
-    One { name: String, ty: Scalar },
-    List { name: String, count: Scalar, item: Scalar },
+    One {
+        name: String,
+        ty: Scalar,
+    },
+    List {
+        name: String,
+        count: Scalar,
+        item: Scalar,
+    },
 }
 
 #[derive(Debug)]
@@ -339,7 +419,10 @@ enum PlyFormat {
 
 /// Reads a PLY mesh: `vertex` (x, y, z) and `face` (`vertex_indices` or `vertex_index` list).
 pub fn read_ply(path: &Path) -> Result<TriMesh> {
-    let bytes = std::fs::read(path).map_err(|source| SceneError::File { path: path.to_path_buf(), source })?;
+    let bytes = std::fs::read(path).map_err(|source| SceneError::File {
+        path: path.to_path_buf(),
+        source,
+    })?;
     // Header: ascii lines up to `end_header`.
     let mut pos = 0usize;
     let mut line_no = 0usize;
@@ -347,21 +430,32 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
         if *pos >= bytes.len() {
             return None;
         }
-        let end = bytes[*pos..].iter().position(|&b| b == b'\n').map_or(bytes.len(), |e| *pos + e);
-        let s = String::from_utf8_lossy(&bytes[*pos..end]).trim_end_matches('\r').to_string();
+        let end = bytes[*pos..]
+            .iter()
+            .position(|&b| b == b'\n')
+            .map_or(bytes.len(), |e| *pos + e);
+        let s = String::from_utf8_lossy(&bytes[*pos..end])
+            .trim_end_matches('\r')
+            .to_string();
         *pos = (end + 1).min(bytes.len());
         *line_no += 1;
         Some((*line_no, s))
     };
-    let (_, magic) = next_line(&mut pos, &mut line_no).ok_or_else(|| parse_err(path, 1, "empty file"))?;
+    let (_, magic) =
+        next_line(&mut pos, &mut line_no).ok_or_else(|| parse_err(path, 1, "empty file"))?;
     if magic.trim() != "ply" {
-        return Err(parse_err(path, 1, format!("not a PLY file (first line `{}`)", magic.trim())));
+        return Err(parse_err(
+            path,
+            1,
+            format!("not a PLY file (first line `{}`)", magic.trim()),
+        ));
     }
     let mut format = None;
     let mut elements: Vec<Element> = Vec::new();
     let header_end_line;
     loop {
-        let (ln, line) = next_line(&mut pos, &mut line_no).ok_or_else(|| parse_err(path, line_no, "header has no `end_header`"))?;
+        let (ln, line) = next_line(&mut pos, &mut line_no)
+            .ok_or_else(|| parse_err(path, line_no, "header has no `end_header`"))?;
         let toks: Vec<&str> = line.split_whitespace().collect();
         match toks.first().copied() {
             Some("format") => {
@@ -369,17 +463,28 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
                     Some("ascii") => PlyFormat::Ascii,
                     Some("binary_little_endian") => PlyFormat::Binary { little: true },
                     Some("binary_big_endian") => PlyFormat::Binary { little: false },
-                    other => return Err(parse_err(path, ln, format!("unknown PLY format {other:?}"))),
+                    other => {
+                        return Err(parse_err(path, ln, format!("unknown PLY format {other:?}")));
+                    }
                 });
             }
             Some("element") => {
-                let (Some(name), Some(count)) = (toks.get(1), toks.get(2).and_then(|c| c.parse::<usize>().ok())) else {
+                let (Some(name), Some(count)) = (
+                    toks.get(1),
+                    toks.get(2).and_then(|c| c.parse::<usize>().ok()),
+                ) else {
                     return Err(parse_err(path, ln, format!("bad element line `{line}`")));
                 };
-                elements.push(Element { name: name.to_string(), count, props: Vec::new() });
+                elements.push(Element {
+                    name: name.to_string(),
+                    count,
+                    props: Vec::new(),
+                });
             }
             Some("property") => {
-                let el = elements.last_mut().ok_or_else(|| parse_err(path, ln, "property before any element"))?;
+                let el = elements
+                    .last_mut()
+                    .ok_or_else(|| parse_err(path, ln, "property before any element"))?;
                 let bad = || parse_err(path, ln, format!("bad property line `{line}`"));
                 if toks.get(1) == Some(&"list") {
                     let count = toks.get(2).and_then(|s| Scalar::parse(s)).ok_or_else(bad)?;
@@ -397,20 +502,35 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
                 break;
             }
             Some("comment") | Some("obj_info") | None => {}
-            Some(other) => return Err(parse_err(path, ln, format!("unknown header keyword `{other}`"))),
+            Some(other) => {
+                return Err(parse_err(
+                    path,
+                    ln,
+                    format!("unknown header keyword `{other}`"),
+                ));
+            }
         }
     }
-    let format = format.ok_or_else(|| parse_err(path, header_end_line, "header has no `format` line"))?;
+    let format =
+        format.ok_or_else(|| parse_err(path, header_end_line, "header has no `format` line"))?;
     let vert_el = elements
         .iter()
         .position(|e| e.name == "vertex")
-        .ok_or_else(|| SceneError::Missing { path: path.to_path_buf(), what: "PLY element `vertex`".into() })?;
+        .ok_or_else(|| SceneError::Missing {
+            path: path.to_path_buf(),
+            what: "PLY element `vertex`".into(),
+        })?;
     let xyz: Vec<usize> = ["x", "y", "z"]
         .iter()
         .map(|n| {
-            elements[vert_el].props.iter().position(|p| matches!(p, Prop::One { name, .. } if name == n)).ok_or_else(|| {
-                SceneError::Missing { path: path.to_path_buf(), what: format!("PLY vertex property `{n}`") }
-            })
+            elements[vert_el]
+                .props
+                .iter()
+                .position(|p| matches!(p, Prop::One { name, .. } if name == n))
+                .ok_or_else(|| SceneError::Missing {
+                    path: path.to_path_buf(),
+                    what: format!("PLY vertex property `{n}`"),
+                })
         })
         .collect::<Result<_>>()?;
     let face_prop = |e: &Element| {
@@ -422,19 +542,37 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
     match format {
         PlyFormat::Ascii => {
             let body = String::from_utf8_lossy(&bytes[pos..]).into_owned();
-            let mut lines = body.lines().enumerate().map(|(i, l)| (i + header_end_line + 1, l)).filter(|(_, l)| !l.trim().is_empty());
+            let mut lines = body
+                .lines()
+                .enumerate()
+                .map(|(i, l)| (i + header_end_line + 1, l))
+                .filter(|(_, l)| !l.trim().is_empty());
             for el in &elements {
-                let fprop = if el.name == "face" { face_prop(el) } else { None };
+                let fprop = if el.name == "face" {
+                    face_prop(el)
+                } else {
+                    None
+                };
                 for k in 0..el.count {
                     let (ln, line) = lines.next().ok_or_else(|| {
-                        parse_err(path, line_no, format!("file ends inside element `{}` ({k} of {} read)", el.name, el.count))
+                        parse_err(
+                            path,
+                            line_no,
+                            format!(
+                                "file ends inside element `{}` ({k} of {} read)",
+                                el.name, el.count
+                            ),
+                        )
                     })?;
                     let toks: Vec<&str> = line.split_whitespace().collect();
                     let mut t = 0usize;
                     let num = |t: &mut usize| -> Result<f64> {
-                        let tok = toks.get(*t).ok_or_else(|| parse_err(path, ln, "too few values on the line"))?;
+                        let tok = toks
+                            .get(*t)
+                            .ok_or_else(|| parse_err(path, ln, "too few values on the line"))?;
                         *t += 1;
-                        tok.parse::<f64>().map_err(|_| parse_err(path, ln, format!("bad number `{tok}`")))
+                        tok.parse::<f64>()
+                            .map_err(|_| parse_err(path, ln, format!("bad number `{tok}`")))
                     };
                     let mut vals = [0.0; 3];
                     for (pi, p) in el.props.iter().enumerate() {
@@ -445,7 +583,11 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
                                     && let Some(a) = xyz.iter().position(|&x| x == pi)
                                 {
                                     if !v.is_finite() {
-                                        return Err(parse_err(path, ln, "non-finite vertex coordinate"));
+                                        return Err(parse_err(
+                                            path,
+                                            ln,
+                                            "non-finite vertex coordinate",
+                                        ));
                                     }
                                     vals[a] = v;
                                 }
@@ -453,22 +595,47 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
                             Prop::List { .. } => {
                                 let n = num(&mut t)?;
                                 if n < 0.0 || n.fract() != 0.0 {
-                                    return Err(parse_err(path, ln, format!("bad list length {n}")));
+                                    return Err(parse_err(
+                                        path,
+                                        ln,
+                                        format!("bad list length {n}"),
+                                    ));
                                 }
                                 let mut poly = Vec::with_capacity(n as usize);
                                 for _ in 0..n as usize {
                                     let i = num(&mut t)?;
                                     if i < 0.0 || i.fract() != 0.0 {
-                                        return Err(parse_err(path, ln, format!("bad vertex index {i}")));
+                                        return Err(parse_err(
+                                            path,
+                                            ln,
+                                            format!("bad vertex index {i}"),
+                                        ));
                                     }
                                     poly.push(i as u32);
                                 }
                                 if fprop == Some(pi) {
                                     if poly.len() < 3 {
-                                        return Err(parse_err(path, ln, format!("face needs at least 3 corners, found {}", poly.len())));
+                                        return Err(parse_err(
+                                            path,
+                                            ln,
+                                            format!(
+                                                "face needs at least 3 corners, found {}",
+                                                poly.len()
+                                            ),
+                                        ));
                                     }
-                                    if let Some(&bad) = poly.iter().find(|&&i| i as usize >= elements[vert_el].count) {
-                                        return Err(parse_err(path, ln, format!("vertex index {bad} out of range ({} vertices)", elements[vert_el].count)));
+                                    if let Some(&bad) = poly
+                                        .iter()
+                                        .find(|&&i| i as usize >= elements[vert_el].count)
+                                    {
+                                        return Err(parse_err(
+                                            path,
+                                            ln,
+                                            format!(
+                                                "vertex index {bad} out of range ({} vertices)",
+                                                elements[vert_el].count
+                                            ),
+                                        ));
                                     }
                                     fan(&poly, &mut faces);
                                 }
@@ -487,10 +654,16 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
             let eof = |what: &str| SceneError::Parse {
                 path: path.to_path_buf(),
                 line: header_end_line,
-                message: format!("binary data ends early while reading {what} (header ends at line {header_end_line})"),
+                message: format!(
+                    "binary data ends early while reading {what} (header ends at line {header_end_line})"
+                ),
             };
             for el in &elements {
-                let fprop = if el.name == "face" { face_prop(el) } else { None };
+                let fprop = if el.name == "face" {
+                    face_prop(el)
+                } else {
+                    None
+                };
                 for _ in 0..el.count {
                     let mut vals = [0.0; 3];
                     for (pi, p) in el.props.iter().enumerate() {
@@ -506,7 +679,13 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
                                     && let Some(a) = xyz.iter().position(|&x| x == pi)
                                 {
                                     if !v.is_finite() {
-                                        return Err(crate::invalid(path.display().to_string(), format!("non-finite vertex coordinate in vertex {}", vertices.len())));
+                                        return Err(crate::invalid(
+                                            path.display().to_string(),
+                                            format!(
+                                                "non-finite vertex coordinate in vertex {}",
+                                                vertices.len()
+                                            ),
+                                        ));
                                     }
                                     vals[a] = v;
                                 }
@@ -518,7 +697,10 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
                                 let n = count.read(&data[off..], little);
                                 off += count.size();
                                 if n < 0.0 {
-                                    return Err(crate::invalid(path.display().to_string(), format!("negative list length {n} at byte {off}")));
+                                    return Err(crate::invalid(
+                                        path.display().to_string(),
+                                        format!("negative list length {n} at byte {off}"),
+                                    ));
                                 }
                                 let n = n as usize;
                                 if off + n * item.size() > data.len() {
@@ -531,13 +713,20 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
                                         if i < 0.0 || i as usize >= elements[vert_el].count {
                                             return Err(crate::invalid(
                                                 path.display().to_string(),
-                                                format!("face {} has vertex index {i} out of range ({} vertices)", faces.len(), elements[vert_el].count),
+                                                format!(
+                                                    "face {} has vertex index {i} out of range ({} vertices)",
+                                                    faces.len(),
+                                                    elements[vert_el].count
+                                                ),
                                             ));
                                         }
                                         poly.push(i as u32);
                                     }
                                     if poly.len() < 3 {
-                                        return Err(crate::invalid(path.display().to_string(), format!("a face has {} corners (need 3)", poly.len())));
+                                        return Err(crate::invalid(
+                                            path.display().to_string(),
+                                            format!("a face has {} corners (need 3)", poly.len()),
+                                        ));
                                     }
                                     fan(&poly, &mut faces);
                                 }
@@ -554,4 +743,3 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
     }
     TriMesh::new(vertices, faces, &path.display().to_string())
 }
-

@@ -20,10 +20,10 @@ use std::sync::Mutex;
 
 use glam::DVec3;
 
+use crate::Result;
 use crate::bvh::{Bvh, Hit};
 use crate::mesh::TriMesh;
 use crate::sdf::SdfGrid;
-use crate::Result;
 
 /// Options of [`mesh_sdf`].
 #[derive(Clone, Copy, Debug)]
@@ -41,11 +41,20 @@ impl Default for MeshSdfOptions {
 /// Bounds of `mesh` padded by `padding_m` on every side.
 pub fn padded_bounds(mesh: &TriMesh, padding_m: f64) -> ([f64; 3], [f64; 3]) {
     let (lo, hi) = mesh.bounds();
-    ((lo - DVec3::splat(padding_m)).to_array(), (hi + DVec3::splat(padding_m)).to_array())
+    (
+        (lo - DVec3::splat(padding_m)).to_array(),
+        (hi + DVec3::splat(padding_m)).to_array(),
+    )
 }
 
 /// The signed-distance grid of `mesh` on the box `[min, max]` with `dims` samples per axis.
-pub fn mesh_sdf(mesh: &TriMesh, min: [f64; 3], max: [f64; 3], dims: [usize; 3], opts: MeshSdfOptions) -> Result<SdfGrid> {
+pub fn mesh_sdf(
+    mesh: &TriMesh,
+    min: [f64; 3],
+    max: [f64; 3],
+    dims: [usize; 3],
+    opts: MeshSdfOptions,
+) -> Result<SdfGrid> {
     if mesh.faces.is_empty() {
         return Err(crate::invalid("mesh SDF", "the mesh has no faces"));
     }
@@ -55,7 +64,13 @@ pub fn mesh_sdf(mesh: &TriMesh, min: [f64; 3], max: [f64; 3], dims: [usize; 3], 
     let bvh = Bvh::build(mesh);
     let sp = grid.spacing();
     let [nx, ny, nz] = dims;
-    let pos = |i: usize, j: usize, k: usize| DVec3::new(min[0] + i as f64 * sp[0], min[1] + j as f64 * sp[1], min[2] + k as f64 * sp[2]);
+    let pos = |i: usize, j: usize, k: usize| {
+        DVec3::new(
+            min[0] + i as f64 * sp[0],
+            min[1] + j as f64 * sp[1],
+            min[2] + k as f64 * sp[2],
+        )
+    };
 
     // 1. Unsigned distances, one x slab at a time.
     {
@@ -92,7 +107,11 @@ pub fn mesh_sdf(mesh: &TriMesh, min: [f64; 3], max: [f64; 3], dims: [usize; 3], 
     let mut votes = vec![0u8; nx * ny * nz];
 
     // Winding along one line: writes inside flags for the samples at parameters `ts` (sorted).
-    let line = |o: DVec3, d: DVec3, ts: &mut dyn Iterator<Item = f64>, out: &mut dyn FnMut(bool), hits: &mut Vec<Hit>| {
+    let line = |o: DVec3,
+                d: DVec3,
+                ts: &mut dyn Iterator<Item = f64>,
+                out: &mut dyn FnMut(bool),
+                hits: &mut Vec<Hit>| {
         bvh.ray_hits(o, d, hits);
         hits.sort_by(|a, b| a.t.total_cmp(&b.t));
         let mut w: i32 = 0;
@@ -120,24 +139,44 @@ pub fn mesh_sdf(mesh: &TriMesh, min: [f64; 3], max: [f64; 3], dims: [usize; 3], 
                         // along z
                         for j in 0..ny {
                             let y = min[1] + j as f64 * sp[1];
-                            let o = DVec3::new(x + jitter[0] * sp[0], y + jitter[1] * sp[1], lo.z - margin);
+                            let o = DVec3::new(
+                                x + jitter[0] * sp[0],
+                                y + jitter[1] * sp[1],
+                                lo.z - margin,
+                            );
                             let mut ts = (0..nz).map(|k| min[2] + k as f64 * sp[2] - o.z);
                             let mut k = 0usize;
-                            line(o, DVec3::Z, &mut ts, &mut |inside| {
-                                slab[j * nz + k] += u8::from(inside);
-                                k += 1;
-                            }, &mut hits);
+                            line(
+                                o,
+                                DVec3::Z,
+                                &mut ts,
+                                &mut |inside| {
+                                    slab[j * nz + k] += u8::from(inside);
+                                    k += 1;
+                                },
+                                &mut hits,
+                            );
                         }
                         // along y
                         for k in 0..nz {
                             let z = min[2] + k as f64 * sp[2];
-                            let o = DVec3::new(x + jitter[2] * sp[0], lo.y - margin, z + jitter[0] * sp[2]);
+                            let o = DVec3::new(
+                                x + jitter[2] * sp[0],
+                                lo.y - margin,
+                                z + jitter[0] * sp[2],
+                            );
                             let mut ts = (0..ny).map(|j| min[1] + j as f64 * sp[1] - o.y);
                             let mut j = 0usize;
-                            line(o, DVec3::Y, &mut ts, &mut |inside| {
-                                slab[j * nz + k] += u8::from(inside);
-                                j += 1;
-                            }, &mut hits);
+                            line(
+                                o,
+                                DVec3::Y,
+                                &mut ts,
+                                &mut |inside| {
+                                    slab[j * nz + k] += u8::from(inside);
+                                    j += 1;
+                                },
+                                &mut hits,
+                            );
                         }
                     }
                 });
@@ -158,13 +197,23 @@ pub fn mesh_sdf(mesh: &TriMesh, min: [f64; 3], max: [f64; 3], dims: [usize; 3], 
                         let y = min[1] + j as f64 * sp[1];
                         for k in 0..nz {
                             let z = min[2] + k as f64 * sp[2];
-                            let o = DVec3::new(lo.x - margin, y + jitter[1] * sp[1], z + jitter[2] * sp[2]);
+                            let o = DVec3::new(
+                                lo.x - margin,
+                                y + jitter[1] * sp[1],
+                                z + jitter[2] * sp[2],
+                            );
                             let mut ts = (0..nx).map(|i| min[0] + i as f64 * sp[0] - o.x);
                             let mut i = 0usize;
-                            line(o, DVec3::X, &mut ts, &mut |inside| {
-                                slab[k * nx + i] = u8::from(inside);
-                                i += 1;
-                            }, &mut hits);
+                            line(
+                                o,
+                                DVec3::X,
+                                &mut ts,
+                                &mut |inside| {
+                                    slab[k * nx + i] = u8::from(inside);
+                                    i += 1;
+                                },
+                                &mut hits,
+                            );
                         }
                     }
                 });

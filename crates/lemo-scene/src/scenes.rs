@@ -9,9 +9,9 @@
 
 use glam::DVec3;
 
+use crate::Result;
 use crate::mesh::TriMesh;
 use crate::sdf::SdfGrid;
-use crate::Result;
 
 /// An axis-aligned solid box.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -22,7 +22,10 @@ pub struct SolidBox {
 
 impl SolidBox {
     pub fn new(min: [f64; 3], max: [f64; 3]) -> SolidBox {
-        SolidBox { min: DVec3::from_array(min), max: DVec3::from_array(max) }
+        SolidBox {
+            min: DVec3::from_array(min),
+            max: DVec3::from_array(max),
+        }
     }
 
     /// Exact signed distance (negative inside).
@@ -47,12 +50,18 @@ impl SolidBox {
             DVec3::new(a.x, b.y, b.z),
         ];
         let faces = vec![
-            [0, 2, 1], [0, 3, 2], // bottom (−z)
-            [4, 5, 6], [4, 6, 7], // top (+z)
-            [0, 1, 5], [0, 5, 4], // front (−y)
-            [2, 3, 7], [2, 7, 6], // back (+y)
-            [1, 2, 6], [1, 6, 5], // right (+x)
-            [3, 0, 4], [3, 4, 7], // left (−x)
+            [0, 2, 1],
+            [0, 3, 2], // bottom (−z)
+            [4, 5, 6],
+            [4, 6, 7], // top (+z)
+            [0, 1, 5],
+            [0, 5, 4], // front (−y)
+            [2, 3, 7],
+            [2, 7, 6], // back (+y)
+            [1, 2, 6],
+            [1, 6, 5], // right (+x)
+            [3, 0, 4],
+            [3, 4, 7], // left (−x)
         ];
         TriMesh { vertices, faces }
     }
@@ -76,7 +85,11 @@ pub const CAMERA_BACK_M: f64 = 2.8;
 impl Layout {
     /// The camera position for this layout: on the −y side, looking at the activity area.
     pub fn camera_eye(&self) -> [f64; 3] {
-        [self.center_xy[0], self.center_xy[1] - self.half_extent_xy[1] - CAMERA_BACK_M, self.floor_z + CAMERA_HEIGHT_M]
+        [
+            self.center_xy[0],
+            self.center_xy[1] - self.half_extent_xy[1] - CAMERA_BACK_M,
+            self.floor_z + CAMERA_HEIGHT_M,
+        ]
     }
 
     /// The point the camera looks at.
@@ -87,7 +100,11 @@ impl Layout {
 
 impl Default for Layout {
     fn default() -> Self {
-        Layout { center_xy: [0.0, 0.0], floor_z: 0.0, half_extent_xy: [1.0, 1.0] }
+        Layout {
+            center_xy: [0.0, 0.0],
+            floor_z: 0.0,
+            half_extent_xy: [1.0, 1.0],
+        }
     }
 }
 
@@ -104,12 +121,30 @@ pub struct SyntheticScene {
 fn chair(x: f64, y: f64, z0: f64, facing_neg_y: bool) -> Vec<SolidBox> {
     let (w, d, seat_h, seat_t, leg) = (0.45, 0.45, 0.45, 0.05, 0.04);
     let (x0, x1, y0, y1) = (x - w / 2.0, x + w / 2.0, y - d / 2.0, y + d / 2.0);
-    let mut v = vec![SolidBox::new([x0, y0, z0 + seat_h - seat_t], [x1, y1, z0 + seat_h])];
-    for (lx, ly) in [(x0, y0), (x1 - leg, y0), (x0, y1 - leg), (x1 - leg, y1 - leg)] {
-        v.push(SolidBox::new([lx, ly, z0], [lx + leg, ly + leg, z0 + seat_h - seat_t + 0.01]));
+    let mut v = vec![SolidBox::new(
+        [x0, y0, z0 + seat_h - seat_t],
+        [x1, y1, z0 + seat_h],
+    )];
+    for (lx, ly) in [
+        (x0, y0),
+        (x1 - leg, y0),
+        (x0, y1 - leg),
+        (x1 - leg, y1 - leg),
+    ] {
+        v.push(SolidBox::new(
+            [lx, ly, z0],
+            [lx + leg, ly + leg, z0 + seat_h - seat_t + 0.01],
+        ));
     }
-    let back_y = if facing_neg_y { (y1 - 0.04, y1) } else { (y0, y0 + 0.04) };
-    v.push(SolidBox::new([x0, back_y.0, z0 + seat_h - 0.01], [x1, back_y.1, z0 + 0.9]));
+    let back_y = if facing_neg_y {
+        (y1 - 0.04, y1)
+    } else {
+        (y0, y0 + 0.04)
+    };
+    v.push(SolidBox::new(
+        [x0, back_y.0, z0 + seat_h - 0.01],
+        [x1, back_y.1, z0 + 0.9],
+    ));
     v
 }
 
@@ -117,10 +152,10 @@ fn sofa(x: f64, y: f64, z0: f64) -> Vec<SolidBox> {
     let (w, d) = (1.8, 0.85);
     let (x0, x1, y0, y1) = (x - w / 2.0, x + w / 2.0, y - d / 2.0, y + d / 2.0);
     vec![
-        SolidBox::new([x0, y0, z0], [x1, y1, z0 + 0.42]),               // base + seat
-        SolidBox::new([x0, y1 - 0.2, z0 + 0.4], [x1, y1, z0 + 0.85]),   // back
-        SolidBox::new([x0, y0, z0 + 0.4], [x0 + 0.18, y1, z0 + 0.62]),  // left arm
-        SolidBox::new([x1 - 0.18, y0, z0 + 0.4], [x1, y1, z0 + 0.62]),  // right arm
+        SolidBox::new([x0, y0, z0], [x1, y1, z0 + 0.42]), // base + seat
+        SolidBox::new([x0, y1 - 0.2, z0 + 0.4], [x1, y1, z0 + 0.85]), // back
+        SolidBox::new([x0, y0, z0 + 0.4], [x0 + 0.18, y1, z0 + 0.62]), // left arm
+        SolidBox::new([x1 - 0.18, y0, z0 + 0.4], [x1, y1, z0 + 0.62]), // right arm
     ]
 }
 
@@ -131,7 +166,10 @@ impl SyntheticScene {
         let [hx, hy] = layout.half_extent_xy;
         let z0 = layout.floor_z;
         let margin = 1.5;
-        let floor = SolidBox::new([cx - hx - margin, cy - hy - margin - 2.5, z0 - 0.2], [cx + hx + margin, cy + hy + margin, z0]);
+        let floor = SolidBox::new(
+            [cx - hx - margin, cy - hy - margin - 2.5, z0 - 0.2],
+            [cx + hx + margin, cy + hy + margin, z0],
+        );
         let mut boxes = vec![floor];
         // The camera sits at −y; "front" objects are between it and the person.
         let front_y = cy - hy - 0.6;
@@ -139,14 +177,27 @@ impl SyntheticScene {
         // The counter's top hides the floor exactly at the area's centre line from the camera:
         // feet nearer than the centre are hidden, farther ones visible ("part of the time").
         let cam_to_counter = CAMERA_BACK_M - 0.6;
-        let counter_h = (CAMERA_HEIGHT_M * (1.0 - cam_to_counter / (hy + CAMERA_BACK_M))).clamp(0.4, 0.9);
-        let counter = SolidBox::new([cx - hx - 0.3, front_y - 0.25, z0], [cx + hx + 0.3, front_y + 0.25, z0 + counter_h]);
+        let counter_h =
+            (CAMERA_HEIGHT_M * (1.0 - cam_to_counter / (hy + CAMERA_BACK_M))).clamp(0.4, 0.9);
+        let counter = SolidBox::new(
+            [cx - hx - 0.3, front_y - 0.25, z0],
+            [cx + hx + 0.3, front_y + 0.25, z0 + counter_h],
+        );
         match name {
             "floor" => {}
             "boxes" => {
-                boxes.push(SolidBox::new([cx - hx - 0.9, cy - 0.3, z0], [cx - hx - 0.3, cy + 0.3, z0 + 0.5]));
-                boxes.push(SolidBox::new([cx + hx + 0.3, cy - 0.2, z0], [cx + hx + 0.7, cy + 0.4, z0 + 0.9]));
-                boxes.push(SolidBox::new([cx - 0.3, back_y, z0], [cx + 0.3, back_y + 0.5, z0 + 0.35]));
+                boxes.push(SolidBox::new(
+                    [cx - hx - 0.9, cy - 0.3, z0],
+                    [cx - hx - 0.3, cy + 0.3, z0 + 0.5],
+                ));
+                boxes.push(SolidBox::new(
+                    [cx + hx + 0.3, cy - 0.2, z0],
+                    [cx + hx + 0.7, cy + 0.4, z0 + 0.9],
+                ));
+                boxes.push(SolidBox::new(
+                    [cx - 0.3, back_y, z0],
+                    [cx + 0.3, back_y + 0.5, z0 + 0.35],
+                ));
             }
             "chair" => boxes.extend(chair(cx + hx + 0.6, cy, z0, true)),
             "sofa" => boxes.extend(sofa(cx, back_y + 0.45, z0)),
@@ -156,16 +207,25 @@ impl SyntheticScene {
                 boxes.extend(sofa(cx, back_y + 0.45, z0));
                 boxes.extend(chair(cx + hx + 0.6, cy, z0, true));
                 // back wall
-                boxes.push(SolidBox::new([cx - hx - margin, back_y + 1.0, z0], [cx + hx + margin, back_y + 1.15, z0 + 2.5]));
+                boxes.push(SolidBox::new(
+                    [cx - hx - margin, back_y + 1.0, z0],
+                    [cx + hx + margin, back_y + 1.15, z0 + 2.5],
+                ));
             }
             other => {
                 return Err(crate::invalid(
                     "synthetic scene",
-                    format!("unknown scene `{other}` (known: {})", SCENE_NAMES.join(", ")),
+                    format!(
+                        "unknown scene `{other}` (known: {})",
+                        SCENE_NAMES.join(", ")
+                    ),
                 ));
             }
         }
-        Ok(SyntheticScene { name: name.to_string(), boxes })
+        Ok(SyntheticScene {
+            name: name.to_string(),
+            boxes,
+        })
     }
 
     pub fn mesh(&self) -> TriMesh {
@@ -178,7 +238,10 @@ impl SyntheticScene {
 
     /// Signed distance at `p`: the minimum over the boxes.
     pub fn sdf(&self, p: DVec3) -> f64 {
-        self.boxes.iter().map(|b| b.sdf(p)).fold(f64::INFINITY, f64::min)
+        self.boxes
+            .iter()
+            .map(|b| b.sdf(p))
+            .fold(f64::INFINITY, f64::min)
     }
 
     /// Bounds of all boxes, padded.
@@ -199,7 +262,8 @@ impl SyntheticScene {
         let sp = grid.spacing();
         let slab = dim * dim;
         std::thread::scope(|s| {
-            let chunks: Vec<(usize, &mut [f32])> = grid.values.chunks_mut(slab).enumerate().collect();
+            let chunks: Vec<(usize, &mut [f32])> =
+                grid.values.chunks_mut(slab).enumerate().collect();
             let mut halves: [Vec<(usize, &mut [f32])>; 2] = [Vec::new(), Vec::new()];
             for (i, c) in chunks {
                 halves[i % 2].push((i, c));
@@ -209,7 +273,11 @@ impl SyntheticScene {
                     for (i, c) in half {
                         for j in 0..dim {
                             for k in 0..dim {
-                                let p = DVec3::new(min[0] + i as f64 * sp[0], min[1] + j as f64 * sp[1], min[2] + k as f64 * sp[2]);
+                                let p = DVec3::new(
+                                    min[0] + i as f64 * sp[0],
+                                    min[1] + j as f64 * sp[1],
+                                    min[2] + k as f64 * sp[2],
+                                );
                                 c[j * dim + k] = self.sdf(p) as f32;
                             }
                         }
@@ -231,7 +299,8 @@ pub fn uv_sphere(center: [f64; 3], radius: f64, rings: usize, segments: usize) -
         let th = std::f64::consts::PI * r as f64 / rings as f64;
         for s in 0..segments {
             let ph = 2.0 * std::f64::consts::PI * s as f64 / segments as f64;
-            vertices.push(c + radius * DVec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()));
+            vertices
+                .push(c + radius * DVec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()));
         }
     }
     vertices.push(c - DVec3::new(0.0, 0.0, radius));

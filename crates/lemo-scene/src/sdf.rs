@@ -34,29 +34,57 @@ pub struct SdfGrid {
 
 impl SdfGrid {
     /// Checks the box and the value count.
-    pub fn new(min: [f64; 3], max: [f64; 3], dims: [usize; 3], values: Vec<f32>) -> Result<SdfGrid> {
+    pub fn new(
+        min: [f64; 3],
+        max: [f64; 3],
+        dims: [usize; 3],
+        values: Vec<f32>,
+    ) -> Result<SdfGrid> {
         let what = "SDF grid";
         for a in 0..3 {
             if !(min[a].is_finite() && max[a].is_finite() && max[a] > min[a]) {
-                return Err(crate::invalid(what, format!("axis {a}: need finite min < max, got min {} max {}", min[a], max[a])));
+                return Err(crate::invalid(
+                    what,
+                    format!(
+                        "axis {a}: need finite min < max, got min {} max {}",
+                        min[a], max[a]
+                    ),
+                ));
             }
             if dims[a] < 2 {
-                return Err(crate::invalid(what, format!("axis {a}: need at least 2 samples, got {}", dims[a])));
+                return Err(crate::invalid(
+                    what,
+                    format!("axis {a}: need at least 2 samples, got {}", dims[a]),
+                ));
             }
         }
         let n = dims[0] * dims[1] * dims[2];
         if values.len() != n {
-            return Err(crate::invalid(what, format!("dims {dims:?} need {n} values, got {}", values.len())));
+            return Err(crate::invalid(
+                what,
+                format!("dims {dims:?} need {n} values, got {}", values.len()),
+            ));
         }
         if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-            return Err(crate::invalid(what, format!("non-finite value {} at flat index {i}", values[i])));
+            return Err(crate::invalid(
+                what,
+                format!("non-finite value {} at flat index {i}", values[i]),
+            ));
         }
-        Ok(SdfGrid { min, max, dims, values })
+        Ok(SdfGrid {
+            min,
+            max,
+            dims,
+            values,
+        })
     }
 
     /// Paths of the PROX files of `scene` in `dir`: (`<scene>.json`, `<scene>_sdf.npy`).
     pub fn prox_paths(dir: &Path, scene: &str) -> (PathBuf, PathBuf) {
-        (dir.join(format!("{scene}.json")), dir.join(format!("{scene}_sdf.npy")))
+        (
+            dir.join(format!("{scene}.json")),
+            dir.join(format!("{scene}_sdf.npy")),
+        )
     }
 
     /// Reads `dir/<scene>.json` and `dir/<scene>_sdf.npy`.
@@ -69,34 +97,58 @@ impl SdfGrid {
     /// they disagree.
     pub fn load(json_path: &Path, npy_path: &Path) -> Result<SdfGrid> {
         let json = crate::read_json(json_path)?;
-        let field = |f: &str, m: String| SceneError::Field { path: json_path.to_path_buf(), field: f.into(), message: m };
+        let field = |f: &str, m: String| SceneError::Field {
+            path: json_path.to_path_buf(),
+            field: f.into(),
+            message: m,
+        };
         let vec3 = |key: &str| -> Result<[f64; 3]> {
-            let v = json.get(key).ok_or_else(|| field(key, "missing (expected [x, y, z])".into()))?;
-            let arr = v.as_array().filter(|a| a.len() == 3).ok_or_else(|| field(key, format!("expected [x, y, z], got {v}")))?;
+            let v = json
+                .get(key)
+                .ok_or_else(|| field(key, "missing (expected [x, y, z])".into()))?;
+            let arr = v
+                .as_array()
+                .filter(|a| a.len() == 3)
+                .ok_or_else(|| field(key, format!("expected [x, y, z], got {v}")))?;
             let mut out = [0.0; 3];
             for (o, x) in out.iter_mut().zip(arr) {
-                *o = x.as_f64().filter(|x| x.is_finite()).ok_or_else(|| field(key, format!("not a finite number: {x}")))?;
+                *o = x
+                    .as_f64()
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| field(key, format!("not a finite number: {x}")))?;
             }
             Ok(out)
         };
         let min = vec3("min")?;
         let max = vec3("max")?;
-        let dim_v = json.get("dim").ok_or_else(|| field("dim", "missing (expected an integer or [nx, ny, nz])".into()))?;
+        let dim_v = json.get("dim").ok_or_else(|| {
+            field(
+                "dim",
+                "missing (expected an integer or [nx, ny, nz])".into(),
+            )
+        })?;
         let as_dim = |x: &serde_json::Value| x.as_u64().filter(|&d| d >= 2).map(|d| d as usize);
         let dims = if let Some(d) = as_dim(dim_v) {
             [d; 3]
         } else if let Some(a) = dim_v.as_array().filter(|a| a.len() == 3) {
             let mut d = [0usize; 3];
             for (o, x) in d.iter_mut().zip(a) {
-                *o = as_dim(x).ok_or_else(|| field("dim", format!("expected integers >= 2, got {dim_v}")))?;
+                *o = as_dim(x)
+                    .ok_or_else(|| field("dim", format!("expected integers >= 2, got {dim_v}")))?;
             }
             d
         } else {
-            return Err(field("dim", format!("expected an integer >= 2 or [nx, ny, nz], got {dim_v}")));
+            return Err(field(
+                "dim",
+                format!("expected an integer >= 2 or [nx, ny, nz], got {dim_v}"),
+            ));
         };
         for a in 0..3 {
             if max[a] <= min[a] {
-                return Err(field("max", format!("axis {a}: max {} is not above min {}", max[a], min[a])));
+                return Err(field(
+                    "max",
+                    format!("axis {a}: max {} is not above min {}", max[a], min[a]),
+                ));
             }
         }
         let arr = lemo_io::read_npy(npy_path)?;
@@ -131,7 +183,12 @@ impl SdfGrid {
                 value: f64::from(values[index]),
             }));
         }
-        Ok(SdfGrid { min, max, dims, values })
+        Ok(SdfGrid {
+            min,
+            max,
+            dims,
+            values,
+        })
     }
 
     /// Writes `dir/<scene>.json` and `dir/<scene>_sdf.npy` (float32, shape [nx, ny, nz]).
@@ -142,7 +199,10 @@ impl SdfGrid {
         } else {
             serde_json::json!(self.dims)
         };
-        crate::write_json(&json, &serde_json::json!({ "min": self.min, "max": self.max, "dim": dim }))?;
+        crate::write_json(
+            &json,
+            &serde_json::json!({ "min": self.min, "max": self.max, "dim": dim }),
+        )?;
         lemo_io::write_npy(&npy, &Array::f32(&self.dims, self.values.clone()))?;
         Ok(())
     }
@@ -155,7 +215,11 @@ impl SdfGrid {
     /// World position of sample `(i, j, k)`.
     pub fn voxel_position(&self, i: usize, j: usize, k: usize) -> [f64; 3] {
         let s = self.spacing();
-        [self.min[0] + i as f64 * s[0], self.min[1] + j as f64 * s[1], self.min[2] + k as f64 * s[2]]
+        [
+            self.min[0] + i as f64 * s[0],
+            self.min[1] + j as f64 * s[1],
+            self.min[2] + k as f64 * s[2],
+        ]
     }
 
     #[inline]
@@ -175,7 +239,11 @@ impl SdfGrid {
             let top = (n - 1) as f64;
             let raw = (p[a] - self.min[a]) * (top / (self.max[a] - self.min[a]));
             interior[a] = raw > 0.0 && raw < top;
-            let f = if raw.is_nan() { 0.0 } else { raw.clamp(0.0, top) };
+            let f = if raw.is_nan() {
+                0.0
+            } else {
+                raw.clamp(0.0, top)
+            };
             let i = (f as usize).min(n - 2);
             i0[a] = i;
             t[a] = f - i as f64;
@@ -192,7 +260,9 @@ impl SdfGrid {
     /// Trilinear value at `p` (border clamping outside the box).
     pub fn sample(&self, p: [f64; 3]) -> f64 {
         let ([i, j, k], [tx, ty, tz]) = self.cell(p);
-        let v = |di: usize, dj: usize, dk: usize| f64::from(self.values[self.index(i + di, j + dj, k + dk)]);
+        let v = |di: usize, dj: usize, dk: usize| {
+            f64::from(self.values[self.index(i + di, j + dj, k + dk)])
+        };
         let c00 = v(0, 0, 0) * (1.0 - tz) + v(0, 0, 1) * tz;
         let c01 = v(0, 1, 0) * (1.0 - tz) + v(0, 1, 1) * tz;
         let c10 = v(1, 0, 0) * (1.0 - tz) + v(1, 0, 1) * tz;
@@ -212,7 +282,9 @@ impl SdfGrid {
     pub fn gradient(&self, p: [f64; 3]) -> [f64; 3] {
         let ([i, j, k], t) = self.cell(p);
         let s = self.spacing();
-        let v = |di: usize, dj: usize, dk: usize| f64::from(self.values[self.index(i + di, j + dj, k + dk)]);
+        let v = |di: usize, dj: usize, dk: usize| {
+            f64::from(self.values[self.index(i + di, j + dj, k + dk)])
+        };
         let w = |a: usize, d: usize| if d == 0 { 1.0 - t[a] } else { t[a] };
         let mut g = [0.0; 3];
         for di in 0..2 {
@@ -236,7 +308,13 @@ impl SdfGrid {
 
     /// Values and gradients at many points (`points` = x,y,z triples), on `threads` threads;
     /// `grads` may be empty (values only).
-    pub fn sample_many<T: Sample>(&self, points: &[T], threads: usize, values: &mut [T], grads: &mut [T]) {
+    pub fn sample_many<T: Sample>(
+        &self,
+        points: &[T],
+        threads: usize,
+        values: &mut [T],
+        grads: &mut [T],
+    ) {
         let n = points.len() / 3;
         let per = n.div_ceil(threads.max(1)).max(4096);
         let with_grad = !grads.is_empty();
@@ -248,8 +326,16 @@ impl SdfGrid {
                 let g = if with_grad { gchunks.next() } else { None };
                 sc.spawn(move || match g {
                     Some(g) => {
-                        for ((q, vv), gg) in p.chunks_exact(3).zip(v.iter_mut()).zip(g.chunks_exact_mut(3)) {
-                            let (val, grad) = view.sample_with_gradient([q[0].to_f64(), q[1].to_f64(), q[2].to_f64()]);
+                        for ((q, vv), gg) in p
+                            .chunks_exact(3)
+                            .zip(v.iter_mut())
+                            .zip(g.chunks_exact_mut(3))
+                        {
+                            let (val, grad) = view.sample_with_gradient([
+                                q[0].to_f64(),
+                                q[1].to_f64(),
+                                q[2].to_f64(),
+                            ]);
                             *vv = T::from_f64(val);
                             for a in 0..3 {
                                 gg[a] = T::from_f64(grad[a]);
@@ -258,7 +344,14 @@ impl SdfGrid {
                     }
                     None => {
                         for (q, vv) in p.chunks_exact(3).zip(v.iter_mut()) {
-                            *vv = T::from_f64(view.sample_with_gradient([q[0].to_f64(), q[1].to_f64(), q[2].to_f64()]).0);
+                            *vv = T::from_f64(
+                                view.sample_with_gradient([
+                                    q[0].to_f64(),
+                                    q[1].to_f64(),
+                                    q[2].to_f64(),
+                                ])
+                                .0,
+                            );
                         }
                     }
                 });
@@ -269,11 +362,22 @@ impl SdfGrid {
     /// The grid as a tch sampler on `device` with `kind` (Float or Double).
     pub fn to_tensor(&self, device: Device, kind: Kind) -> SdfTensor {
         let d = self.dims.map(|d| d as i64);
-        let grid = Tensor::from_slice(&self.values).reshape([1, 1, d[0], d[1], d[2]]).to_kind(kind).to_device(device);
-        let min = Tensor::from_slice(&self.min).to_kind(kind).to_device(device);
+        let grid = Tensor::from_slice(&self.values)
+            .reshape([1, 1, d[0], d[1], d[2]])
+            .to_kind(kind)
+            .to_device(device);
+        let min = Tensor::from_slice(&self.min)
+            .to_kind(kind)
+            .to_device(device);
         let scale: Vec<f64> = (0..3).map(|a| 2.0 / (self.max[a] - self.min[a])).collect();
         let scale = Tensor::from_slice(&scale).to_kind(kind).to_device(device);
-        SdfTensor { grid, min, scale, cpu: std::sync::Arc::new(self.clone()), threads: 2 }
+        SdfTensor {
+            grid,
+            min,
+            scale,
+            cpu: std::sync::Arc::new(self.clone()),
+            threads: 2,
+        }
     }
 }
 
@@ -298,7 +402,11 @@ pub struct SdfTensor {
 impl SdfTensor {
     /// SDF values at `points` [..., 3] (world), shape [...]; differentiable w.r.t. `points`.
     pub fn sample(&self, points: &Tensor) -> Result<Tensor> {
-        if points.device() == Device::Cpu { self.sample_cpu(points) } else { self.sample_grid_sample(points) }
+        if points.device() == Device::Cpu {
+            self.sample_cpu(points)
+        } else {
+            self.sample_grid_sample(points)
+        }
     }
 
     /// The CPU path (see the type documentation).
@@ -312,11 +420,16 @@ impl SdfTensor {
     fn sample_cpu_as<T: Sample + tch::kind::Element>(&self, points: &Tensor) -> Result<Tensor> {
         let size = Self::check(points)?;
         let kind = points.kind();
-        let flat: Vec<T> = Vec::try_from(&points.detach().to_kind(<T as Sample>::KIND).reshape([-1]))?;
+        let flat: Vec<T> =
+            Vec::try_from(&points.detach().to_kind(<T as Sample>::KIND).reshape([-1]))?;
         let n = flat.len() / 3;
         let need_grad = points.requires_grad();
         let mut v = vec![T::from_f64(0.0); n];
-        let mut g = if need_grad { vec![T::from_f64(0.0); 3 * n] } else { Vec::new() };
+        let mut g = if need_grad {
+            vec![T::from_f64(0.0); 3 * n]
+        } else {
+            Vec::new()
+        };
         self.cpu.sample_many(&flat, self.threads, &mut v, &mut g);
         drop(flat);
         let out_shape = &size[..size.len() - 1];
@@ -347,7 +460,8 @@ impl SdfTensor {
 
     fn penetration_as<T: Sample + tch::kind::Element>(&self, points: &Tensor) -> Result<Tensor> {
         let kind = points.kind();
-        let flat: Vec<T> = Vec::try_from(&points.detach().to_kind(<T as Sample>::KIND).reshape([-1]))?;
+        let flat: Vec<T> =
+            Vec::try_from(&points.detach().to_kind(<T as Sample>::KIND).reshape([-1]))?;
         let need_grad = points.requires_grad();
         let n = flat.len() / 3;
         let per = n.div_ceil(self.threads.max(1)).max(4096);
@@ -365,7 +479,11 @@ impl SdfTensor {
                         let mut idx = Vec::new();
                         let mut gs = Vec::new();
                         for (k, q) in p.chunks_exact(3).enumerate() {
-                            let (v, grad) = view.sample_with_gradient([q[0].to_f64(), q[1].to_f64(), q[2].to_f64()]);
+                            let (v, grad) = view.sample_with_gradient([
+                                q[0].to_f64(),
+                                q[1].to_f64(),
+                                q[2].to_f64(),
+                            ]);
                             if v < 0.0 {
                                 sum -= v;
                                 if need_grad {
@@ -384,19 +502,24 @@ impl SdfTensor {
         let mut idx = Vec::new();
         let mut gs = Vec::new();
         for part in parts {
-            let (s, i, g) = part.ok_or_else(|| crate::invalid("SDF penetration", "a sampling thread failed"))?;
+            let (s, i, g) =
+                part.ok_or_else(|| crate::invalid("SDF penetration", "a sampling thread failed"))?;
             total += s;
             idx.extend(i);
             gs.extend(g);
         }
         drop(flat);
-        let value = Tensor::from_slice(&[total]).to_kind(kind).reshape([0i64; 0]);
+        let value = Tensor::from_slice(&[total])
+            .to_kind(kind)
+            .reshape([0i64; 0]);
         if !need_grad || idx.is_empty() {
             return Ok(value);
         }
         // d = Σ_penetrating p·G: its gradient w.r.t. the points is G on the penetrating points.
         let m = idx.len() as i64;
-        let sel = points.reshape([n as i64, 3]).index_select(0, &Tensor::from_slice(&idx));
+        let sel = points
+            .reshape([n as i64, 3])
+            .index_select(0, &Tensor::from_slice(&idx));
         let gt = Tensor::from_slice(&gs).to_kind(kind).reshape([m, 3]);
         let d = (sel * gt).sum(kind);
         Ok(value + (&d - d.detach()))
@@ -416,7 +539,11 @@ impl SdfTensor {
     fn check(points: &Tensor) -> Result<Vec<i64>> {
         let size = points.size();
         if size.last() != Some(&3) {
-            return Err(SceneError::Shape { what: "SDF sample points".into(), expected: "[..., 3]".into(), found: size });
+            return Err(SceneError::Shape {
+                what: "SDF sample points".into(),
+                expected: "[..., 3]".into(),
+                found: size,
+            });
         }
         Ok(size)
     }
@@ -484,7 +611,11 @@ impl<'a> GridView<'a> {
         for a in 0..3 {
             let raw = (p[a] - self.min[a]) * self.scale[a];
             interior[a] = raw > 0.0 && raw < self.top[a];
-            let f = if raw.is_nan() { 0.0 } else { raw.clamp(0.0, self.top[a]) };
+            let f = if raw.is_nan() {
+                0.0
+            } else {
+                raw.clamp(0.0, self.top[a])
+            };
             let i = (f as usize).min(self.last_cell[a]);
             c[a] = i;
             t[a] = f - i as f64;
@@ -510,6 +641,15 @@ impl<'a> GridView<'a> {
         let d1 = (v101 - v100) * (1.0 - ty) + (v111 - v110) * ty;
         let gz = d0 * (1.0 - tx) + d1 * tx;
         let g = [gx, gy, gz];
-        (value, std::array::from_fn(|a| if interior[a] { g[a] * self.scale[a] } else { 0.0 }))
+        (
+            value,
+            std::array::from_fn(|a| {
+                if interior[a] {
+                    g[a] * self.scale[a]
+                } else {
+                    0.0
+                }
+            }),
+        )
     }
 }

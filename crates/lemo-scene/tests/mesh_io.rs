@@ -1,7 +1,7 @@
 //! PLY / OBJ readers and writers, errors and manifold warnings.
 #![allow(clippy::unwrap_used)]
 
-use lemo_scene::scenes::{uv_sphere, SolidBox};
+use lemo_scene::scenes::{SolidBox, uv_sphere};
 use lemo_scene::{SceneError, TriMesh};
 
 fn same(a: &TriMesh, b: &TriMesh, tol: f64) {
@@ -56,7 +56,9 @@ fn ply_with_extra_properties_quads_and_big_endian() {
     assert_eq!(m.vertices[2].to_array(), [0.0, 1.0, 0.5]);
     // truncated binary -> error, no panic
     std::fs::write(dir.path().join("cut.ply"), &b[..b.len() - 3]).unwrap();
-    let e = TriMesh::load(&dir.path().join("cut.ply")).unwrap_err().to_string();
+    let e = TriMesh::load(&dir.path().join("cut.ply"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("cut.ply") && e.contains("ends early"), "{e}");
 }
 
@@ -66,7 +68,11 @@ fn errors_name_file_and_line() {
     let p = dir.path().join("bad.obj");
     std::fs::write(&p, "v 0 0 0\nv 1 0 0\nv 0 1 x\n").unwrap();
     match TriMesh::load(&p).unwrap_err() {
-        SceneError::Parse { path, line, message } => {
+        SceneError::Parse {
+            path,
+            line,
+            message,
+        } => {
             assert_eq!(path, p);
             assert_eq!(line, 3);
             assert!(message.contains("`x`"), "{message}");
@@ -79,11 +85,19 @@ fn errors_name_file_and_line() {
     let p = dir.path().join("bad.ply");
     std::fs::write(&p, "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n").unwrap();
     let e = TriMesh::load(&p).unwrap_err().to_string();
-    assert!(e.contains("bad.ply:13") && e.contains("out of range"), "{e}");
+    assert!(
+        e.contains("bad.ply:13") && e.contains("out of range"),
+        "{e}"
+    );
     std::fs::write(&p, "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nend_header\n0 0\n").unwrap();
     assert!(TriMesh::load(&p).unwrap_err().to_string().contains("`z`"));
     std::fs::write(&p, "not a mesh").unwrap();
-    assert!(TriMesh::load(&p).unwrap_err().to_string().contains("bad.ply:1"));
+    assert!(
+        TriMesh::load(&p)
+            .unwrap_err()
+            .to_string()
+            .contains("bad.ply:1")
+    );
     assert!(TriMesh::load(&dir.path().join("x.stl")).is_err());
 }
 
@@ -100,7 +114,16 @@ fn non_manifold_mesh_is_a_warning() {
     assert_eq!(read.faces.len(), 13);
     assert_eq!(report.non_manifold_edges, 1);
     assert!(!report.is_closed_manifold());
-    assert!(report.warnings.iter().any(|w| w.contains("non-manifold")), "{report:?}");
+    assert!(
+        report.warnings.iter().any(|w| w.contains("non-manifold")),
+        "{report:?}"
+    );
     // A closed box has no warnings.
-    assert!(SolidBox::new([0.0; 3], [1.0; 3]).mesh().check().warnings.is_empty());
+    assert!(
+        SolidBox::new([0.0; 3], [1.0; 3])
+            .mesh()
+            .check()
+            .warnings
+            .is_empty()
+    );
 }

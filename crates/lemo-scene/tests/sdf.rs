@@ -2,24 +2,24 @@
 //! distances.
 #![allow(clippy::unwrap_used)]
 
-mod common;
-
-use common::{run_python, Rng};
 use glam::DVec3;
-use lemo_io::{read_npy, write_npy, Array};
-use lemo_scene::mesh_sdf::{mesh_sdf, MeshSdfOptions};
-use lemo_scene::scenes::{uv_sphere, SolidBox, SyntheticScene, Layout};
+use lemo_io::{Array, read_npy, write_npy};
+use lemo_scene::mesh_sdf::{MeshSdfOptions, mesh_sdf};
+use lemo_scene::scenes::{Layout, SolidBox, SyntheticScene, uv_sphere};
 use lemo_scene::{SceneError, SdfGrid};
+use lemo_testkit::Rng;
 use tch::{Device, Kind, Tensor};
 
 fn random_grid(rng: &mut Rng) -> SdfGrid {
     let dims = [5, 6, 7];
-    let values = (0..dims[0] * dims[1] * dims[2]).map(|_| rng.uniform(-1.0, 1.0) as f32).collect();
+    let values = (0..dims[0] * dims[1] * dims[2])
+        .map(|_| rng.uniform_in(-1.0, 1.0) as f32)
+        .collect();
     SdfGrid::new([-1.0, 0.5, -0.2], [2.0, 1.7, 3.1], dims, values).unwrap()
 }
 
 #[test]
-fn trilinear_sampling_matches_torch_grid_sample() {
+fn python_trilinear_sampling_matches_torch_grid_sample() {
     let mut rng = Rng(7);
     let grid = random_grid(&mut rng);
     let n = 400;
@@ -28,60 +28,100 @@ fn trilinear_sampling_matches_torch_grid_sample() {
         for a in 0..3 {
             // Mostly inside, some outside the box (border padding).
             let ext = grid.max[a] - grid.min[a];
-            pts.push(rng.uniform(grid.min[a] - 0.2 * ext, grid.max[a] + 0.2 * ext));
+            pts.push(rng.uniform_in(grid.min[a] - 0.2 * ext, grid.max[a] + 0.2 * ext));
         }
     }
-    let weights: Vec<f64> = (0..n).map(|_| rng.uniform(-1.0, 1.0)).collect();
+    let weights: Vec<f64> = (0..n).map(|_| rng.uniform_in(-1.0, 1.0)).collect();
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    write_npy(d.join("grid.npy"), &Array::f32(&grid.dims, grid.values.clone())).unwrap();
-    write_npy(d.join("box.npy"), &Array::f64(&[2, 3], [grid.min, grid.max].concat())).unwrap();
+    write_npy(
+        d.join("grid.npy"),
+        &Array::f32(&grid.dims, grid.values.clone()),
+    )
+    .unwrap();
+    write_npy(
+        d.join("box.npy"),
+        &Array::f64(&[2, 3], [grid.min, grid.max].concat()),
+    )
+    .unwrap();
     write_npy(d.join("points.npy"), &Array::f64(&[n, 3], pts.clone())).unwrap();
     write_npy(d.join("weights.npy"), &Array::f64(&[n], weights.clone())).unwrap();
-    run_python("sdf_grid_sample.py", &[d]);
+    lemo_testkit::run_py_paths(&lemo_testkit::reference_script!("sdf_grid_sample.py"), &[d]);
     let want = read_npy(d.join("values.npy")).unwrap().to_f64().unwrap();
     let want_grad = read_npy(d.join("grad.npy")).unwrap().to_f64().unwrap();
 
     // tch, float64
     let sampler = grid.to_tensor(Device::Cpu, Kind::Double);
-    let p = Tensor::from_slice(&pts).reshape([n as i64, 3]).set_requires_grad(true);
+    let p = Tensor::from_slice(&pts)
+        .reshape([n as i64, 3])
+        .set_requires_grad(true);
     let v = sampler.sample(&p).unwrap();
     assert_eq!(v.size(), vec![n as i64]);
-    (&v * Tensor::from_slice(&weights)).sum(Kind::Double).backward();
+    (&v * Tensor::from_slice(&weights))
+        .sum(Kind::Double)
+        .backward();
     let got: Vec<f64> = Vec::try_from(&v).unwrap();
     let got_grad: Vec<f64> = Vec::try_from(&p.grad().reshape([-1])).unwrap();
     for i in 0..n {
-        assert!((got[i] - want[i]).abs() < 1e-6, "value {i}: {} vs {}", got[i], want[i]);
+        assert!(
+            (got[i] - want[i]).abs() < 1e-6,
+            "value {i}: {} vs {}",
+            got[i],
+            want[i]
+        );
         // pure-Rust sampler
         let r = grid.sample([pts[3 * i], pts[3 * i + 1], pts[3 * i + 2]]);
-        assert!((r - want[i]).abs() < 1e-6, "rust value {i}: {r} vs {}", want[i]);
+        assert!(
+            (r - want[i]).abs() < 1e-6,
+            "rust value {i}: {r} vs {}",
+            want[i]
+        );
     }
     for i in 0..3 * n {
-        assert!((got_grad[i] - want_grad[i]).abs() < 1e-6, "grad {i}: {} vs {}", got_grad[i], want_grad[i]);
+        assert!(
+            (got_grad[i] - want_grad[i]).abs() < 1e-6,
+            "grad {i}: {} vs {}",
+            got_grad[i],
+            want_grad[i]
+        );
     }
     // libtorch's grid_sampler_3d path (used on GPUs) agrees too.
-    let p2 = Tensor::from_slice(&pts).reshape([n as i64, 3]).set_requires_grad(true);
+    let p2 = Tensor::from_slice(&pts)
+        .reshape([n as i64, 3])
+        .set_requires_grad(true);
     let v2 = sampler.sample_grid_sample(&p2).unwrap();
-    (&v2 * Tensor::from_slice(&weights)).sum(Kind::Double).backward();
+    (&v2 * Tensor::from_slice(&weights))
+        .sum(Kind::Double)
+        .backward();
     let got2: Vec<f64> = Vec::try_from(&v2).unwrap();
     let got2_grad: Vec<f64> = Vec::try_from(&p2.grad().reshape([-1])).unwrap();
     for i in 0..n {
         assert!((got2[i] - want[i]).abs() < 1e-6, "grid_sampler value {i}");
     }
     for i in 0..3 * n {
-        assert!((got2_grad[i] - want_grad[i]).abs() < 1e-6, "grid_sampler grad {i}");
+        assert!(
+            (got2_grad[i] - want_grad[i]).abs() < 1e-6,
+            "grid_sampler grad {i}"
+        );
     }
     // The fused penetration sum equals the grid_sample formulation, value and gradient.
-    let p3 = Tensor::from_slice(&pts).reshape([n as i64, 3]).set_requires_grad(true);
+    let p3 = Tensor::from_slice(&pts)
+        .reshape([n as i64, 3])
+        .set_requires_grad(true);
     let pen = sampler.penetration_sum(&p3).unwrap();
     pen.backward();
-    let p4 = Tensor::from_slice(&pts).reshape([n as i64, 3]).set_requires_grad(true);
+    let p4 = Tensor::from_slice(&pts)
+        .reshape([n as i64, 3])
+        .set_requires_grad(true);
     let s4 = sampler.sample_grid_sample(&p4).unwrap();
     let pen4 = -s4.clamp_max(0.0).sum(Kind::Double);
     pen4.backward();
     assert!((pen.double_value(&[]) - pen4.double_value(&[])).abs() < 1e-9);
     assert!(pen.double_value(&[]) > 0.0);
-    let (g3, g4): (Vec<f64>, Vec<f64>) = (Vec::try_from(&p3.grad().reshape([-1])).unwrap(), Vec::try_from(&p4.grad().reshape([-1])).unwrap());
+    let (g3, g4): (Vec<f64>, Vec<f64>) = (
+        Vec::try_from(&p3.grad().reshape([-1])).unwrap(),
+        Vec::try_from(&p4.grad().reshape([-1])).unwrap(),
+    );
     for i in 0..3 * n {
         assert!((g3[i] - g4[i]).abs() < 1e-9, "penetration grad {i}");
     }
@@ -90,7 +130,15 @@ fn trilinear_sampling_matches_torch_grid_sample() {
     assert_eq!(sampler.sample(&pv).unwrap().size(), vec![2, 4]);
     // float32 sampler agrees too (within float32 rounding).
     let s32 = grid.to_tensor(Device::Cpu, Kind::Float);
-    let v32: Vec<f32> = Vec::try_from(&s32.sample(&Tensor::from_slice(&pts).reshape([n as i64, 3]).to_kind(Kind::Float)).unwrap()).unwrap();
+    let v32: Vec<f32> = Vec::try_from(
+        &s32.sample(
+            &Tensor::from_slice(&pts)
+                .reshape([n as i64, 3])
+                .to_kind(Kind::Float),
+        )
+        .unwrap(),
+    )
+    .unwrap();
     for i in 0..n {
         assert!((f64::from(v32[i]) - want[i]).abs() < 1e-5, "f32 value {i}");
     }
@@ -101,7 +149,10 @@ fn trilinear_sampling_matches_torch_grid_sample() {
         if inside {
             let g = grid.gradient(q);
             for a in 0..3 {
-                assert!((g[a] * weights[i] - want_grad[3 * i + a]).abs() < 1e-6, "rust gradient {i}/{a}");
+                assert!(
+                    (g[a] * weights[i] - want_grad[3 * i + a]).abs() < 1e-6,
+                    "rust gradient {i}/{a}"
+                );
             }
         }
     }
@@ -121,32 +172,84 @@ fn samples_sit_at_voxel_positions() {
 fn prox_files_round_trip_and_dim_mismatch_is_an_error() {
     let mut rng = Rng(11);
     let dir = tempfile::tempdir().unwrap();
-    let cube = SdfGrid::new([0.0; 3], [1.0, 2.0, 3.0], [4; 3], (0..64).map(|_| rng.uniform(-1.0, 1.0) as f32).collect()).unwrap();
+    let cube = SdfGrid::new(
+        [0.0; 3],
+        [1.0, 2.0, 3.0],
+        [4; 3],
+        (0..64).map(|_| rng.uniform_in(-1.0, 1.0) as f32).collect(),
+    )
+    .unwrap();
     cube.save_prox(dir.path(), "Room").unwrap();
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("Room.json")).unwrap()).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("Room.json")).unwrap())
+            .unwrap();
     assert_eq!(json["dim"], serde_json::json!(4));
     assert_eq!(SdfGrid::load_prox(dir.path(), "Room").unwrap(), cube);
     // A flat npy (as PROX ships) reads the same.
-    write_npy(dir.path().join("Room_sdf.npy"), &Array::f32(&[64], cube.values.clone())).unwrap();
+    write_npy(
+        dir.path().join("Room_sdf.npy"),
+        &Array::f32(&[64], cube.values.clone()),
+    )
+    .unwrap();
     assert_eq!(SdfGrid::load_prox(dir.path(), "Room").unwrap(), cube);
     // dims disagree
-    write_npy(dir.path().join("Room_sdf.npy"), &Array::f32(&[5, 5, 5], vec![0.0; 125])).unwrap();
+    write_npy(
+        dir.path().join("Room_sdf.npy"),
+        &Array::f32(&[5, 5, 5], vec![0.0; 125]),
+    )
+    .unwrap();
     let err = SdfGrid::load_prox(dir.path(), "Room").unwrap_err();
     assert!(matches!(err, SceneError::DimMismatch { .. }), "{err}");
     let msg = err.to_string();
-    assert!(msg.contains("Room.json") && msg.contains("Room_sdf.npy"), "{msg}");
+    assert!(
+        msg.contains("Room.json") && msg.contains("Room_sdf.npy"),
+        "{msg}"
+    );
     // bad JSON fields
-    std::fs::write(dir.path().join("Room.json"), r#"{"min": [0,0], "max": [1,1,1], "dim": 4}"#).unwrap();
-    let msg = SdfGrid::load_prox(dir.path(), "Room").unwrap_err().to_string();
+    std::fs::write(
+        dir.path().join("Room.json"),
+        r#"{"min": [0,0], "max": [1,1,1], "dim": 4}"#,
+    )
+    .unwrap();
+    let msg = SdfGrid::load_prox(dir.path(), "Room")
+        .unwrap_err()
+        .to_string();
     assert!(msg.contains("Room.json") && msg.contains("`min`"), "{msg}");
-    std::fs::write(dir.path().join("Room.json"), r#"{"min": [0,0,0], "max": [1,1,1]}"#).unwrap();
-    assert!(SdfGrid::load_prox(dir.path(), "Room").unwrap_err().to_string().contains("`dim`"));
+    std::fs::write(
+        dir.path().join("Room.json"),
+        r#"{"min": [0,0,0], "max": [1,1,1]}"#,
+    )
+    .unwrap();
+    assert!(
+        SdfGrid::load_prox(dir.path(), "Room")
+            .unwrap_err()
+            .to_string()
+            .contains("`dim`")
+    );
     // NaN in the values
-    std::fs::write(dir.path().join("Room.json"), r#"{"min": [0,0,0], "max": [1,1,1], "dim": 2}"#).unwrap();
-    write_npy(dir.path().join("Room_sdf.npy"), &Array::f32(&[8], vec![0.0, 1.0, f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0])).unwrap();
-    assert!(SdfGrid::load_prox(dir.path(), "Room").unwrap_err().to_string().contains("non-finite"));
+    std::fs::write(
+        dir.path().join("Room.json"),
+        r#"{"min": [0,0,0], "max": [1,1,1], "dim": 2}"#,
+    )
+    .unwrap();
+    write_npy(
+        dir.path().join("Room_sdf.npy"),
+        &Array::f32(&[8], vec![0.0, 1.0, f32::NAN, 0.0, 0.0, 0.0, 0.0, 0.0]),
+    )
+    .unwrap();
+    assert!(
+        SdfGrid::load_prox(dir.path(), "Room")
+            .unwrap_err()
+            .to_string()
+            .contains("non-finite")
+    );
     // missing file
-    assert!(SdfGrid::load_prox(dir.path(), "Nope").unwrap_err().to_string().contains("Nope.json"));
+    assert!(
+        SdfGrid::load_prox(dir.path(), "Nope")
+            .unwrap_err()
+            .to_string()
+            .contains("Nope.json")
+    );
 }
 
 fn max_error(grid: &SdfGrid, exact: impl Fn(DVec3) -> f64) -> (f64, usize) {
@@ -173,7 +276,14 @@ fn box_mesh_sdf_equals_analytic_distance() {
     // Box faces fall exactly on grid planes: the jittered rays must still get the sign right.
     let b = SolidBox::new([-0.5, -0.3, -0.2], [0.5, 0.3, 0.4]);
     let dims = [33, 29, 31];
-    let grid = mesh_sdf(&b.mesh(), [-1.0, -0.8, -0.7], [1.0, 0.8, 0.8], dims, MeshSdfOptions { threads: 2 }).unwrap();
+    let grid = mesh_sdf(
+        &b.mesh(),
+        [-1.0, -0.8, -0.7],
+        [1.0, 0.8, 0.8],
+        dims,
+        MeshSdfOptions { threads: 2 },
+    )
+    .unwrap();
     let voxel = grid.spacing().iter().cloned().fold(f64::INFINITY, f64::min);
     let (worst, sign_errors) = max_error(&grid, |p| b.sdf(p));
     assert_eq!(sign_errors, 0);
@@ -188,7 +298,14 @@ fn sphere_mesh_sdf_equals_analytic_distance_within_one_voxel() {
     let report = mesh.check();
     assert!(report.is_closed_manifold(), "{report:?}");
     let dims = [40; 3];
-    let grid = mesh_sdf(&mesh, [-0.9, -1.2, -0.7], [1.1, 0.8, 1.3], dims, MeshSdfOptions { threads: 2 }).unwrap();
+    let grid = mesh_sdf(
+        &mesh,
+        [-0.9, -1.2, -0.7],
+        [1.1, 0.8, 1.3],
+        dims,
+        MeshSdfOptions { threads: 2 },
+    )
+    .unwrap();
     let voxel = grid.spacing()[0];
     let cc = DVec3::from_array(c);
     let (worst, sign_errors) = max_error(&grid, |p| (p - cc).length() - r);
@@ -197,7 +314,14 @@ fn sphere_mesh_sdf_equals_analytic_distance_within_one_voxel() {
     // The tessellation error of the sphere is what remains: small against the voxel.
     assert!(worst < 0.01, "max error {worst}");
     // One thread gives the same grid.
-    let g1 = mesh_sdf(&mesh, [-0.9, -1.2, -0.7], [1.1, 0.8, 1.3], dims, MeshSdfOptions { threads: 1 }).unwrap();
+    let g1 = mesh_sdf(
+        &mesh,
+        [-0.9, -1.2, -0.7],
+        [1.1, 0.8, 1.3],
+        dims,
+        MeshSdfOptions { threads: 1 },
+    )
+    .unwrap();
     assert_eq!(g1, grid);
 }
 
@@ -208,7 +332,14 @@ fn overlapping_parts_are_inside_once() {
     let b = SolidBox::new([-0.2, -0.3, -0.3], [0.5, 0.3, 0.3]);
     let mut mesh = a.mesh();
     mesh.append(&b.mesh());
-    let grid = mesh_sdf(&mesh, [-1.0; 3], [1.0; 3], [21; 3], MeshSdfOptions::default()).unwrap();
+    let grid = mesh_sdf(
+        &mesh,
+        [-1.0; 3],
+        [1.0; 3],
+        [21; 3],
+        MeshSdfOptions::default(),
+    )
+    .unwrap();
     for i in 0..21 {
         for j in 0..21 {
             for k in 0..21 {
@@ -219,7 +350,10 @@ fn overlapping_parts_are_inside_once() {
                     assert_eq!(got < 0.0, exact < 0.0, "sign at {p}");
                 }
                 if exact > 0.0 {
-                    assert!((got - exact).abs() < 1e-5, "outside distance at {p}: {got} vs {exact}");
+                    assert!(
+                        (got - exact).abs() < 1e-5,
+                        "outside distance at {p}: {got} vs {exact}"
+                    );
                 }
             }
         }
@@ -247,5 +381,10 @@ fn synthetic_scenes_build_with_consistent_mesh_and_grid() {
         assert!(scene.sdf(DVec3::new(0.0, 0.0, -0.05)) < 0.0);
         assert!(scene.sdf(DVec3::new(0.0, 0.0, 0.05)) > 0.0);
     }
-    assert!(SyntheticScene::build("castle", &Layout::default()).unwrap_err().to_string().contains("castle"));
+    assert!(
+        SyntheticScene::build("castle", &Layout::default())
+            .unwrap_err()
+            .to_string()
+            .contains("castle")
+    );
 }

@@ -1,39 +1,47 @@
-//! Vertex sets: the Anny fixtures, and the built-in SMPL-X foot lists against LEMO's masks resolved
-//! in CPython set order (when the shared LEMO data is present).
+//! Vertex sets: the Anny fixtures, and the built-in SMPL-X foot lists against LEMO's masks
+//! (vendored in fixtures/lemo) resolved in CPython set order.
 #![allow(clippy::unwrap_used)]
 
-use std::path::Path;
-
-use lemo_scene::segments::{load_segment, ContactVertexSets, SMPLX_FOOT_PARTS};
+use lemo_scene::segments::{ContactVertexSets, SMPLX_FOOT_PARTS, load_segment};
 
 #[test]
 fn anny_fixture_sets() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/anny");
-    let s = ContactVertexSets::load(&root.join("body_segments"), Some(&root.join("foot_verts")), 13718).unwrap();
-    let legs = load_segment(&root.join("body_segments/L_Leg.json"), 13718).unwrap().len()
-        + load_segment(&root.join("body_segments/R_Leg.json"), 13718).unwrap().len()
-        + load_segment(&root.join("body_segments/gluteus.json"), 13718).unwrap().len();
+    let root = lemo_testkit::fixtures().join("anny");
+    let s = ContactVertexSets::load(
+        &root.join("body_segments"),
+        Some(&root.join("foot_verts")),
+        13718,
+    )
+    .unwrap();
+    let legs = load_segment(&root.join("body_segments/L_Leg.json"), 13718)
+        .unwrap()
+        .len()
+        + load_segment(&root.join("body_segments/R_Leg.json"), 13718)
+            .unwrap()
+            .len()
+        + load_segment(&root.join("body_segments/gluteus.json"), 13718)
+            .unwrap()
+            .len();
     assert!(s.friction.len() <= legs && !s.friction.is_empty());
     assert!(s.friction.windows(2).all(|w| w[0] < w[1]));
     assert!(s.contact.len() >= s.friction.len());
     assert_eq!(s.foot_parts.len(), 4);
     assert!(s.foot_parts.iter().all(|p| !p.is_empty()));
     // Ids are checked against the model size; SMPL-X lists need a SMPL-X model.
-    assert!(load_segment(&root.join("body_segments/L_Leg.json"), 100).unwrap_err().to_string().contains("outside"));
+    assert!(
+        load_segment(&root.join("body_segments/L_Leg.json"), 100)
+            .unwrap_err()
+            .to_string()
+            .contains("outside")
+    );
     assert!(ContactVertexSets::load(&root.join("body_segments"), None, 13718).is_err());
 }
 
 #[test]
-fn smplx_foot_lists_match_lemo_masks_in_cpython_set_order() {
-    let lemo = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/lemo");
-    let Ok(python) = std::env::var("LEMO_PYTHON") else {
-        panic!("LEMO_PYTHON is not set: reference tests need the set-up venv's Python");
-    };
+fn python_smplx_foot_lists_match_lemo_masks_in_cpython_set_order() {
+    let lemo = lemo_testkit::lemo_fixtures();
+    let python = lemo_testkit::python().unwrap();
     assert_eq!(SMPLX_FOOT_PARTS.map(|p| p.len()), [32, 34, 57, 49]);
-    if !lemo.join("foot_verts_id").is_dir() {
-        eprintln!("skipping the CPython-order check: {} not found", lemo.display());
-        return;
-    }
     let code = r#"
 import json, sys, numpy as np
 d = sys.argv[1]
@@ -45,8 +53,17 @@ for side, leg in (("left", "L_Leg"), ("right", "R_Leg")):
         res[f"{side}_{part}"] = sorted(int(x) for x in s[m])
 print(json.dumps([res["left_heel"], res["right_heel"], res["left_toe"], res["right_toe"]]))
 "#;
-    let out = std::process::Command::new(python).arg("-c").arg(code).arg(&lemo).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = std::process::Command::new(python)
+        .arg("-c")
+        .arg(code)
+        .arg(&lemo)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let want: Vec<Vec<i64>> = serde_json::from_slice(&out.stdout).unwrap();
     for (k, w) in want.iter().enumerate() {
         assert_eq!(&SMPLX_FOOT_PARTS[k].to_vec(), w, "part {k}");

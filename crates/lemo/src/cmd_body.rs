@@ -4,6 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use clap::{Args, Subcommand, ValueEnum};
+
+use crate::args::DeviceArg;
 use lemo_body::{BodyModel, BodyParams, LoadOptions};
 use lemo_io::{Array, Npz, NpzWriter};
 use tch::{Device, Kind, Tensor};
@@ -49,9 +51,9 @@ pub struct EvalArgs {
     /// Arithmetic precision.
     #[arg(long, value_enum, default_value = "f32")]
     precision: Precision,
-    /// cpu or cuda.
-    #[arg(long, default_value = "cpu")]
-    device: String,
+    /// Where libtorch computes.
+    #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
+    device: DeviceArg,
 }
 
 #[derive(Args, Debug)]
@@ -80,29 +82,17 @@ pub struct BenchArgs {
 }
 
 pub const PARAM_NAMES: [&str; 10] = [
-    "betas", "expression", "global_orient", "body_pose", "jaw_pose", "leye_pose", "reye_pose", "left_hand_pose", "right_hand_pose", "transl",
+    "betas",
+    "expression",
+    "global_orient",
+    "body_pose",
+    "jaw_pose",
+    "leye_pose",
+    "reye_pose",
+    "left_hand_pose",
+    "right_hand_pose",
+    "transl",
 ];
-
-/// `cpu`, `cuda` or `cuda:N`.
-pub fn parse_device(s: &str) -> anyhow::Result<Device> {
-    match s {
-        "cpu" => Ok(Device::Cpu),
-        "cuda" => {
-            if !tch::Cuda::is_available() {
-                bail!("--device cuda: no CUDA device is available (libtorch sees {} devices)", tch::Cuda::device_count());
-            }
-            Ok(Device::Cuda(0))
-        }
-        s if s.starts_with("cuda:") => {
-            let n: usize = s[5..].parse().with_context(|| format!("--device {s}: expected cuda:N"))?;
-            if n as i64 >= tch::Cuda::device_count() {
-                bail!("--device {s}: only {} CUDA devices are available", tch::Cuda::device_count());
-            }
-            Ok(Device::Cuda(n))
-        }
-        other => bail!("--device {other}: expected cpu, cuda or cuda:N"),
-    }
-}
 
 pub fn run(cmd: BodyCmd) -> anyhow::Result<()> {
     match cmd {
@@ -130,10 +120,18 @@ fn eval(a: EvalArgs) -> anyhow::Result<()> {
         Precision::F32 => Kind::Float,
         Precision::F64 => Kind::Double,
     };
-    let device = parse_device(&a.device)?;
+    let device = a.device.device()?;
     let npz = Npz::open(&a.params)?;
-    if let Some(unknown) = npz.keys().chain(npz.skipped.iter().map(String::as_str)).find(|k| !PARAM_NAMES.contains(k)) {
-        bail!("{}: unknown parameter `{unknown}` (expected any of {})", a.params.display(), PARAM_NAMES.join(", "));
+    if let Some(unknown) = npz
+        .keys()
+        .chain(npz.skipped.iter().map(String::as_str))
+        .find(|k| !PARAM_NAMES.contains(k))
+    {
+        bail!(
+            "{}: unknown parameter `{unknown}` (expected any of {})",
+            a.params.display(),
+            PARAM_NAMES.join(", ")
+        );
     }
     // as many shape / expression coefficients as given (the model checks them against the file)
     let width = |key: &str| npz.get(key).ok().and_then(|t| t.shape.get(1).copied());
@@ -152,7 +150,12 @@ fn eval(a: EvalArgs) -> anyhow::Result<()> {
         }
         let (shape, data) = npz.f64(name, &[lemo_io::Dim::Any, lemo_io::Dim::Any])?;
         let shape: Vec<i64> = shape.iter().map(|&d| d as i64).collect();
-        Ok(Some(Tensor::from_slice(&data).reshape(shape).to_kind(kind).to_device(device)))
+        Ok(Some(
+            Tensor::from_slice(&data)
+                .reshape(shape)
+                .to_kind(kind)
+                .to_device(device),
+        ))
     };
     let params = BodyParams {
         betas: get("betas")?,
@@ -166,14 +169,21 @@ fn eval(a: EvalArgs) -> anyhow::Result<()> {
         right_hand_pose: get("right_hand_pose")?,
         transl: get("transl")?,
     };
-    let out = tch::no_grad(|| model.forward(&params)).with_context(|| format!("{}", a.params.display()))?;
+    let out = tch::no_grad(|| model.forward(&params))
+        .with_context(|| format!("{}", a.params.display()))?;
     let to_array = |t: &Tensor| -> anyhow::Result<Array> {
         let shape: Vec<usize> = t.size().iter().map(|&d| d as usize).collect();
-        let data = Vec::<f32>::try_from(t.to_kind(Kind::Float).to_device(Device::Cpu).contiguous().reshape([-1]))?;
+        let data = Vec::<f32>::try_from(
+            t.to_kind(Kind::Float)
+                .to_device(Device::Cpu)
+                .contiguous()
+                .reshape([-1]),
+        )?;
         Ok(Array::f32(&shape, data))
     };
     let mut w = NpzWriter::new();
-    w.add("vertices", to_array(&out.vertices)?).add("joints", to_array(&out.joints)?);
+    w.add("vertices", to_array(&out.vertices)?)
+        .add("joints", to_array(&out.joints)?);
     w.write(&a.out)?;
     tracing::info!(vertices = ?out.vertices.size(), joints = ?out.joints.size(), out = %a.out.display(), "wrote");
     Ok(())
@@ -187,15 +197,30 @@ fn bench(a: BenchArgs) -> anyhow::Result<()> {
         Precision::F32 => Kind::Float,
         Precision::F64 => Kind::Double,
     };
-    let opts = LoadOptions { kind, num_betas: Some(a.num_betas), flat_hand_mean: true, ..LoadOptions::default() };
+    let opts = LoadOptions {
+        kind,
+        num_betas: Some(a.num_betas),
+        flat_hand_mean: true,
+        ..LoadOptions::default()
+    };
     let model = BodyModel::load(&a.model, &opts)?;
     tch::manual_seed(0);
     let o = (kind, Device::Cpu);
     let b = a.batch;
     let betas = (Tensor::randn([b, a.num_betas as i64], o) * 0.5).set_requires_grad(!a.fixed_shape);
     let pose = |n: i64, s: f64| (Tensor::randn([b, n], o) * s).set_requires_grad(true);
-    let (go, bp, lh, rh, tr) = (pose(3, 0.5), pose(63, 0.3), pose(45, 0.2), pose(45, 0.2), pose(3, 1.0));
-    let cached = if a.fixed_shape { Some(tch::no_grad(|| model.shape(Some(&betas), None))?) } else { None };
+    let (go, bp, lh, rh, tr) = (
+        pose(3, 0.5),
+        pose(63, 0.3),
+        pose(45, 0.2),
+        pose(45, 0.2),
+        pose(3, 1.0),
+    );
+    let cached = if a.fixed_shape {
+        Some(tch::no_grad(|| model.shape(Some(&betas), None))?)
+    } else {
+        None
+    };
     let step = || -> anyhow::Result<()> {
         let params = BodyParams {
             betas: Some(betas.shallow_clone()),

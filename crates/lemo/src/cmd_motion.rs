@@ -46,10 +46,15 @@ pub struct ImportArgs {
 pub fn run(cmd: MotionCmd) -> anyhow::Result<()> {
     match cmd {
         MotionCmd::Import(a) => {
-            let opts = ImportOptions { bvh_metres_per_unit: a.bvh_unit_m, amc_fps: a.amc_fps, out_fps: (a.fps != 0.0).then_some(a.fps) };
+            let opts = ImportOptions {
+                bvh_metres_per_unit: a.bvh_unit_m,
+                amc_fps: a.amc_fps,
+                out_fps: (a.fps != 0.0).then_some(a.fps),
+            };
             let r = import_cmu(&a.from, a.amc.as_deref(), &a.model, &opts)?;
             write_smplx_g(&a.out, &r.motion)?;
-            let mean_err = r.bone_error_rad.iter().sum::<f64>() / r.bone_error_rad.len().max(1) as f64;
+            let mean_err =
+                r.bone_error_rad.iter().sum::<f64>() / r.bone_error_rad.len().max(1) as f64;
             println!(
                 "{}",
                 serde_json::json!({
@@ -75,7 +80,7 @@ pub fn run(cmd: MotionCmd) -> anyhow::Result<()> {
                     "seconds": m.num_frames() as f64 / m.fps,
                     "gender": m.gender.as_str(),
                     "num_betas": m.betas.len(),
-                    "up": format!("{:?}", m.up),
+                    "up": m.up.as_str(),
                 })
             );
             Ok(())

@@ -3,16 +3,18 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, bail};
-use clap::{Args, Subcommand, ValueEnum};
+use clap::{Args, Subcommand};
+
+use crate::args::DeviceArg;
 use lemo_prior::energy::SmoothEnergy;
 use lemo_prior::train::{Dataset, MaskPool, PriorKind, RunDir, TrainConfig};
-use tch::{Device, Kind, Tensor};
+use tch::{Kind, Tensor};
 
 #[derive(Subcommand, Debug)]
 pub enum PriorCmd {
-    /// E_smooth of one motion (LEMO §4.5): prints {"e_smooth": …}.
+    /// E_smooth of one motion (docs/method.md §4.1): prints {"e_smooth": …}.
     SmoothEnergy(SmoothEnergyArgs),
-    /// Train a prior (LEMO §3) on an .npz of built clip images (keys `train`, `test`).
+    /// Train a prior (docs/method.md §4.4) on an .npz of built clip images (keys `train`, `test`).
     Train(TrainArgs),
     /// Build training data from motions: for smooth / infill, LEMO's 4 s / 30 fps clips posed on
     /// a body model, markers read off the mesh, `global_markers` / `local_markers_4chan` images
@@ -33,7 +35,7 @@ pub enum PriorCmd {
 pub struct EvaluateArgs {
     /// smooth or infill.
     #[arg(value_enum)]
-    pub kind: KindArg,
+    pub kind: PriorKind,
     /// Weight files (.safetensors / .npz).
     #[arg(long, required = true)]
     pub weights: Vec<PathBuf>,
@@ -73,7 +75,7 @@ pub struct ExportArgs {
 pub struct DatasetArgs {
     /// smooth or infill.
     #[arg(value_enum)]
-    pub kind: KindArg,
+    pub kind: PriorKind,
     /// Motion files (AMASS SMPL-X G or SMPL+H G .npz, Z-up).
     #[arg(long, required = true, num_args = 1..)]
     pub motion: Vec<PathBuf>,
@@ -115,37 +117,10 @@ pub struct SmoothEnergyArgs {
     pub device: DeviceArg,
 }
 
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum KindArg {
-    Smooth,
-    Infill,
-    Pose,
-}
-
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub enum DeviceArg {
-    Cpu,
-    Cuda,
-}
-
-impl DeviceArg {
-    fn device(self) -> anyhow::Result<Device> {
-        match self {
-            DeviceArg::Cpu => Ok(Device::Cpu),
-            DeviceArg::Cuda => {
-                if !tch::Cuda::is_available() {
-                    bail!("--device cuda: no CUDA device is available to libtorch");
-                }
-                Ok(Device::Cuda(0))
-            }
-        }
-    }
-}
-
 #[derive(Args, Debug)]
 pub struct TrainArgs {
     #[arg(value_enum)]
-    pub kind: KindArg,
+    pub kind: PriorKind,
     /// .npz with `train` and `test` arrays: smooth [N,1,243,T] normalised global_markers;
     /// infill [N,4,208,W] normalised local_markers_4chan; pose [N,63] axis-angle body poses.
     #[arg(long)]
@@ -191,7 +166,9 @@ pub struct TrainArgs {
 
 fn read_f64(path: &PathBuf) -> anyhow::Result<Tensor> {
     let arr = lemo_io::read_npy(path)?;
-    let v = arr.to_f64().with_context(|| format!("{}: not a numeric array", path.display()))?;
+    let v = arr
+        .to_f64()
+        .with_context(|| format!("{}: not a numeric array", path.display()))?;
     lemo_io::check_finite(path, "arr_0", &v)?;
     let shape: Vec<i64> = arr.shape.iter().map(|&s| s as i64).collect();
     Ok(Tensor::from_slice(&v).reshape(&shape[..]))
@@ -206,12 +183,31 @@ pub fn run(cmd: PriorCmd) -> anyhow::Result<()> {
             let tensors: std::collections::BTreeMap<String, tch::Tensor> = nt
                 .tensors
                 .iter()
-                .map(|(k, t)| (k.clone(), if a.half && t.is_floating_point() { t.to_kind(Kind::Half) } else { t.shallow_clone() }))
+                .map(|(k, t)| {
+                    (
+                        k.clone(),
+                        if a.half && t.is_floating_point() {
+                            t.to_kind(Kind::Half)
+                        } else {
+                            t.shallow_clone()
+                        },
+                    )
+                })
                 .collect();
             let mut meta = nt.metadata.clone();
-            meta.insert("exported_from".into(), a.weights.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(";"));
+            meta.insert(
+                "exported_from".into(),
+                a.weights
+                    .iter()
+                    .map(|p| p.display().to_string())
+                    .collect::<Vec<_>>()
+                    .join(";"),
+            );
             lemo_prior::checkpoint::save_safetensors(&a.out, &tensors, &meta)?;
-            println!("{}", serde_json::json!({"out": a.out.display().to_string(), "tensors": tensors.len(), "half": a.half}));
+            println!(
+                "{}",
+                serde_json::json!({"out": a.out.display().to_string(), "tensors": tensors.len(), "half": a.half})
+            );
             Ok(())
         }
         PriorCmd::SmoothEnergy(a) => {
@@ -219,17 +215,21 @@ pub fn run(cmd: PriorCmd) -> anyhow::Result<()> {
             let energy = SmoothEnergy::load(&a.weights, &a.stats, device)?;
             let markers = read_f64(&a.markers)?.to_device(device);
             let joints = read_f64(&a.joints)?.to_device(device);
-            let e = tch::no_grad(|| energy.energy(&markers, &joints))
-                .with_context(|| format!("markers {} / joints {}", a.markers.display(), a.joints.display()))?;
-            println!("{}", serde_json::json!({ "e_smooth": e.to_kind(Kind::Double).double_value(&[]) }));
+            let e = tch::no_grad(|| energy.energy(&markers, &joints)).with_context(|| {
+                format!(
+                    "markers {} / joints {}",
+                    a.markers.display(),
+                    a.joints.display()
+                )
+            })?;
+            println!(
+                "{}",
+                serde_json::json!({ "e_smooth": e.to_kind(Kind::Double).double_value(&[]) })
+            );
             Ok(())
         }
         PriorCmd::Train(a) => {
-            let kind = match a.kind {
-                KindArg::Smooth => PriorKind::Smooth,
-                KindArg::Infill => PriorKind::Infill,
-                KindArg::Pose => PriorKind::Pose,
-            };
+            let kind = a.kind;
             let mut cfg = TrainConfig::lemo(kind);
             cfg.epochs = a.epochs;
             cfg.max_steps = a.max_steps;
@@ -247,10 +247,24 @@ pub fn run(cmd: PriorCmd) -> anyhow::Result<()> {
             cfg.validate()?;
             let device = a.device.device()?;
             let data = Dataset::load(&a.data, kind)?;
-            let masks = a.masks.as_deref().map(MaskPool::load_dir).transpose()?;
+            let masks = a.masks.as_deref().map(MaskPool::load).transpose()?;
             let run = RunDir { dir: a.out.clone() };
-            let s = lemo_prior::train::train(&cfg, &data, masks.as_ref(), &run, device, a.resume, !a.quiet)?;
-            let obj = |v: &[(&str, f64)]| serde_json::Value::Object(v.iter().map(|(k, x)| (k.to_string(), serde_json::json!(x))).collect());
+            let s = lemo_prior::train::train(
+                &cfg,
+                &data,
+                masks.as_ref(),
+                &run,
+                device,
+                a.resume,
+                !a.quiet,
+            )?;
+            let obj = |v: &[(&str, f64)]| {
+                serde_json::Value::Object(
+                    v.iter()
+                        .map(|(k, x)| (k.to_string(), serde_json::json!(x)))
+                        .collect(),
+                )
+            };
             println!(
                 "{}",
                 serde_json::json!({
@@ -265,129 +279,20 @@ pub fn run(cmd: PriorCmd) -> anyhow::Result<()> {
 }
 
 fn dataset(a: DatasetArgs) -> anyhow::Result<()> {
-    use lemo_motion::repr::{self, Facing, GlobalMarkerStats, LocalMarkerStats};
-    let want = match a.kind {
-        KindArg::Smooth => 81,
-        KindArg::Infill => 67,
-        KindArg::Pose => return pose_dataset(&a),
+    if a.kind != PriorKind::Pose && a.markers.is_none() {
+        bail!("--markers is required for smooth and infill");
+    }
+    let spec = lemo_prior::dataset::DatasetSpec {
+        kind: a.kind,
+        motions: a.motion,
+        model: a.model,
+        markers: a.markers,
+        out: a.out,
+        test_clips: a.test_clips,
+        stride: a.stride,
     };
-    let opts = lemo_body::LoadOptions { kind: Kind::Double, flat_hand_mean: true, ..lemo_body::LoadOptions::default() };
-    let model = lemo_body::BodyModel::load(&a.model, &opts)?;
-    let markers = a.markers.as_ref().context("--markers is required for smooth and infill")?;
-    let set = lemo_body::MarkerSet::load(markers, model.num_vertices())?;
-    if set.len() != want {
-        bail!("{}: {} markers, the {:?} prior needs {want}", markers.display(), set.len(), a.kind);
-    }
-    const CLIP: usize = lemo_motion::clips::CLIP_FRAMES;
-    if a.stride == 0 || !CLIP.is_multiple_of(a.stride) {
-        bail!("--stride {}: must be a divisor of {CLIP} (frames at 30 fps)", a.stride);
-    }
-    // (file, start frame, clip): the last `test_clips` non-overlapping clips of the last file are
-    // the test split; training clips overlapping them are dropped
-    let mut clips = Vec::new();
-    for (fi, path) in a.motion.iter().enumerate() {
-        let m = lemo_motion::amass::read_amass(path)?;
-        if m.up != lemo_motion::UpAxis::Z {
-            bail!("{}: expected a Z-up motion (AMASS convention)", path.display());
-        }
-        for (start, clip) in lemo_motion::clips::strided_clips(&m, a.stride).with_context(|| path.display().to_string())? {
-            clips.push((fi, start, clip));
-        }
-    }
-    let last = a.motion.len() - 1;
-    let mut test_starts: Vec<usize> = clips.iter().filter(|(f, s, _)| *f == last && s % CLIP == 0).map(|(_, s, _)| *s).collect();
-    if test_starts.len() < a.test_clips || clips.len() <= a.test_clips {
-        bail!(
-            "{} clips of {CLIP} frames in the motions ({} non-overlapping in the last one, {}): more than --test-clips {} are needed, and that many in the last file",
-            clips.len(),
-            test_starts.len(),
-            a.motion[last].display(),
-            a.test_clips
-        );
-    }
-    test_starts.drain(..test_starts.len() - a.test_clips);
-    let overlaps_test = |f: usize, s: usize| f == last && test_starts.iter().any(|&t| s < t + CLIP && t < s + CLIP);
-    let mut posed = Vec::new();
-    let mut test = Vec::new();
-    for (f, s, clip) in &clips {
-        if f == &last && test_starts.contains(s) {
-            test.push(lemo_motion::posed::pose_motion(&model, &set, clip)?);
-        } else if !overlaps_test(*f, *s) {
-            posed.push(lemo_motion::posed::pose_motion(&model, &set, clip)?);
-        }
-    }
-    let n_train = posed.len();
-    posed.extend(test);
-    let stats_path = a.out.with_file_name(format!("{}_stats.npz", a.out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()));
-    let images: Vec<lemo_io::Array> = match a.kind {
-        KindArg::Smooth => {
-            // canonical positions do not depend on the statistics: build once with neutral ones
-            let neutral = GlobalMarkerStats { xmean: vec![0.0; 3 * want], xstd: vec![1.0; 3 * want] };
-            let reprs = posed.iter().map(|p| repr::global_markers(&p.markers, p.hips0[0], p.hips0[1], &neutral)).collect::<Result<Vec<_>, _>>()?;
-            let stats = GlobalMarkerStats::compute(&reprs[..n_train])?;
-            stats.save(&stats_path)?;
-            reprs
-                .iter()
-                .map(|r| {
-                    let x = r.normalised(&stats); // [T, 243] frame-major → [1, 243, T]
-                    let (t, d) = (x.len() / (3 * want), 3 * want);
-                    let data: Vec<f64> = (0..d).flat_map(|k| (0..t).map(move |f| (f, k))).map(|(f, k)| x[f * d + k]).collect();
-                    lemo_io::Array::f32(&[1, d, t], data.iter().map(|&v| v as f32).collect())
-                })
-                .collect()
-        }
-        _ => {
-            let reprs = posed
-                .iter()
-                .map(|p| repr::local_markers_4chan(&p.pelvis, &p.markers, p.hips0[0], p.hips0[1], Facing::LEMO_TRAINING))
-                .collect::<Result<Vec<_>, _>>()?;
-            let refs: Vec<_> = reprs[..n_train].iter().collect();
-            let stats = LocalMarkerStats::compute(&refs)?;
-            stats.save(&stats_path)?;
-            reprs
-                .iter()
-                .map(|r| {
-                    let img = r.normalised(&stats);
-                    lemo_io::Array::f32(&[img.channels, img.rows, img.cols], img.data.iter().map(|&v| v as f32).collect())
-                })
-                .collect()
-        }
-    };
-    let stack = |items: &[lemo_io::Array]| -> lemo_io::Array {
-        let mut shape = vec![items.len()];
-        shape.extend(&items[0].shape);
-        let data: Vec<f32> = items.iter().flat_map(|a| match &a.data {
-            lemo_io::Data::F32(v) => v.clone(),
-            _ => Vec::new(),
-        }).collect();
-        lemo_io::Array::f32(&shape, data)
-    };
-    let mut w = lemo_io::NpzWriter::new();
-    w.add("train", stack(&images[..n_train])).add("test", stack(&images[n_train..]));
-    w.write(&a.out)?;
-    let info = serde_json::json!({"out": a.out.display().to_string(), "stats": stats_path.display().to_string(),
-        "train_clips": n_train, "test_clips": a.test_clips, "shape": images[0].shape});
-    println!("{info}");
-    Ok(())
-}
-
-/// Body poses [N, 63] of every frame; the last motion file is the test split.
-fn pose_dataset(a: &DatasetArgs) -> anyhow::Result<()> {
-    if a.motion.len() < 2 {
-        bail!("prior dataset pose: at least two motion files are needed (the last one is the test split)");
-    }
-    let mut train = Vec::new();
-    let mut test = Vec::new();
-    for (i, path) in a.motion.iter().enumerate() {
-        let m = lemo_motion::amass::read_amass(path)?;
-        let dst = if i + 1 == a.motion.len() { &mut test } else { &mut train };
-        dst.extend(m.body_pose.iter().map(|&x| x as f32));
-    }
-    let mut w = lemo_io::NpzWriter::new();
-    let (n_train, n_test) = (train.len() / 63, test.len() / 63);
-    w.add("train", lemo_io::Array::f32(&[n_train, 63], train)).add("test", lemo_io::Array::f32(&[n_test, 63], test));
-    w.write(&a.out)?;
-    println!("{}", serde_json::json!({"out": a.out.display().to_string(), "train_poses": n_train, "test_poses": n_test}));
+    let summary = lemo_prior::dataset::build(&spec)?;
+    println!("{}", serde_json::to_string(&summary)?);
     Ok(())
 }
 
@@ -395,25 +300,38 @@ fn evaluate(a: EvaluateArgs) -> anyhow::Result<()> {
     use lemo_prior::train::{Dataset, MaskPool, PriorKind};
     let mut vs = tch::nn::VarStore::new(tch::Device::Cpu);
     let out = match a.kind {
-        KindArg::Infill => {
+        PriorKind::Infill => {
             let ds = Dataset::load(&a.data, PriorKind::Infill)?;
             let net = lemo_prior::nets::InfillAe::new(&vs.root());
             lemo_prior::checkpoint::load_var_store(&mut vs, &a.weights, "infilling prior")?;
             let stats = lemo_motion::repr::LocalMarkerStats::load(&a.stats)?;
-            let masks = MaskPool::load_dir(a.masks.as_ref().context("--masks is required for infill")?)?;
-            let r = lemo_prior::eval::infill_vs_linear(&net, &ds.test, &masks, a.draws, a.seed, &stats.xstd_local[3..204])?;
+            let masks =
+                MaskPool::load(a.masks.as_ref().context("--masks is required for infill")?)?;
+            let r = lemo_prior::eval::infill_vs_linear(
+                &net,
+                &ds.test,
+                &masks,
+                a.draws,
+                a.seed,
+                &stats.xstd_local[3..204],
+            )?;
             serde_json::to_value(r)?
         }
-        KindArg::Smooth => {
+        PriorKind::Smooth => {
             let ds = Dataset::load(&a.data, PriorKind::Smooth)?;
             let prior = lemo_prior::nets::SmoothPrior::new(&vs.root(), 64)?;
             lemo_prior::checkpoint::load_var_store(&mut vs, &a.weights, "smoothness prior")?;
             let stats = lemo_motion::repr::GlobalMarkerStats::load(&a.stats)?;
             let xstd = stats.xstd.iter().sum::<f64>() / stats.xstd.len() as f64;
-            let r = lemo_prior::eval::smooth_real_vs_jittered(&prior, &ds.test, a.jitter_m / xstd, a.seed as i64)?;
+            let r = lemo_prior::eval::smooth_real_vs_jittered(
+                &prior,
+                &ds.test,
+                a.jitter_m / xstd,
+                a.seed as i64,
+            )?;
             serde_json::to_value(r)?
         }
-        KindArg::Pose => bail!("evaluate: smooth or infill"),
+        PriorKind::Pose => bail!("evaluate: smooth or infill"),
     };
     println!("{out}");
     Ok(())

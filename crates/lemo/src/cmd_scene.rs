@@ -5,11 +5,11 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::{Args, Subcommand};
-use lemo_scene::mesh_sdf::{mesh_sdf, padded_bounds, MeshSdfOptions};
+use lemo_scene::TriMesh;
+use lemo_scene::mesh_sdf::{MeshSdfOptions, mesh_sdf, padded_bounds};
 use lemo_scene::prox::ProxRecording;
 use lemo_scene::scenes::{Layout, SyntheticScene};
-use lemo_scene::synth::{synthesize, SceneSource, SynthOptions};
-use lemo_scene::TriMesh;
+use lemo_synth::{SceneSource, SynthOptions, synthesize};
 use serde_json::json;
 
 /// The top-level commands of this module (flattened into `lemo`'s command list).
@@ -99,9 +99,7 @@ pub enum SceneCmd {
         dim: usize,
     },
     /// Open a PROX recording folder (<BASE>/recordings/<rec>) and print a JSON summary.
-    Info {
-        recording: PathBuf,
-    },
+    Info { recording: PathBuf },
 }
 
 pub fn run(cmd: SceneCmds) -> anyhow::Result<()> {
@@ -118,7 +116,11 @@ pub fn run(cmd: SceneCmds) -> anyhow::Result<()> {
             o.frame_dropout = a.frame_dropout;
             o.sdf_dim = a.sdf_dim;
             let rec = synthesize(&o).context("lemo synth")?;
-            let observed = rec.keypoints.iter().filter(|k| k.keypoints().is_some()).count();
+            let observed = rec
+                .keypoints
+                .iter()
+                .filter(|k| k.keypoints().is_some())
+                .count();
             println!(
                 "{}",
                 json!({
@@ -132,29 +134,50 @@ pub fn run(cmd: SceneCmds) -> anyhow::Result<()> {
             );
             Ok(())
         }
-        SceneCmds::Scene(SceneCmd::Sdf { mesh, out, name, dim, padding, threads }) => {
+        SceneCmds::Scene(SceneCmd::Sdf {
+            mesh,
+            out,
+            name,
+            dim,
+            padding,
+            threads,
+        }) => {
             let (m, report) = TriMesh::load(&mesh)?;
             for w in &report.warnings {
                 eprintln!("warning: {}: {w}", mesh.display());
             }
-            let name = name.unwrap_or_else(|| mesh.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "scene".into()));
+            let name = name.unwrap_or_else(|| {
+                mesh.file_stem()
+                    .map(|s| s.to_string_lossy().into_owned())
+                    .unwrap_or_else(|| "scene".into())
+            });
             let (min, max) = padded_bounds(&m, padding);
             let t0 = std::time::Instant::now();
             let grid = mesh_sdf(&m, min, max, [dim; 3], MeshSdfOptions { threads })?;
             grid.save_prox(&out, &name)?;
-            println!("{}", json!({ "name": name, "dim": dim, "faces": m.faces.len(), "seconds": t0.elapsed().as_secs_f64(), "min": min, "max": max }));
+            println!(
+                "{}",
+                json!({ "name": name, "dim": dim, "faces": m.faces.len(), "seconds": t0.elapsed().as_secs_f64(), "min": min, "max": max })
+            );
             Ok(())
         }
         SceneCmds::Scene(SceneCmd::Build { name, out, dim }) => {
             let s = SyntheticScene::build(&name, &Layout::default())?;
             s.mesh().write_ply(&out.join(format!("{name}.ply")))?;
             s.sdf_grid(dim, 0.5)?.save_prox(&out, &name)?;
-            println!("{}", json!({ "name": name, "boxes": s.boxes.len(), "dim": dim }));
+            println!(
+                "{}",
+                json!({ "name": name, "boxes": s.boxes.len(), "dim": dim })
+            );
             Ok(())
         }
         SceneCmds::Scene(SceneCmd::Info { recording }) => {
             let r = ProxRecording::open(&recording)?;
-            let observed = r.keypoints.iter().filter(|k| k.keypoints().is_some()).count();
+            let observed = r
+                .keypoints
+                .iter()
+                .filter(|k| k.keypoints().is_some())
+                .count();
             let fits = r.fits.iter().filter(|f| f.is_some()).count();
             println!(
                 "{}",

@@ -4,17 +4,22 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod args;
 mod cmd_body;
 mod cmd_fit;
-mod cmd_motion;
 mod cmd_metrics;
+mod cmd_motion;
 mod cmd_prior;
 mod cmd_scene;
 #[cfg(feature = "viz")]
 mod viz;
 
 #[derive(Parser, Debug)]
-#[command(name = "lemo", version, about = "LEMO: 4D human body capture with learned motion priors")]
+#[command(
+    name = "lemo",
+    version,
+    about = "LEMO: 4D human body capture with learned motion priors"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -44,7 +49,10 @@ enum Cmd {
 
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_env("LEMO_LOG").unwrap_or_else(|_| "info".into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("LEMO_LOG")
+                .unwrap_or_else(|_| "info".into()),
+        )
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();

@@ -1,5 +1,6 @@
 //! `lemo body eval` end to end: the binary runs with no environment variables (the libtorch rpath
 //! is embedded), matches the library, and reports bad input clearly.
+#![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -13,12 +14,25 @@ fn anny() -> PathBuf {
 }
 
 fn lemo(args: &[&std::ffi::OsStr]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_lemo")).env_clear().env("PATH", "/usr/bin:/bin").args(args).output().expect("run lemo")
+    Command::new(env!("CARGO_BIN_EXE_lemo"))
+        .env_clear()
+        .env("PATH", "/usr/bin:/bin")
+        .args(args)
+        .output()
+        .expect("run lemo")
 }
 
 fn eval(model: &Path, params: &Path, out: &Path, extra: &[&str]) -> Output {
-    let mut args: Vec<&std::ffi::OsStr> =
-        vec!["body".as_ref(), "eval".as_ref(), "--model".as_ref(), model.as_os_str(), "--params".as_ref(), params.as_os_str(), "--out".as_ref(), out.as_os_str()];
+    let mut args: Vec<&std::ffi::OsStr> = vec![
+        "body".as_ref(),
+        "eval".as_ref(),
+        "--model".as_ref(),
+        model.as_os_str(),
+        "--params".as_ref(),
+        params.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ];
     args.extend(extra.iter().map(|s| std::ffi::OsStr::new(*s)));
     lemo(&args)
 }
@@ -28,30 +42,51 @@ fn eval_writes_vertices_and_joints_matching_the_library() {
     let dir = tempfile::tempdir().unwrap();
     let params = dir.path().join("p.npz");
     let out = dir.path().join("o.npz");
-    let body_pose: Vec<f64> = (0..2 * 63).map(|i| ((i * 7919) % 13) as f64 * 0.02 - 0.12).collect();
+    let body_pose: Vec<f64> = (0..2 * 63)
+        .map(|i| ((i * 7919) % 13) as f64 * 0.02 - 0.12)
+        .collect();
     let mut w = NpzWriter::new();
     w.add("betas", Array::f64(&[1, 4], vec![0.5, -0.3, 0.2, 1.0]))
         .add("body_pose", Array::f64(&[2, 63], body_pose.clone()))
-        .add("transl", Array::f32(&[2, 3], vec![0.0, 0.0, 0.0, 1.0, 2.0, 3.0]));
+        .add(
+            "transl",
+            Array::f32(&[2, 3], vec![0.0, 0.0, 0.0, 1.0, 2.0, 3.0]),
+        );
     w.write(&params).unwrap();
     let o = eval(&anny(), &params, &out, &[]);
-    assert!(o.status.success(), "lemo failed: {}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "lemo failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let z = Npz::open(&out).unwrap();
-    let (vs, v) = z.f64("vertices", &[Dim::Is(2), Dim::Is(13718), Dim::Is(3)]).unwrap();
-    let (js, j) = z.f64("joints", &[Dim::Is(2), Dim::Any, Dim::Is(3)]).unwrap();
+    let (vs, v) = z
+        .f64("vertices", &[Dim::Is(2), Dim::Is(13718), Dim::Is(3)])
+        .unwrap();
+    let (js, j) = z
+        .f64("joints", &[Dim::Is(2), Dim::Any, Dim::Is(3)])
+        .unwrap();
     assert_eq!(z.get("vertices").unwrap().dtype_name(), "float32");
     assert!(js[1] >= 55);
     // same numbers as the library
     let model = BodyModel::load(anny(), &LoadOptions::default()).unwrap();
     let p = BodyParams {
         betas: Some(Tensor::from_slice(&[0.5f32, -0.3, 0.2, 1.0]).reshape([1, 4])),
-        body_pose: Some(Tensor::from_slice(&body_pose).reshape([2, 63]).to_kind(tch::Kind::Float)),
+        body_pose: Some(
+            Tensor::from_slice(&body_pose)
+                .reshape([2, 63])
+                .to_kind(tch::Kind::Float),
+        ),
         transl: Some(Tensor::from_slice(&[0.0f32, 0.0, 0.0, 1.0, 2.0, 3.0]).reshape([2, 3])),
         ..BodyParams::default()
     };
     let r = model.forward(&p).unwrap();
     let rv = Vec::<f32>::try_from(r.vertices.reshape([-1])).unwrap();
-    let max = v.iter().zip(&rv).map(|(a, b)| (a - f64::from(*b)).abs()).fold(0.0, f64::max);
+    let max = v
+        .iter()
+        .zip(&rv)
+        .map(|(a, b)| (a - f64::from(*b)).abs())
+        .fold(0.0, f64::max);
     assert!(max < 1e-6, "{max}");
     // the second frame is the first shifted by (1, 2, 3) only in translation when poses agree: check transl applied
     let rj = Vec::<f32>::try_from(r.joints.reshape([-1])).unwrap();
@@ -70,34 +105,52 @@ fn bad_inputs_are_reported() {
     w.write(&params).unwrap();
     let o = eval(&anny(), &params, &out, &[]);
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && e.contains("unknown parameter `body_poses`") && e.contains("p.npz"), "{e}");
+    assert!(
+        !o.status.success() && e.contains("unknown parameter `body_poses`") && e.contains("p.npz"),
+        "{e}"
+    );
     // wrong width
     let mut w = NpzWriter::new();
     w.add("body_pose", Array::f64(&[1, 60], vec![0.0; 60]));
     w.write(&params).unwrap();
     let o = eval(&anny(), &params, &out, &[]);
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && e.contains("body_pose") && e.contains("[1, 60]") && e.contains("[B, 63]"), "{e}");
+    assert!(
+        !o.status.success()
+            && e.contains("body_pose")
+            && e.contains("[1, 60]")
+            && e.contains("[B, 63]"),
+        "{e}"
+    );
     // PCA hands need the PCA width
     let mut w = NpzWriter::new();
     w.add("left_hand_pose", Array::f64(&[1, 45], vec![0.0; 45]));
     w.write(&params).unwrap();
     let o = eval(&anny(), &params, &out, &["--num-pca-comps", "6"]);
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && e.contains("left_hand_pose") && e.contains("[B, 6]"), "{e}");
+    assert!(
+        !o.status.success() && e.contains("left_hand_pose") && e.contains("[B, 6]"),
+        "{e}"
+    );
     // NaN
     let mut w = NpzWriter::new();
     w.add("transl", Array::f64(&[1, 3], vec![0.0, f64::NAN, 0.0]));
     w.write(&params).unwrap();
     let o = eval(&anny(), &params, &out, &[]);
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && e.contains("transl") && e.contains("non-finite"), "{e}");
+    assert!(
+        !o.status.success() && e.contains("transl") && e.contains("non-finite"),
+        "{e}"
+    );
     // a .pkl model points to the converter
     let pkl = dir.path().join("SMPLX_NEUTRAL.pkl");
     std::fs::write(&pkl, b"not read").unwrap();
     let o = eval(&pkl, &params, &out, &[]);
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && e.contains("cargo xtask convert-model"), "{e}");
+    assert!(
+        !o.status.success() && e.contains("cargo xtask convert-model"),
+        "{e}"
+    );
     // nothing was written by the failed runs
     assert!(!out.exists());
 }

@@ -10,11 +10,14 @@ fn root() -> PathBuf {
 }
 
 fn lemo_data() -> PathBuf {
-    std::env::var("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|_| root().join("../shared/data/lemo"))
+    lemo_testkit::lemo_fixtures()
 }
 
 fn lemo(args: &[String]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_lemo")).args(args).output().expect("run lemo")
+    Command::new(env!("CARGO_BIN_EXE_lemo"))
+        .args(args)
+        .output()
+        .expect("run lemo")
 }
 
 fn s(x: impl AsRef<std::ffi::OsStr>) -> String {
@@ -28,7 +31,7 @@ fn base_args(out: &std::path::Path) -> Vec<String> {
         s("--model"),
         s(root().join("fixtures/anny/anny_smplx55_tpose.npz")),
         s("--smooth-weights"),
-        s(l.join("weights/smooth_prior/Enc_last_model.npz")),
+        s(l.join("smooth_prior/Enc_last_model.safetensors")),
         s("--smooth-stats"),
         s(l.join("preprocess_stats/preprocess_stats_smooth_withHand_global_markers.npz")),
         s("--pose-prior"),
@@ -44,11 +47,30 @@ fn fit_a_sharded_list_of_recordings() {
     let dir = tempfile::tempdir().unwrap();
     let model = root().join("fixtures/anny/anny_smplx55_tpose.npz");
     let mut recs = Vec::new();
-    for (i, name) in ["SynthA_00001_01", "SynthB_00001_01", "SynthC_00001_01"].iter().enumerate() {
+    for (i, name) in ["SynthA_00001_01", "SynthB_00001_01", "SynthC_00001_01"]
+        .iter()
+        .enumerate()
+    {
         let o = lemo(&[
-            s("synth"), s("--motion"), s(root().join("fixtures/motion/cmu_131_01_walk.npz")), s("--model"), s(&model),
-            s("--scene"), s("floor"), s("--out"), s(dir.path().join("data")), s("--name"), s(name), s("--max-frames"), s("14"),
-            s("--sdf-dim"), s("24"), s("--seed"), s(i.to_string()), s("--markers"), s(root().join("fixtures/anny/SSM2.json")),
+            s("synth"),
+            s("--motion"),
+            s(root().join("fixtures/motion/cmu_131_01_walk.npz")),
+            s("--model"),
+            s(&model),
+            s("--scene"),
+            s("floor"),
+            s("--out"),
+            s(dir.path().join("data")),
+            s("--name"),
+            s(name),
+            s("--max-frames"),
+            s("14"),
+            s("--sdf-dim"),
+            s("24"),
+            s("--seed"),
+            s(i.to_string()),
+            s("--markers"),
+            s(root().join("fixtures/anny/SSM2.json")),
         ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         recs.push(dir.path().join("data/recordings").join(name));
@@ -59,33 +81,68 @@ fn fit_a_sharded_list_of_recordings() {
     let cfg = lemo_fit::Preset::Demo
         .toml()
         .replacen("max_iter = 10\nsteps = 3", "max_iter = 5\nsteps = 1", 1)
-        .replace("frames = 100\nstride = 70\nfrozen = 15", "frames = 10\nstride = 7\nfrozen = 1")
+        .replace(
+            "frames = 100\nstride = 70\nfrozen = 15",
+            "frames = 10\nstride = 7\nfrozen = 1",
+        )
         .replace("iterations = 60", "iterations = 5");
-    assert!(cfg.contains("iterations = 5") && cfg.contains("frames = 10"), "the demo preset changed: update this test");
+    assert!(
+        cfg.contains("iterations = 5") && cfg.contains("frames = 10"),
+        "the demo preset changed: update this test"
+    );
     let cfg_path = dir.path().join("quick.toml");
     std::fs::write(&cfg_path, cfg).unwrap();
     let out = dir.path().join("fits");
     let mut args = base_args(&out);
-    args.extend([s("--recording-list"), s(&list), s("--shard"), s("1/2"), s("--config"), s(&cfg_path), s("--stages"), s("1,2")]);
+    args.extend([
+        s("--recording-list"),
+        s(&list),
+        s("--shard"),
+        s("1/2"),
+        s("--config"),
+        s(&cfg_path),
+        s("--stages"),
+        s("1,2"),
+    ]);
     let o = lemo(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // shard 1 of 2 takes the second recording only
     assert!(!out.join("SynthA_00001_01").exists() && !out.join("SynthC_00001_01").exists());
     let r = out.join("SynthB_00001_01");
-    for f in ["fit.npz", "metadata.json", "metrics.json", "report.md", "top_view.png", "stage1/losses.csv", "stage2/losses.csv", "stage2/losses.png", "stage2/windows/w0000.npz"] {
+    for f in [
+        "fit.npz",
+        "metadata.json",
+        "metrics.json",
+        "report.md",
+        "top_view.png",
+        "stage1/losses.csv",
+        "stage2/losses.csv",
+        "stage2/losses.png",
+        "stage2/windows/w0000.npz",
+    ] {
         assert!(r.join(f).exists(), "missing {f}");
     }
     let fit = lemo_io::Npz::open(&r.join("fit.npz")).unwrap();
     assert_eq!(fit.get("poses").unwrap().shape, vec![14, 165]);
     assert_eq!(fit.string("surface_model_type").unwrap(), "smplx");
-    let metrics: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(r.join("metrics.json")).unwrap()).unwrap();
-    let stages: Vec<&str> = metrics["stages"].as_array().unwrap().iter().map(|x| x["name"].as_str().unwrap()).collect();
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(r.join("metrics.json")).unwrap()).unwrap();
+    let stages: Vec<&str> = metrics["stages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x["name"].as_str().unwrap())
+        .collect();
     assert_eq!(stages, ["input fits", "stage 1", "stage 2"]);
-    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(r.join("metadata.json")).unwrap()).unwrap();
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(r.join("metadata.json")).unwrap()).unwrap();
     assert_eq!(meta["model"]["fnv1a64"].as_str().unwrap().len(), 16);
     // the metrics table is printed after each stage
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("| stage 1 |") && err.contains("| stage 2 |"), "{err}");
+    assert!(
+        err.contains("| stage 1 |") && err.contains("| stage 2 |"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -100,11 +157,19 @@ fn bad_arguments_are_refused() {
         String::from_utf8_lossy(&o.stderr).into_owned()
     };
     assert!(run(&["--recording", "x", "--shard", "2/2"]).contains("0 <= I < N"));
-    assert!(run(&["--recording", "x", "--shard", "a/2"]).contains("--shard a/2"));
-    assert!(run(&["--recording", "x", "--stages", "1,4"]).contains("`4` is not a stage"));
+    let e = run(&["--recording", "x", "--shard", "a/2"]);
+    assert!(e.contains("--shard") && e.contains("a/2"), "{e}");
+    let e = run(&["--recording", "x", "--stages", "1,4"]);
+    assert!(e.contains("'4'") && e.contains("--stages"), "{e}");
     assert!(run(&["--recording", "x"]).contains("--infill-weights"));
     assert!(run(&["--stages", "1"]).contains("no recording"));
-    assert!(run(&["--recording", "x", "--stages", "1", "--preset", "fast"]).contains("--preset fast"));
-    let e = run(&["--recording", "/nonexistent/recordings/R_1_1", "--stages", "1"]);
+    let e = run(&["--recording", "x", "--stages", "1", "--preset", "fast"]);
+    assert!(e.contains("'fast'") && e.contains("--preset"), "{e}");
+    let e = run(&[
+        "--recording",
+        "/nonexistent/recordings/R_1_1",
+        "--stages",
+        "1",
+    ]);
     assert!(e.contains("/nonexistent/recordings/R_1_1"), "{e}");
 }

@@ -1,5 +1,6 @@
 //! `lemo prior dataset`: training data from motions on the Anny body, in the layouts that
 //! `lemo prior train` reads; and its errors.
+#![allow(clippy::unwrap_used)]
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -11,17 +12,37 @@ fn root() -> PathBuf {
 }
 
 fn lemo(args: &[String]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_lemo")).args(args).output().expect("run lemo")
+    Command::new(env!("CARGO_BIN_EXE_lemo"))
+        .args(args)
+        .output()
+        .expect("run lemo")
 }
 
 fn args(kind: &str, markers: Option<&str>, motions: &[&str], out: &std::path::Path) -> Vec<String> {
-    let mut a: Vec<String> = vec!["prior".into(), "dataset".into(), kind.into(), "--model".into()];
-    a.push(root().join("fixtures/anny/anny_smplx55_tpose.npz").display().to_string());
+    let mut a: Vec<String> = vec![
+        "prior".into(),
+        "dataset".into(),
+        kind.into(),
+        "--model".into(),
+    ];
+    a.push(
+        root()
+            .join("fixtures/anny/anny_smplx55_tpose.npz")
+            .display()
+            .to_string(),
+    );
     if let Some(m) = markers {
-        a.extend(["--markers".into(), root().join("fixtures/anny").join(m).display().to_string()]);
+        a.extend([
+            "--markers".into(),
+            root().join("fixtures/anny").join(m).display().to_string(),
+        ]);
     }
     a.extend(["--out".into(), out.display().to_string(), "--motion".into()]);
-    a.extend(motions.iter().map(|m| root().join("fixtures/motion").join(m).display().to_string()));
+    a.extend(
+        motions
+            .iter()
+            .map(|m| root().join("fixtures/motion").join(m).display().to_string()),
+    );
     a
 }
 
@@ -33,25 +54,49 @@ fn builds_smooth_infill_and_pose_data() {
     let o = lemo(&args("smooth", Some("SSM2_withhand.json"), &walk, &out));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let z = Npz::open(&out).unwrap();
-    let (_, train) = z.f64("train", &[Dim::Is(1), Dim::Is(1), Dim::Is(243), Dim::Is(120)]).unwrap();
-    z.check_shape("test", &[Dim::Is(1), Dim::Is(1), Dim::Is(243), Dim::Is(120)]).unwrap();
+    let (_, train) = z
+        .f64(
+            "train",
+            &[Dim::Is(1), Dim::Is(1), Dim::Is(243), Dim::Is(120)],
+        )
+        .unwrap();
+    z.check_shape(
+        "test",
+        &[Dim::Is(1), Dim::Is(1), Dim::Is(243), Dim::Is(120)],
+    )
+    .unwrap();
     // normalised with the training clip's own statistics: zero mean per row over its frames
     let row_mean = train[..120].iter().sum::<f64>() / 120.0;
     assert!(row_mean.abs() < 1e-4, "{row_mean}");
-    let stats = lemo_motion::repr::GlobalMarkerStats::load(&dir.path().join("smooth_stats.npz")).unwrap();
+    let stats =
+        lemo_motion::repr::GlobalMarkerStats::load(&dir.path().join("smooth_stats.npz")).unwrap();
     assert_eq!(stats.dims(), 243);
 
     let out = dir.path().join("infill.npz");
     let o = lemo(&args("infill", Some("SSM2.json"), &walk, &out));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let z = Npz::open(&out).unwrap();
-    let (_, img) = z.f64("train", &[Dim::Is(1), Dim::Is(4), Dim::Is(208), Dim::Is(119)]).unwrap();
+    let (_, img) = z
+        .f64(
+            "train",
+            &[Dim::Is(1), Dim::Is(4), Dim::Is(208), Dim::Is(119)],
+        )
+        .unwrap();
     // contact rows 204..208 of channel 0 hold 0/1 labels (mean 0, std 1 in the statistics)
-    assert!(img[204 * 119..208 * 119].iter().all(|&x| x == 0.0 || x == 1.0));
+    assert!(
+        img[204 * 119..208 * 119]
+            .iter()
+            .all(|&x| x == 0.0 || x == 1.0)
+    );
     lemo_motion::repr::LocalMarkerStats::load(&dir.path().join("infill_stats.npz")).unwrap();
 
     let out = dir.path().join("pose.npz");
-    let o = lemo(&args("pose", None, &["cmu_131_01_walk.npz", "cmu_131_02_walk.npz"], &out));
+    let o = lemo(&args(
+        "pose",
+        None,
+        &["cmu_131_01_walk.npz", "cmu_131_02_walk.npz"],
+        &out,
+    ));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let z = Npz::open(&out).unwrap();
     assert_eq!(z.get("train").unwrap().shape, vec![249, 63]);
@@ -62,9 +107,20 @@ fn builds_smooth_infill_and_pose_data() {
 fn dataset_errors() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("d.npz");
-    let o = lemo(&args("smooth", Some("SSM2.json"), &["cmu_131_01_walk.npz"], &out));
+    let o = lemo(&args(
+        "smooth",
+        Some("SSM2.json"),
+        &["cmu_131_01_walk.npz"],
+        &out,
+    ));
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && e.contains("SSM2.json") && e.contains("67 markers") && e.contains("81"), "{e}");
+    assert!(
+        !o.status.success()
+            && e.contains("SSM2.json")
+            && e.contains("67 markers")
+            && e.contains("81"),
+        "{e}"
+    );
     let o = lemo(&args("infill", None, &["cmu_131_01_walk.npz"], &out));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--markers is required"));
     // one clip cannot be split into train and test
@@ -87,6 +143,9 @@ fn dataset_errors() {
     a.push(short.display().to_string());
     let o = lemo(&a);
     let e = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && e.contains("1 clips") && e.contains("--test-clips"), "{e}");
+    assert!(
+        !o.status.success() && e.contains("1 clips") && e.contains("--test-clips"),
+        "{e}"
+    );
     assert!(!out.exists());
 }

@@ -12,12 +12,19 @@ fn root() -> PathBuf {
 }
 
 fn lemo_data() -> PathBuf {
-    std::env::var("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|_| root().join("../shared/data/lemo"))
+    lemo_testkit::lemo_fixtures()
 }
 
 fn lemo(args: &[String]) -> String {
-    let o = Command::new(env!("CARGO_BIN_EXE_lemo")).args(args).output().expect("run lemo");
-    assert!(o.status.success(), "lemo {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(env!("CARGO_BIN_EXE_lemo"))
+        .args(args)
+        .output()
+        .expect("run lemo");
+    assert!(
+        o.status.success(),
+        "lemo {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
@@ -27,23 +34,48 @@ fn s(x: impl AsRef<std::ffi::OsStr>) -> String {
 
 /// `lemo prior dataset KIND` on the shipped clips, as `cargo xtask train` runs it.
 fn dataset(kind: &str, markers: &str, out: &Path) {
-    let mut motions: Vec<PathBuf> = std::fs::read_dir(root().join("fixtures/motion")).unwrap().flatten().map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "npz")).collect();
+    let mut motions: Vec<PathBuf> = std::fs::read_dir(root().join("fixtures/motion"))
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "npz"))
+        .collect();
     motions.sort();
     let mut a = vec![
-        s("prior"), s("dataset"), s(kind), s("--model"), s(root().join("fixtures/anny/anny_smplx55_tpose.npz")),
-        s("--markers"), s(root().join("fixtures/anny").join(markers)), s("--stride"), s("20"), s("--out"), s(out), s("--motion"),
+        s("prior"),
+        s("dataset"),
+        s(kind),
+        s("--model"),
+        s(root().join("fixtures/anny/anny_smplx55_tpose.npz")),
+        s("--markers"),
+        s(root().join("fixtures/anny").join(markers)),
+        s("--stride"),
+        s("20"),
+        s("--out"),
+        s(out),
+        s("--motion"),
     ];
     a.extend(motions.iter().map(s));
     lemo(&a);
 }
 
 fn same_stats(a: &Path, b: &Path) {
-    let (a, b) = (lemo_io::Npz::open(a).unwrap(), lemo_io::Npz::open(b).unwrap());
+    let (a, b) = (
+        lemo_io::Npz::open(a).unwrap(),
+        lemo_io::Npz::open(b).unwrap(),
+    );
     for (k, x) in &a.arrays {
         let y = b.get(k).unwrap_or_else(|e| panic!("{e}"));
         let (x, y) = (x.to_f64().unwrap(), y.to_f64().unwrap());
-        let d = x.iter().zip(&y).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
-        assert!(x.len() == y.len() && d < 1e-6, "statistics `{k}` differ from the shipped ones by {d}");
+        let d = x
+            .iter()
+            .zip(&y)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            x.len() == y.len() && d < 1e-6,
+            "statistics `{k}` differ from the shipped ones by {d}"
+        );
     }
 }
 
@@ -53,15 +85,35 @@ fn shipped_infiller_beats_linear_interpolation() {
     let data = dir.path().join("infill.npz");
     dataset("infill", "SSM2.json", &data);
     let stats = dir.path().join("infill_stats.npz");
-    same_stats(&stats, &root().join("fixtures/priors/infill_prior_stats.npz"));
+    same_stats(
+        &stats,
+        &root().join("fixtures/priors/infill_prior_stats.npz"),
+    );
     let out = lemo(&[
-        s("prior"), s("evaluate"), s("infill"), s("--weights"), s(root().join("fixtures/priors/infill_prior.safetensors")),
-        s("--data"), s(&data), s("--stats"), s(&stats), s("--masks"), s(lemo_data().join("mask_markers")), s("--draws"), s("16"),
+        s("prior"),
+        s("evaluate"),
+        s("infill"),
+        s("--weights"),
+        s(root().join("fixtures/priors/infill_prior.safetensors")),
+        s("--data"),
+        s(&data),
+        s("--stats"),
+        s(&stats),
+        s("--masks"),
+        s(lemo_data().join("mask_markers.npz")),
+        s("--draws"),
+        s("16"),
     ]);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
-    let (net, lin) = (v["infill_m"].as_f64().unwrap(), v["linear_m"].as_f64().unwrap());
+    let (net, lin) = (
+        v["infill_m"].as_f64().unwrap(),
+        v["linear_m"].as_f64().unwrap(),
+    );
     assert!(v["occluded"].as_u64().unwrap() > 1000, "{v}");
-    assert!(net < lin, "infilling {net} m is not better than linear interpolation {lin} m: {v}");
+    assert!(
+        net < lin,
+        "infilling {net} m is not better than linear interpolation {lin} m: {v}"
+    );
 }
 
 #[test]
@@ -70,14 +122,29 @@ fn shipped_smoothness_prior_prefers_real_motion() {
     let data = dir.path().join("smooth.npz");
     dataset("smooth", "SSM2_withhand.json", &data);
     let stats = dir.path().join("smooth_stats.npz");
-    same_stats(&stats, &root().join("fixtures/priors/smooth_prior_stats.npz"));
+    same_stats(
+        &stats,
+        &root().join("fixtures/priors/smooth_prior_stats.npz"),
+    );
     for jitter in ["0.005", "0.01"] {
         let out = lemo(&[
-            s("prior"), s("evaluate"), s("smooth"), s("--weights"), s(root().join("fixtures/priors/smooth_prior.safetensors")),
-            s("--data"), s(&data), s("--stats"), s(&stats), s("--jitter-m"), s(jitter),
+            s("prior"),
+            s("evaluate"),
+            s("smooth"),
+            s("--weights"),
+            s(root().join("fixtures/priors/smooth_prior.safetensors")),
+            s("--data"),
+            s(&data),
+            s("--stats"),
+            s(&stats),
+            s("--jitter-m"),
+            s(jitter),
         ]);
         let v: serde_json::Value = serde_json::from_str(&out).unwrap();
         let (real, jit) = (v["real"].as_f64().unwrap(), v["jittered"].as_f64().unwrap());
-        assert!(real < jit, "jitter {jitter} m: E_smooth real {real} is not below jittered {jit}");
+        assert!(
+            real < jit,
+            "jitter {jitter} m: E_smooth real {real} is not below jittered {jit}"
+        );
     }
 }

@@ -6,15 +6,16 @@ use std::path::{Path, PathBuf};
 
 use lemo_body::BodyModel;
 use lemo_fit::AssetPaths;
-use lemo_scene::synth::{synthesize, SceneSource, SynthOptions, SynthRecording};
+use lemo_synth::{SceneSource, SynthOptions, SynthRecording, synthesize};
 use tch::{Kind, Tensor};
 
 pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
+/// LEMO's vendored files (fixtures/lemo).
 pub fn lemo_data() -> PathBuf {
-    std::env::var("LEMO_DATA").map(PathBuf::from).unwrap_or_else(|_| repo().join("../shared/data/lemo"))
+    lemo_testkit::lemo_fixtures()
 }
 
 /// Anny with its assets, LEMO's smoothness prior and the shipped pose and infilling priors.
@@ -23,8 +24,9 @@ pub fn assets() -> AssetPaths {
     AssetPaths {
         model: repo().join("fixtures/anny/anny_smplx55_tpose.npz"),
         body_assets: repo().join("fixtures/anny"),
-        smooth_weights: vec![l.join("weights/smooth_prior/Enc_last_model.npz")],
-        smooth_stats: l.join("preprocess_stats/preprocess_stats_smooth_withHand_global_markers.npz"),
+        smooth_weights: vec![l.join("smooth_prior/Enc_last_model.safetensors")],
+        smooth_stats: l
+            .join("preprocess_stats/preprocess_stats_smooth_withHand_global_markers.npz"),
         pose_prior: Some(repo().join("fixtures/priors/pose_prior.safetensors")),
         infill_weights: Some(repo().join("fixtures/priors/infill_prior.safetensors")),
         infill_stats: Some(repo().join("fixtures/priors/infill_prior_stats.npz")),

@@ -1,4 +1,4 @@
-"""PyTorch reference of lemo-fit's objective (lemo-prox-fitting.md §2.2 and §3.3), written from
+"""PyTorch reference of lemo-fit's objective (docs/method.md §5.2, §6.3 and §6.4), written from
 the spec: the real `smplx` body model, a pinhole camera, PROX's priors, the SDF penetration sum,
 LEMO's friction term, E_smooth through the smoothness-prior encoder (nets_ref.py), and Stage 3's
 infilling terms against given targets.
@@ -51,7 +51,7 @@ def main(case_path, out_path, bench=0):
         return F.grid_sample(grid, g, mode="bilinear", padding_mode="border", align_corners=True).reshape(shp)
 
     enc = AE(1, 64, False)
-    load_npz_into(enc, [os.path.join(cfg["smooth_dir"], "Enc_last_model.npz"), os.path.join(cfg["smooth_dir"], "Dec_last_model.npz")])
+    load_npz_into(enc, [os.path.join(cfg["smooth_dir"], "Enc_last_model.safetensors"), os.path.join(cfg["smooth_dir"], "Dec_last_model.safetensors")])
     for p in enc.parameters():
         p.requires_grad_(False)
     st = np.load(cfg["smooth_stats"])

@@ -11,7 +11,14 @@ use tch::{Device, Kind};
 pub use lemo_motion::posed::PosedClip as ClipBody;
 
 pub fn load_model(path: &Path) -> BodyModel {
-    let opts = LoadOptions { kind: Kind::Double, device: Device::Cpu, num_betas: Some(10), num_expression: None, hand_pca: None, flat_hand_mean: true };
+    let opts = LoadOptions {
+        kind: Kind::Double,
+        device: Device::Cpu,
+        num_betas: Some(10),
+        num_expression: None,
+        hand_pca: None,
+        flat_hand_mean: true,
+    };
     BodyModel::load(path, &opts).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 

@@ -1,5 +1,5 @@
 """Independent numpy reference of LEMO's clip representations, written from
-shared/reference/lemo-priors.md §1.3-§1.5 (not from the Rust code, not from LEMO's code).
+docs/method.md §3.2-§3.4 (not from the Rust code, not from LEMO's code).
 
 usage: repr_ref.py IN.npz OUT.npz GLOBAL_STATS.npz LOCAL_STATS.npz [--bench REPEATS]
 

@@ -1,18 +1,21 @@
 """PyTorch re-expression of LEMO's prior networks and recipes, written from
-/work/shared/reference/lemo-priors.md (§1.3, §1.4, §2, §3, §4.3, §4.5), used by the Rust reference
+docs/method.md (§3.2, §3.3, §4.1–§4.4), used by the Rust reference
 tests of crates/lemo-prior. It writes inputs and expected outputs to an .npz file.
 
 usage: nets_ref.py smooth  WEIGHTS_DIR OUT.npz   real Enc/Dec: forward on [1,1,245,135] and odd sizes,
-                                                 one Adam step of the §3.2 loss
+                                                 one Adam step of the smoothness loss of docs/method.md §4.4
        nets_ref.py infill  OUT.npz               random weights: forward on [1,4,210,135] and an odd
-                                                 size, one Adam step of the §3.3 loss
+                                                 size, one Adam step of the infilling loss of docs/method.md §4.4
        nets_ref.py vposer  OUT.npz               random VPoser v1 weights: decode and encode
        nets_ref.py vposer-ckpt OUT.pt OUT.npz    a VPoser v1 checkpoint (zip torch.save of the state
                                                  dict, `module.` prefixed) and decode outputs
-       nets_ref.py energy  WEIGHTS_DIR STATS OUT.npz   E_smooth (§4.5) on a synthetic motion, with
+       nets_ref.py energy  WEIGHTS_DIR STATS OUT.npz   E_smooth (docs/method.md §4.1) on a synthetic motion, with
                                                  its gradient w.r.t. the markers
 """
 import sys
+
+import json
+import struct
 
 import numpy as np
 import torch
@@ -111,18 +114,38 @@ def adam_step(model, loss, out, lr=1e-4):
     out.update(sd_out(model, "after."))
 
 
+SAFETENSORS_DTYPES = {"F16": np.float16, "F32": np.float32, "F64": np.float64, "I64": np.int64, "I32": np.int32}
+
+
+def read_safetensors(path):
+    """Tensors of a .safetensors file (8-byte little-endian header size, JSON header, raw data)."""
+    with open(path, "rb") as f:
+        data = f.read()
+    n = struct.unpack("<Q", data[:8])[0]
+    header = json.loads(data[8:8 + n])
+    out = {}
+    for k, v in header.items():
+        if k == "__metadata__":
+            continue
+        a, b = v["data_offsets"]
+        arr = np.frombuffer(data[8 + n + a:8 + n + b], dtype=SAFETENSORS_DTYPES[v["dtype"]])
+        out[k] = arr.reshape(v["shape"]).astype(np.float32 if v["dtype"] == "F16" else arr.dtype)
+    return out
+
+
 def load_npz_into(model, files):
+    """Loads .npz or .safetensors state-dict files (keys = parameter names) into `model`."""
     sd = {}
     for f in files:
-        z = np.load(f)
-        sd.update({k: torch.from_numpy(z[k]) for k in z.keys()})
+        z = read_safetensors(f) if str(f).endswith(".safetensors") else np.load(f)
+        sd.update({k: torch.from_numpy(np.array(z[k])) for k in z.keys()})
     model.load_state_dict(sd, strict=True)
 
 
 def cmd_smooth(wdir, out_path):
     torch.manual_seed(0)
     m = AE(1, 64, False)
-    load_npz_into(m, [f"{wdir}/Enc_last_model.npz", f"{wdir}/Dec_last_model.npz"])
+    load_npz_into(m, [f"{wdir}/Enc_last_model.safetensors", f"{wdir}/Dec_last_model.safetensors"])
     out = {}
     g = torch.Generator().manual_seed(1)
     for name, shape in [("real", (1, 1, 245, 135)), ("odd", (2, 1, 37, 23))]:
@@ -237,7 +260,7 @@ def cmd_vposer_ckpt(pt_path, out_path):
 
 
 def e_smooth(enc, markers, joints, xmean, xstd):
-    """§4.5 steps 2-6."""
+    """E_smooth, docs/method.md §4.1."""
     j0 = joints[0].detach()
     x = j0[2] - j0[1]
     x = torch.stack([x[0], x[1], torch.zeros_like(x[2])])
@@ -259,7 +282,7 @@ def e_smooth(enc, markers, joints, xmean, xstd):
 
 def cmd_energy(wdir, stats, out_path):
     m = AE(1, 64, False)
-    load_npz_into(m, [f"{wdir}/Enc_last_model.npz", f"{wdir}/Dec_last_model.npz"])
+    load_npz_into(m, [f"{wdir}/Enc_last_model.safetensors", f"{wdir}/Dec_last_model.safetensors"])
     for p in m.parameters():
         p.requires_grad_(False)
     s = np.load(stats)
@@ -277,6 +300,14 @@ def cmd_energy(wdir, stats, out_path):
              e_smooth=np.array(e.item(), np.float64), grad=markers.grad.numpy())
 
 
+def cmd_legacy_pickle(src, dst):
+    """Writes the tensors of a .safetensors file as a pre-1.6 `torch.save` pickle (the format of
+    LEMO's released `Enc_last_model.pkl`), for the converter's test."""
+    from collections import OrderedDict
+    sd = OrderedDict((k, torch.from_numpy(np.array(v))) for k, v in sorted(read_safetensors(src).items()))
+    torch.save(sd, dst, _use_new_zipfile_serialization=False)
+
+
 if __name__ == "__main__":
     cmd = sys.argv[1]
     if cmd == "smooth":
@@ -289,5 +320,7 @@ if __name__ == "__main__":
         cmd_vposer_ckpt(sys.argv[2], sys.argv[3])
     elif cmd == "energy":
         cmd_energy(sys.argv[2], sys.argv[3], sys.argv[4])
+    elif cmd == "legacy-pickle":
+        cmd_legacy_pickle(sys.argv[2], sys.argv[3])
     else:
         sys.exit(f"unknown command {cmd}")

@@ -31,22 +31,44 @@ pub struct Intrinsics {
 
 impl Default for Intrinsics {
     fn default() -> Self {
-        Intrinsics { fx: PROX_FX, fy: PROX_FY, cx: PROX_CX, cy: PROX_CY, width: PROX_WIDTH, height: PROX_HEIGHT, k: vec![0.0; 5] }
+        Intrinsics {
+            fx: PROX_FX,
+            fy: PROX_FY,
+            cx: PROX_CX,
+            cy: PROX_CY,
+            width: PROX_WIDTH,
+            height: PROX_HEIGHT,
+            k: vec![0.0; 5],
+        }
     }
 }
 
 fn num_array(path: &Path, v: &serde_json::Value, field: &str) -> Result<Vec<f64>> {
-    let bad = |m: String| SceneError::Field { path: path.to_path_buf(), field: field.into(), message: m };
-    let arr = v.as_array().ok_or_else(|| bad(format!("expected an array, got {v}")))?;
+    let bad = |m: String| SceneError::Field {
+        path: path.to_path_buf(),
+        field: field.into(),
+        message: m,
+    };
+    let arr = v
+        .as_array()
+        .ok_or_else(|| bad(format!("expected an array, got {v}")))?;
     let mut out = Vec::new();
     for x in arr {
         match x.as_array() {
             Some(row) => {
                 for y in row {
-                    out.push(y.as_f64().filter(|y| y.is_finite()).ok_or_else(|| bad(format!("not a finite number: {y}")))?);
+                    out.push(
+                        y.as_f64()
+                            .filter(|y| y.is_finite())
+                            .ok_or_else(|| bad(format!("not a finite number: {y}")))?,
+                    );
                 }
             }
-            None => out.push(x.as_f64().filter(|y| y.is_finite()).ok_or_else(|| bad(format!("not a finite number: {x}")))?),
+            None => out.push(
+                x.as_f64()
+                    .filter(|y| y.is_finite())
+                    .ok_or_else(|| bad(format!("not a finite number: {x}")))?,
+            ),
         }
     }
     Ok(out)
@@ -57,15 +79,27 @@ impl Intrinsics {
     /// PROX's 1920×1080 unless the file has `width`/`height`.
     pub fn load(path: &Path) -> Result<Intrinsics> {
         let json = crate::read_json(path)?;
-        let field = |f: &str, m: String| SceneError::Field { path: path.to_path_buf(), field: f.into(), message: m };
-        let m = json.get("camera_mtx").ok_or_else(|| field("camera_mtx", "missing (expected a 3x3 matrix)".into()))?;
+        let field = |f: &str, m: String| SceneError::Field {
+            path: path.to_path_buf(),
+            field: f.into(),
+            message: m,
+        };
+        let m = json
+            .get("camera_mtx")
+            .ok_or_else(|| field("camera_mtx", "missing (expected a 3x3 matrix)".into()))?;
         let m = num_array(path, m, "camera_mtx")?;
         if m.len() != 9 {
-            return Err(field("camera_mtx", format!("expected 3x3 = 9 numbers, got {}", m.len())));
+            return Err(field(
+                "camera_mtx",
+                format!("expected 3x3 = 9 numbers, got {}", m.len()),
+            ));
         }
         let (fx, fy, cx, cy) = (m[0], m[4], m[2], m[5]);
         if fx <= 0.0 || fy <= 0.0 {
-            return Err(field("camera_mtx", format!("focal lengths must be positive, got fx {fx} fy {fy}")));
+            return Err(field(
+                "camera_mtx",
+                format!("focal lengths must be positive, got fx {fx} fy {fy}"),
+            ));
         }
         let k = match json.get("k") {
             Some(k) => num_array(path, k, "k")?,
@@ -74,15 +108,31 @@ impl Intrinsics {
         let size = |key: &str, default: usize| -> Result<usize> {
             match json.get(key) {
                 None => Ok(default),
-                Some(v) => v.as_u64().filter(|&n| n > 0).map(|n| n as usize).ok_or_else(|| field(key, format!("expected a positive integer, got {v}"))),
+                Some(v) => v
+                    .as_u64()
+                    .filter(|&n| n > 0)
+                    .map(|n| n as usize)
+                    .ok_or_else(|| field(key, format!("expected a positive integer, got {v}"))),
             }
         };
-        Ok(Intrinsics { fx, fy, cx, cy, width: size("width", PROX_WIDTH)?, height: size("height", PROX_HEIGHT)?, k })
+        Ok(Intrinsics {
+            fx,
+            fy,
+            cx,
+            cy,
+            width: size("width", PROX_WIDTH)?,
+            height: size("height", PROX_HEIGHT)?,
+            k,
+        })
     }
 
     /// Writes a PROX-style `Color.json` (camera_mtx, k, f, c, identity view_mtx/R, zero T, size).
     pub fn save(&self, path: &Path) -> Result<()> {
-        let k = if self.k.is_empty() { vec![0.0; 5] } else { self.k.clone() };
+        let k = if self.k.is_empty() {
+            vec![0.0; 5]
+        } else {
+            self.k.clone()
+        };
         let v = serde_json::json!({
             "camera_mtx": [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]],
             "k": k,
@@ -99,7 +149,12 @@ impl Intrinsics {
 
     /// Projects a camera-frame point; `None` when it is not in front of the camera (z ≤ 1e-6).
     pub fn project(&self, p: [f64; 3]) -> Option<[f64; 2]> {
-        (p[2] > 1e-6).then(|| [self.fx * p[0] / p[2] + self.cx, self.fy * p[1] / p[2] + self.cy])
+        (p[2] > 1e-6).then(|| {
+            [
+                self.fx * p[0] / p[2] + self.cx,
+                self.fy * p[1] / p[2] + self.cy,
+            ]
+        })
     }
 
     /// Whether pixel (u, v) lies in the image.
@@ -111,7 +166,11 @@ impl Intrinsics {
     pub fn project_tensor(&self, points: &Tensor) -> Result<Tensor> {
         let s = points.size();
         if s.last() != Some(&3) {
-            return Err(SceneError::Shape { what: "points to project".into(), expected: "[..., 3]".into(), found: s });
+            return Err(SceneError::Shape {
+                what: "points to project".into(),
+                expected: "[..., 3]".into(),
+                found: s,
+            });
         }
         let z = points.narrow(-1, 2, 1);
         let x = points.narrow(-1, 0, 1) / &z * self.fx + self.cx;
@@ -130,7 +189,10 @@ pub struct CamToWorld {
 
 impl CamToWorld {
     pub fn identity() -> CamToWorld {
-        CamToWorld { r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], t: [0.0; 3] }
+        CamToWorld {
+            r: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            t: [0.0; 3],
+        }
     }
 
     /// Checks that `r` is a rotation (orthonormal, det +1, tolerance 1e-4).
@@ -140,14 +202,21 @@ impl CamToWorld {
                 let d: f64 = (0..3).map(|k| r[k][i] * r[k][j]).sum();
                 let want = if i == j { 1.0 } else { 0.0 };
                 if (d - want).abs() >= 1e-4 || d.is_nan() {
-                    return Err(crate::invalid(what, format!("the 3x3 block is not a rotation (RᵀR[{i}][{j}] = {d})")));
+                    return Err(crate::invalid(
+                        what,
+                        format!("the 3x3 block is not a rotation (RᵀR[{i}][{j}] = {d})"),
+                    ));
                 }
             }
         }
-        let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1]) - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
+        let det = r[0][0] * (r[1][1] * r[2][2] - r[1][2] * r[2][1])
+            - r[0][1] * (r[1][0] * r[2][2] - r[1][2] * r[2][0])
             + r[0][2] * (r[1][0] * r[2][1] - r[1][1] * r[2][0]);
         if det < 0.0 {
-            return Err(crate::invalid(what, "the 3x3 block is a reflection (det < 0)"));
+            return Err(crate::invalid(
+                what,
+                "the 3x3 block is a reflection (det < 0)",
+            ));
         }
         if t.iter().any(|x| !x.is_finite()) {
             return Err(crate::invalid(what, "non-finite translation"));
@@ -158,12 +227,22 @@ impl CamToWorld {
     pub fn load(path: &Path) -> Result<CamToWorld> {
         let json = crate::read_json(path)?;
         let m = num_array(path, &json, "matrix")?;
-        let field = |m: String| SceneError::Field { path: path.to_path_buf(), field: "matrix".into(), message: m };
+        let field = |m: String| SceneError::Field {
+            path: path.to_path_buf(),
+            field: "matrix".into(),
+            message: m,
+        };
         if m.len() != 16 {
-            return Err(field(format!("expected a 4x4 matrix (16 numbers), got {}", m.len())));
+            return Err(field(format!(
+                "expected a 4x4 matrix (16 numbers), got {}",
+                m.len()
+            )));
         }
         if (m[12].abs() + m[13].abs() + m[14].abs() + (m[15] - 1.0).abs()) > 1e-6 {
-            return Err(field(format!("last row must be 0 0 0 1, got {:?}", &m[12..16])));
+            return Err(field(format!(
+                "last row must be 0 0 0 1, got {:?}",
+                &m[12..16]
+            )));
         }
         let r = [[m[0], m[1], m[2]], [m[4], m[5], m[6]], [m[8], m[9], m[10]]];
         Self::new(r, [m[3], m[7], m[11]], &path.display().to_string())
@@ -181,13 +260,17 @@ impl CamToWorld {
     }
 
     pub fn apply(&self, p: [f64; 3]) -> [f64; 3] {
-        std::array::from_fn(|i| self.r[i][0] * p[0] + self.r[i][1] * p[1] + self.r[i][2] * p[2] + self.t[i])
+        std::array::from_fn(|i| {
+            self.r[i][0] * p[0] + self.r[i][1] * p[1] + self.r[i][2] * p[2] + self.t[i]
+        })
     }
 
     /// world → camera.
     pub fn inverse(&self) -> CamToWorld {
         let rt: [[f64; 3]; 3] = std::array::from_fn(|i| std::array::from_fn(|j| self.r[j][i]));
-        let t = std::array::from_fn(|i| -(rt[i][0] * self.t[0] + rt[i][1] * self.t[1] + rt[i][2] * self.t[2]));
+        let t = std::array::from_fn(|i| {
+            -(rt[i][0] * self.t[0] + rt[i][1] * self.t[1] + rt[i][2] * self.t[2])
+        });
         CamToWorld { r: rt, t }
     }
 
@@ -200,11 +283,20 @@ impl CamToWorld {
     pub fn apply_tensor(&self, points: &Tensor) -> Result<Tensor> {
         let s = points.size();
         if s.last() != Some(&3) {
-            return Err(SceneError::Shape { what: "points to transform".into(), expected: "[..., 3]".into(), found: s });
+            return Err(SceneError::Shape {
+                what: "points to transform".into(),
+                expected: "[..., 3]".into(),
+                found: s,
+            });
         }
         let flat: Vec<f64> = self.r.iter().flatten().copied().collect();
-        let r = Tensor::from_slice(&flat).reshape([3, 3]).to_kind(points.kind()).to_device(points.device());
-        let t = Tensor::from_slice(&self.t).to_kind(points.kind()).to_device(points.device());
+        let r = Tensor::from_slice(&flat)
+            .reshape([3, 3])
+            .to_kind(points.kind())
+            .to_device(points.device());
+        let t = Tensor::from_slice(&self.t)
+            .to_kind(points.kind())
+            .to_device(points.device());
         Ok(points.matmul(&r.tr()) + t)
     }
 
@@ -215,10 +307,17 @@ impl CamToWorld {
         let f = (glam::DVec3::from_array(target) - e).normalize_or_zero();
         let right = f.cross(glam::DVec3::Z).normalize_or_zero();
         if f == glam::DVec3::ZERO || right == glam::DVec3::ZERO {
-            return Err(crate::invalid("camera look-at", "eye equals target or the view is vertical"));
+            return Err(crate::invalid(
+                "camera look-at",
+                "eye equals target or the view is vertical",
+            ));
         }
         let down = f.cross(right);
-        let r = [[right.x, down.x, f.x], [right.y, down.y, f.y], [right.z, down.z, f.z]];
+        let r = [
+            [right.x, down.x, f.x],
+            [right.y, down.y, f.y],
+            [right.z, down.z, f.z],
+        ];
         CamToWorld::new(r, eye, "camera look-at")
     }
 }

@@ -55,7 +55,11 @@ fn vec3(npz: &Npz, key: &str) -> Result<[f64; 3]> {
 }
 
 fn opt<T>(npz: &Npz, key: &str, f: impl Fn(&Npz, &str) -> Result<T>, default: T) -> Result<T> {
-    if npz.contains(key) { f(npz, key) } else { Ok(default) }
+    if npz.contains(key) {
+        f(npz, key)
+    } else {
+        Ok(default)
+    }
 }
 
 impl ProxFit {
@@ -68,9 +72,23 @@ impl ProxFit {
             global_orient: vec3(&npz, "global_orient")?,
             betas: vector(&npz, "betas", None)?,
             body_pose: vector(&npz, "body_pose", Some(63))?,
-            pose_embedding: if npz.contains("pose_embedding") { Some(vector(&npz, "pose_embedding", None)?) } else { None },
-            left_hand_pose: opt(&npz, "left_hand_pose", |n, k| vector(n, k, None), Vec::new())?,
-            right_hand_pose: opt(&npz, "right_hand_pose", |n, k| vector(n, k, None), Vec::new())?,
+            pose_embedding: if npz.contains("pose_embedding") {
+                Some(vector(&npz, "pose_embedding", None)?)
+            } else {
+                None
+            },
+            left_hand_pose: opt(
+                &npz,
+                "left_hand_pose",
+                |n, k| vector(n, k, None),
+                Vec::new(),
+            )?,
+            right_hand_pose: opt(
+                &npz,
+                "right_hand_pose",
+                |n, k| vector(n, k, None),
+                Vec::new(),
+            )?,
             jaw_pose: opt(&npz, "jaw_pose", vec3, [0.0; 3])?,
             leye_pose: opt(&npz, "leye_pose", vec3, [0.0; 3])?,
             reye_pose: opt(&npz, "reye_pose", vec3, [0.0; 3])?,
@@ -92,7 +110,13 @@ impl ProxFit {
             .add("leye_pose", row(&self.leye_pose))
             .add("reye_pose", row(&self.reye_pose))
             .add("expression", row(&self.expression))
-            .add("camera_rotation", Array::f64(&[1, 3, 3], vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]))
+            .add(
+                "camera_rotation",
+                Array::f64(
+                    &[1, 3, 3],
+                    vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
+                ),
+            )
             .add("camera_translation", row(&[0.0; 3]));
         if let Some(z) = &self.pose_embedding {
             w.add("pose_embedding", row(z));

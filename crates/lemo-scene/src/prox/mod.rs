@@ -10,5 +10,6 @@ pub mod recording;
 pub use camera::{CamToWorld, Intrinsics};
 pub use fits::ProxFit;
 pub use joint_map::JointMapper;
+pub use lemo_body::MarkerMask;
 pub use openpose::{KeypointFrame, Keypoints};
-pub use recording::{MarkerMask, ProxLayout, ProxRecording};
+pub use recording::{ProxLayout, ProxRecording};

@@ -41,17 +41,32 @@ impl KeypointFrame {
     }
 }
 
-fn triples(path: &Path, person: &serde_json::Value, key: &str, n: usize) -> Result<Option<Vec<[f64; 3]>>> {
-    let field = |m: String| SceneError::Field { path: path.to_path_buf(), field: format!("people[0].{key}"), message: m };
+fn triples(
+    path: &Path,
+    person: &serde_json::Value,
+    key: &str,
+    n: usize,
+) -> Result<Option<Vec<[f64; 3]>>> {
+    let field = |m: String| SceneError::Field {
+        path: path.to_path_buf(),
+        field: format!("people[0].{key}"),
+        message: m,
+    };
     let Some(v) = person.get(key) else {
         return Ok(Some(vec![[0.0; 3]; n])); // OpenPose run without hands/face: no detections
     };
-    let arr = v.as_array().ok_or_else(|| field(format!("expected a list of numbers, got {v}")))?;
+    let arr = v
+        .as_array()
+        .ok_or_else(|| field(format!("expected a list of numbers, got {v}")))?;
     if arr.is_empty() {
         return Ok(Some(vec![[0.0; 3]; n]));
     }
     if arr.len() != 3 * n {
-        return Err(field(format!("expected {} numbers ({n} × 3), got {}", 3 * n, arr.len())));
+        return Err(field(format!(
+            "expected {} numbers ({n} × 3), got {}",
+            3 * n,
+            arr.len()
+        )));
     }
     let mut out = Vec::with_capacity(n);
     for c in arr.chunks_exact(3) {
@@ -60,7 +75,9 @@ fn triples(path: &Path, person: &serde_json::Value, key: &str, n: usize) -> Resu
             if x.is_null() {
                 return Ok(None); // NaN written as null
             }
-            *o = x.as_f64().ok_or_else(|| field(format!("not a number: {x}")))?;
+            *o = x
+                .as_f64()
+                .ok_or_else(|| field(format!("not a number: {x}")))?;
             if !o.is_finite() {
                 return Ok(None);
             }
@@ -80,14 +97,24 @@ pub fn read_keypoints(path: &Path) -> Result<KeypointFrame> {
         Ok(v) => v,
         Err(e) => {
             // Python's json writes NaN / Infinity literals, which are not JSON: read them as null.
-            let patched = text.replace("-Infinity", "null").replace("Infinity", "null").replace("NaN", "null");
-            serde_json::from_str(&patched).map_err(|_| SceneError::Json { path: path.to_path_buf(), message: e.to_string() })?
+            let patched = text
+                .replace("-Infinity", "null")
+                .replace("Infinity", "null")
+                .replace("NaN", "null");
+            serde_json::from_str(&patched).map_err(|_| SceneError::Json {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })?
         }
     };
     let people = json
         .get("people")
         .and_then(|p| p.as_array())
-        .ok_or_else(|| SceneError::Field { path: path.to_path_buf(), field: "people".into(), message: "missing or not a list".into() })?;
+        .ok_or_else(|| SceneError::Field {
+            path: path.to_path_buf(),
+            field: "people".into(),
+            message: "missing or not a list".into(),
+        })?;
     let Some(person) = people.first() else {
         return Ok(KeypointFrame::Unobserved("no person detected".into()));
     };
@@ -115,7 +142,10 @@ pub fn read_keypoints(path: &Path) -> Result<KeypointFrame> {
 /// with zero confidence), atomically.
 pub fn write_keypoints(path: &Path, kp: &Keypoints) -> Result<()> {
     if kp.points.len() != NUM_KEYPOINTS {
-        return Err(crate::invalid(path.display().to_string(), format!("need {NUM_KEYPOINTS} keypoints, got {}", kp.points.len())));
+        return Err(crate::invalid(
+            path.display().to_string(),
+            format!("need {NUM_KEYPOINTS} keypoints, got {}", kp.points.len()),
+        ));
     }
     let flat = |s: &[[f64; 3]]| -> Vec<f64> { s.iter().flatten().copied().collect() };
     let mut face = vec![[0.0; 3]; 70];

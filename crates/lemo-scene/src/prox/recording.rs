@@ -1,4 +1,4 @@
-//! A PROX recording folder (`lemo-prox-fitting.md` §1.1).
+//! A PROX recording folder (docs/method.md §2.1).
 //!
 //! `<BASE>/recordings/<Scene>_<Subject>_<Seq>/` plus, relative to `<BASE>`:
 //! `keypoints/<rec>/<stem>_keypoints.json`, `calibration/Color.json`, `cam2world/<Scene>.json`,
@@ -13,10 +13,12 @@
 
 use std::path::{Path, PathBuf};
 
+use lemo_body::MarkerMask;
+
 use crate::mesh::{MeshReport, TriMesh};
 use crate::prox::camera::{CamToWorld, Intrinsics};
 use crate::prox::fits::ProxFit;
-use crate::prox::openpose::{read_keypoints, KeypointFrame};
+use crate::prox::openpose::{KeypointFrame, read_keypoints};
 use crate::sdf::SdfGrid;
 use crate::{Result, SceneError};
 
@@ -37,18 +39,36 @@ impl ProxLayout {
     pub fn new(base: &Path, name: &str) -> Result<ProxLayout> {
         let scene = name.split('_').next().unwrap_or("").to_string();
         if scene.is_empty() || name.contains('/') {
-            return Err(crate::invalid("PROX recording name", format!("`{name}` is not of the form <Scene>_<Subject>_<Seq>")));
+            return Err(crate::invalid(
+                "PROX recording name",
+                format!("`{name}` is not of the form <Scene>_<Subject>_<Seq>"),
+            ));
         }
-        Ok(ProxLayout { base: base.to_path_buf(), name: name.to_string(), scene })
+        Ok(ProxLayout {
+            base: base.to_path_buf(),
+            name: name.to_string(),
+            scene,
+        })
     }
 
     /// From `<BASE>/recordings/<rec>`.
     pub fn from_recording_dir(dir: &Path) -> Result<ProxLayout> {
-        let name = dir.file_name().and_then(|n| n.to_str()).ok_or_else(|| crate::invalid(dir.display().to_string(), "no recording name"))?;
-        let parent = dir.parent().filter(|p| p.file_name().is_some_and(|n| n == "recordings")).ok_or_else(|| {
-            crate::invalid(dir.display().to_string(), "a PROX recording folder must be <BASE>/recordings/<Scene>_<Subject>_<Seq>")
-        })?;
-        let base = parent.parent().map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+        let name = dir
+            .file_name()
+            .and_then(|n| n.to_str())
+            .ok_or_else(|| crate::invalid(dir.display().to_string(), "no recording name"))?;
+        let parent = dir
+            .parent()
+            .filter(|p| p.file_name().is_some_and(|n| n == "recordings"))
+            .ok_or_else(|| {
+                crate::invalid(
+                    dir.display().to_string(),
+                    "a PROX recording folder must be <BASE>/recordings/<Scene>_<Subject>_<Seq>",
+                )
+            })?;
+        let base = parent
+            .parent()
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
         Self::new(&base, name)
     }
 
@@ -68,7 +88,9 @@ impl ProxLayout {
         self.base.join("calibration").join("Color.json")
     }
     pub fn cam2world(&self) -> PathBuf {
-        self.base.join("cam2world").join(format!("{}.json", self.scene))
+        self.base
+            .join("cam2world")
+            .join(format!("{}.json", self.scene))
     }
     pub fn scene_mesh(&self) -> PathBuf {
         self.base.join("scenes").join(format!("{}.ply", self.scene))
@@ -77,7 +99,13 @@ impl ProxLayout {
     pub fn sdf_dir(&self) -> PathBuf {
         let lemo = self.base.join("scenes_sdf");
         let prox = self.base.join("sdf");
-        if !lemo.join(format!("{}.json", self.scene)).exists() && prox.join(format!("{}.json", self.scene)).exists() { prox } else { lemo }
+        if !lemo.join(format!("{}.json", self.scene)).exists()
+            && prox.join(format!("{}.json", self.scene)).exists()
+        {
+            prox
+        } else {
+            lemo
+        }
     }
     pub fn fits_dir(&self) -> PathBuf {
         self.base.join("PROXD").join(&self.name).join("results")
@@ -86,43 +114,16 @@ impl ProxLayout {
         self.fits_dir().join(stem).join("000.npz")
     }
     pub fn mask_markers(&self) -> PathBuf {
-        self.base.join("mask_markers").join(&self.name).join("mask_markers.npy")
+        self.base
+            .join("mask_markers")
+            .join(&self.name)
+            .join("mask_markers.npy")
     }
     pub fn ground_truth(&self) -> PathBuf {
-        self.base.join("ground_truth").join(&self.name).join("motion.npz")
-    }
-}
-
-/// Marker visibility [frames, 67], 1 = visible.
-#[derive(Clone, Debug, PartialEq)]
-pub struct MarkerMask {
-    pub frames: usize,
-    pub markers: usize,
-    pub visible: Vec<bool>,
-}
-
-impl MarkerMask {
-    pub fn load(path: &Path) -> Result<MarkerMask> {
-        let a = lemo_io::read_npy(path)?;
-        let bad = |m: String| SceneError::Field { path: path.to_path_buf(), field: "mask".into(), message: m };
-        let [frames, markers] = a.shape[..] else {
-            return Err(bad(format!("expected shape [T, {NUM_MASK_MARKERS}], got {:?}", a.shape)));
-        };
-        let v = a.to_f64().ok_or_else(|| bad("expected a numeric or bool array".into()))?;
-        if let Some(i) = v.iter().position(|&x| x != 0.0 && x != 1.0) {
-            return Err(bad(format!("values must be 0 or 1; flat index {i} holds {}", v[i])));
-        }
-        Ok(MarkerMask { frames, markers, visible: v.into_iter().map(|x| x == 1.0).collect() })
-    }
-
-    /// Writes float64 0/1 (as LEMO's files).
-    pub fn save(&self, path: &Path) -> Result<()> {
-        let v = self.visible.iter().map(|&b| if b { 1.0 } else { 0.0 }).collect();
-        Ok(lemo_io::write_npy(path, &lemo_io::Array::f64(&[self.frames, self.markers], v))?)
-    }
-
-    pub fn is_visible(&self, frame: usize, marker: usize) -> bool {
-        self.visible[frame * self.markers + marker]
+        self.base
+            .join("ground_truth")
+            .join(&self.name)
+            .join("motion.npz")
     }
 }
 
@@ -145,10 +146,16 @@ fn sorted_stems(dir: &Path, keep: impl Fn(&Path) -> Option<String>) -> Result<Ve
     if !dir.is_dir() {
         return Ok(Vec::new());
     }
-    let rd = std::fs::read_dir(dir).map_err(|source| SceneError::File { path: dir.to_path_buf(), source })?;
+    let rd = std::fs::read_dir(dir).map_err(|source| SceneError::File {
+        path: dir.to_path_buf(),
+        source,
+    })?;
     let mut out = Vec::new();
     for e in rd {
-        let e = e.map_err(|source| SceneError::File { path: dir.to_path_buf(), source })?;
+        let e = e.map_err(|source| SceneError::File {
+            path: dir.to_path_buf(),
+            source,
+        })?;
         if let Some(s) = keep(&e.path()) {
             out.push(s);
         }
@@ -167,17 +174,28 @@ impl ProxRecording {
         let mut warnings = Vec::new();
         let rec_dir = layout.recording_dir();
         if !rec_dir.is_dir() {
-            return Err(SceneError::Missing { path: rec_dir, what: "recording folder".into() });
+            return Err(SceneError::Missing {
+                path: rec_dir,
+                what: "recording folder".into(),
+            });
         }
         let mut frames = sorted_stems(&layout.color_dir(), |p| {
             let ext = p.extension()?.to_str()?.to_ascii_lowercase();
             (ext == "jpg" || ext == "png").then(|| p.file_stem()?.to_str().map(str::to_string))?
         })?;
         if frames.is_empty() {
-            frames = sorted_stems(&layout.fits_dir(), |p| p.is_dir().then(|| p.file_name()?.to_str().map(str::to_string))?)?;
+            frames = sorted_stems(&layout.fits_dir(), |p| {
+                p.is_dir()
+                    .then(|| p.file_name()?.to_str().map(str::to_string))?
+            })?;
         }
         if frames.is_empty() {
-            frames = sorted_stems(&layout.keypoints_dir(), |p| p.file_name()?.to_str()?.strip_suffix("_keypoints.json").map(str::to_string))?;
+            frames = sorted_stems(&layout.keypoints_dir(), |p| {
+                p.file_name()?
+                    .to_str()?
+                    .strip_suffix("_keypoints.json")
+                    .map(str::to_string)
+            })?;
         }
         if frames.is_empty() {
             return Err(SceneError::Missing {
@@ -187,12 +205,18 @@ impl ProxRecording {
         }
         let calib = layout.calibration();
         if !calib.exists() {
-            return Err(SceneError::Missing { path: calib, what: "camera calibration (calibration/Color.json)".into() });
+            return Err(SceneError::Missing {
+                path: calib,
+                what: "camera calibration (calibration/Color.json)".into(),
+            });
         }
         let intrinsics = Intrinsics::load(&calib)?;
         let c2w = layout.cam2world();
         if !c2w.exists() {
-            return Err(SceneError::Missing { path: c2w, what: format!("camera-to-world transform of scene `{}`", layout.scene) });
+            return Err(SceneError::Missing {
+                path: c2w,
+                what: format!("camera-to-world transform of scene `{}`", layout.scene),
+            });
         }
         let cam2world = CamToWorld::load(&c2w)?;
         let mut keypoints = Vec::with_capacity(frames.len());
@@ -202,7 +226,10 @@ impl ProxRecording {
             if let KeypointFrame::Unobserved(why) = &kp
                 && why != "no keypoint file"
             {
-                warnings.push(format!("{}: {why}; frame unobserved", layout.keypoint_file(stem).display()));
+                warnings.push(format!(
+                    "{}: {why}; frame unobserved",
+                    layout.keypoint_file(stem).display()
+                ));
             }
             keypoints.push(kp);
             let npz = layout.fit_file(stem);
@@ -220,9 +247,15 @@ impl ProxRecording {
                 fits.push(None);
             }
         }
-        let missing_kp = keypoints.iter().filter(|k| matches!(k, KeypointFrame::Unobserved(w) if w == "no keypoint file")).count();
+        let missing_kp = keypoints
+            .iter()
+            .filter(|k| matches!(k, KeypointFrame::Unobserved(w) if w == "no keypoint file"))
+            .count();
         if missing_kp > 0 {
-            warnings.push(format!("{missing_kp} of {} frames have no keypoint file", frames.len()));
+            warnings.push(format!(
+                "{missing_kp} of {} frames have no keypoint file",
+                frames.len()
+            ));
         }
         let mask_path = layout.mask_markers();
         let marker_mask = if mask_path.exists() {
@@ -231,7 +264,12 @@ impl ProxRecording {
                 return Err(SceneError::Field {
                     path: mask_path,
                     field: "shape".into(),
-                    message: format!("expected [{}, {NUM_MASK_MARKERS}] (one row per frame), got [{}, {}]", frames.len(), m.frames, m.markers),
+                    message: format!(
+                        "expected [{}, {NUM_MASK_MARKERS}] (one row per frame), got [{}, {}]",
+                        frames.len(),
+                        m.frames,
+                        m.markers
+                    ),
                 });
             }
             Some(m)
@@ -239,20 +277,35 @@ impl ProxRecording {
             None
         };
         // one log line per kind of problem (a recording may have hundreds of undetected frames)
-        let unobserved = warnings.iter().filter(|w| w.ends_with("frame unobserved")).count();
+        let unobserved = warnings
+            .iter()
+            .filter(|w| w.ends_with("frame unobserved"))
+            .count();
         if let Some(first) = warnings.iter().find(|w| w.ends_with("frame unobserved")) {
             tracing::warn!("{unobserved} frames unobserved, e.g. {first}");
         }
         for w in warnings.iter().filter(|w| !w.ends_with("frame unobserved")) {
             tracing::warn!("{w}");
         }
-        Ok(ProxRecording { layout, frames, intrinsics, cam2world, keypoints, fits, marker_mask, warnings })
+        Ok(ProxRecording {
+            layout,
+            frames,
+            intrinsics,
+            cam2world,
+            keypoints,
+            fits,
+            marker_mask,
+            warnings,
+        })
     }
 
     pub fn scene_mesh(&self) -> Result<(TriMesh, MeshReport)> {
         let p = self.layout.scene_mesh();
         if !p.exists() {
-            return Err(SceneError::Missing { path: p, what: "scene mesh".into() });
+            return Err(SceneError::Missing {
+                path: p,
+                what: "scene mesh".into(),
+            });
         }
         TriMesh::load(&p)
     }

@@ -1,5 +1,5 @@
 """PyTorch reference for lemo-scene's losses, written from the formulas in
-lemo-prox-fitting.md §2.2 (contact), §3.3(c) (penetration), §3.3(d) (friction), lemo-priors.md §4.5
+docs/method.md §5.2 (contact), §6.3(c) (penetration), §6.3(d) (friction), §6.4
 (contact-aware foot term) and the appendix Eq. 14 (heuristic foot term).
 
 usage: losses_ref.py DIR

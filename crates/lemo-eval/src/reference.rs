@@ -1,0 +1,94 @@
+//! A recording's ground truth, posed once, and the metrics of any motion of the recording
+//! against it (what `lemo fit` prints after every stage).
+
+use std::path::Path;
+
+use lemo_body::{BodyModel, LoadOptions};
+use lemo_scene::prox::recording::ProxRecording;
+
+use crate::metrics::{EvalOptions, Metrics, evaluate};
+use crate::motion::{EvalMotion, LoadContext};
+use crate::{Result, invalid, recording};
+
+/// The ground truth of a synthetic recording (`ground_truth/<rec>/motion.npz`), posed on the body
+/// model, with the recording it belongs to.
+#[derive(Debug)]
+pub struct GroundTruth {
+    pub model: BodyModel,
+    pub motion: EvalMotion,
+    pub recording: ProxRecording,
+    pub options: EvalOptions,
+}
+
+impl GroundTruth {
+    /// `None` when the recording has no ground truth. The model is loaded with full hands and a
+    /// flat hand mean (as motion files store hands); the recording's marker mask gives the frames
+    /// with occlusion.
+    pub fn for_recording(rec: &ProxRecording, model_path: &Path) -> Result<Option<GroundTruth>> {
+        let Some(path) = rec.ground_truth() else {
+            return Ok(None);
+        };
+        let model = BodyModel::load(
+            model_path,
+            &LoadOptions {
+                flat_hand_mean: true,
+                ..LoadOptions::default()
+            },
+        )?;
+        let motion = EvalMotion::load(
+            &path,
+            &LoadContext {
+                model: Some(&model),
+                ..LoadContext::default()
+            },
+        )?;
+        if motion.frames != rec.frames.len() {
+            return Err(invalid(
+                path.display().to_string(),
+                format!(
+                    "{} frames, the recording has {}",
+                    motion.frames,
+                    rec.frames.len()
+                ),
+            ));
+        }
+        let options = EvalOptions {
+            fps: Some(30.0),
+            marker_mask: rec.marker_mask.clone(),
+            ..EvalOptions::default()
+        };
+        Ok(Some(GroundTruth {
+            model,
+            motion,
+            recording: rec.clone(),
+            options,
+        }))
+    }
+
+    /// A motion file of the recording (AMASS SMPL-X G, world frame), posed and evaluated: against
+    /// the ground truth, the recording's keypoints (2DJE) and its scene (non-collision).
+    pub fn evaluate_file(&self, motion: &Path) -> Result<Metrics> {
+        let pred = EvalMotion::load(
+            motion,
+            &LoadContext {
+                model: Some(&self.model),
+                ..LoadContext::default()
+            },
+        )?;
+        self.evaluate(&pred)
+    }
+
+    /// [`GroundTruth::evaluate_file`] for a loaded motion.
+    pub fn evaluate(&self, pred: &EvalMotion) -> Result<Metrics> {
+        let mut m = evaluate(pred, &self.motion, &self.options)?;
+        m.joint_error_2d = Some(recording::joint_error_2d(
+            &self.recording,
+            &pred.joints,
+            self.options.conf_threshold,
+        )?);
+        if let Some(v) = &pred.vertices {
+            m.non_collision = Some(recording::non_collision(&self.recording, v)?);
+        }
+        Ok(m)
+    }
+}

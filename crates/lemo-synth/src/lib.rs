@@ -1,0 +1,256 @@
+//! Synthetic recordings in the PROX layout (docs/method.md §2.1), from a motion, a body model and
+//! a scene: what a capture gives a fitter (keypoints, calibration, the scene), plus the ground
+//! truth that only evaluation reads.
+//!
+//! What [`synthesize`] writes under `<out>` (see `lemo_scene::prox::recording` for the layout):
+//! * `recordings/<rec>/` (no images), `calibration/Color.json` (PROX intrinsics),
+//!   `cam2world/<Scene>.json` (a camera looking at the motion from −y, 1.4 m above the floor);
+//! * `scenes/<Scene>.ply` (binary) and `scenes_sdf/<Scene>.json` + `<Scene>_sdf.npy`;
+//! * `keypoints/<rec>/<stem>_keypoints.json`: the model joints mapped to OpenPose, projected, plus
+//!   Gaussian pixel noise. A keypoint gets confidence 0 (and position 0) when its joint is behind
+//!   the camera, projects outside the image, is hidden by the scene (the ray from the camera
+//!   centre hits the scene mesh more than `occlusion_margin_m` in front of it; PROX's rule on
+//!   rendered depth), when the model has no such joint, or by a random dropout. Whole frames drop
+//!   out too (no file, or a file with no person);
+//! * `PROXD/<rec>/results/<stem>/000.npz`: noisy initial per-frame fits in the *camera* frame
+//!   (translation, orientation, body pose and betas perturbed; hands as full 45-d axis-angle);
+//! * `mask_markers/<rec>/mask_markers.npy` [T, M] (1 = visible) with the same occlusion test on
+//!   the marker vertices (markers outside the image count as visible, as in PROX's script);
+//! * `ground_truth/<rec>/motion.npz`: the motion at the recording's frame rate (AMASS SMPL-X G,
+//!   world frame) plus `transl_cam`/`global_orient_cam`, `keypoints_gt` [T,118,3] (noise-free
+//!   pixels, visibility as confidence) and `source_frame`.
+//!
+//! The motion is read by `lemo_motion::amass` (any flavour it reads, z-up) and brought to `fps`
+//! by `lemo_motion::clips::to_fps` (sub-sampling, or slerp resampling for other rates).
+//!
+//! ```no_run
+//! use lemo_synth::{SceneSource, SynthOptions, synthesize};
+//! let opts = SynthOptions::new(
+//!     "fixtures/motion/cmu_131_02_walk.npz".into(),
+//!     "fixtures/anny/anny_smplx55_tpose.npz".into(),
+//!     SceneSource::parse("counter")?,
+//!     "out/rec".into(),
+//! );
+//! let rec = synthesize(&opts)?;
+//! println!("{} frames in {}", rec.frames.len(), rec.layout.recording_dir().display());
+//! # Ok::<(), lemo_synth::SynthError>(())
+//! ```
+
+use std::path::PathBuf;
+
+use lemo_body::MarkerMask;
+use lemo_scene::prox::camera::{CamToWorld, Intrinsics};
+use lemo_scene::prox::fits::ProxFit;
+use lemo_scene::prox::openpose::KeypointFrame;
+use lemo_scene::prox::recording::ProxLayout;
+use lemo_scene::scenes::SCENE_NAMES;
+use lemo_scene::{SdfGrid, TriMesh};
+
+mod fits;
+mod observe;
+mod posed;
+mod stage;
+mod write;
+
+/// Errors of synthesis: those of the crates it uses, and bad options.
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    #[error(transparent)]
+    Io(#[from] lemo_io::IoError),
+    #[error(transparent)]
+    Body(#[from] lemo_body::BodyError),
+    #[error(transparent)]
+    Motion(#[from] lemo_motion::MotionError),
+    #[error(transparent)]
+    Scene(#[from] lemo_scene::SceneError),
+    #[error("torch: {0}")]
+    Torch(#[from] tch::TchError),
+    #[error("{what}: {message}")]
+    Invalid { what: String, message: String },
+}
+
+pub type Result<T, E = SynthError> = std::result::Result<T, E>;
+
+pub(crate) fn invalid(what: impl Into<String>, message: impl Into<String>) -> SynthError {
+    SynthError::Invalid {
+        what: what.into(),
+        message: message.into(),
+    }
+}
+
+/// Where the scene comes from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SceneSource {
+    /// One of `lemo_scene::scenes::SCENE_NAMES`, built around the motion.
+    Named(String),
+    /// A folder with one `.ply`/`.obj` mesh in the motion's world frame (and optionally its PROX
+    /// SDF files `<stem>.json` + `<stem>_sdf.npy`; otherwise the SDF is computed from the mesh).
+    Dir(PathBuf),
+}
+
+impl SceneSource {
+    /// A known name, else an existing folder.
+    pub fn parse(s: &str) -> Result<SceneSource> {
+        if SCENE_NAMES.contains(&s) {
+            return Ok(SceneSource::Named(s.to_string()));
+        }
+        let p = PathBuf::from(s);
+        if p.is_dir() {
+            return Ok(SceneSource::Dir(p));
+        }
+        Err(invalid(
+            "--scene",
+            format!(
+                "`{s}` is neither a scene name ({}) nor a folder",
+                SCENE_NAMES.join(", ")
+            ),
+        ))
+    }
+}
+
+/// Options of [`synthesize`].
+#[derive(Clone, Debug)]
+pub struct SynthOptions {
+    pub motion: PathBuf,
+    pub model: PathBuf,
+    pub scene: SceneSource,
+    pub out: PathBuf,
+    /// Marker set (LEMO/SOMA JSON) for the occlusion masks; `None`: no mask file.
+    pub markers: Option<PathBuf>,
+    /// Recording name `<Scene>_<Subject>_<Seq>`; `None`: `Synth<Scene>_00001_01`.
+    pub name: Option<String>,
+    /// Standard deviation of the keypoint noise, pixels.
+    pub keypoint_noise_px: f64,
+    pub seed: u64,
+    /// Output frame rate (PROX: 30).
+    pub fps: f64,
+    /// At most this many output frames (`None`: all).
+    pub max_frames: Option<usize>,
+    /// Probability that one visible keypoint is dropped.
+    pub keypoint_dropout: f64,
+    /// Probability that a whole frame has no detection.
+    pub frame_dropout: f64,
+    /// Occluded when the scene is hit more than this in front of the point, metres (PROX: 0.1).
+    pub occlusion_margin_m: f64,
+    /// Noise of the initial fits: translation (m), orientation and body pose (rad), betas.
+    pub fit_noise_transl_m: f64,
+    pub fit_noise_pose_rad: f64,
+    pub fit_noise_betas: f64,
+    /// SDF grid samples per axis.
+    pub sdf_dim: usize,
+    pub threads: usize,
+}
+
+impl SynthOptions {
+    pub fn new(motion: PathBuf, model: PathBuf, scene: SceneSource, out: PathBuf) -> SynthOptions {
+        SynthOptions {
+            motion,
+            model,
+            scene,
+            out,
+            markers: None,
+            name: None,
+            keypoint_noise_px: 2.0,
+            seed: 0,
+            fps: 30.0,
+            max_frames: None,
+            keypoint_dropout: 0.02,
+            frame_dropout: 0.02,
+            occlusion_margin_m: 0.1,
+            fit_noise_transl_m: 0.03,
+            fit_noise_pose_rad: 0.05,
+            fit_noise_betas: 0.1,
+            sdf_dim: 128,
+            threads: 2,
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        let w = "synth options";
+        let nonneg = |name: &str, x: f64| -> Result<()> {
+            if x.is_finite() && x >= 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(
+                    w,
+                    format!("`{name}` must be finite and >= 0, got {x}"),
+                ))
+            }
+        };
+        nonneg("keypoint_noise_px", self.keypoint_noise_px)?;
+        nonneg("occlusion_margin_m", self.occlusion_margin_m)?;
+        nonneg("fit_noise_transl_m", self.fit_noise_transl_m)?;
+        nonneg("fit_noise_pose_rad", self.fit_noise_pose_rad)?;
+        nonneg("fit_noise_betas", self.fit_noise_betas)?;
+        for (n, p) in [
+            ("keypoint_dropout", self.keypoint_dropout),
+            ("frame_dropout", self.frame_dropout),
+        ] {
+            if !(0.0..=1.0).contains(&p) {
+                return Err(invalid(w, format!("`{n}` must be a probability, got {p}")));
+            }
+        }
+        lemo_motion::amass::check_fps("synth option `fps`", self.fps)?;
+        if self.sdf_dim < 2 || self.threads == 0 || self.max_frames == Some(0) {
+            return Err(invalid(
+                w,
+                "`sdf_dim` >= 2, `threads` >= 1 and `max_frames` >= 1 are required",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// What [`synthesize`] wrote (the in-memory copy, for checks and reports).
+#[derive(Debug)]
+pub struct SynthRecording {
+    pub layout: ProxLayout,
+    pub frames: Vec<String>,
+    pub intrinsics: Intrinsics,
+    pub cam2world: CamToWorld,
+    pub keypoints: Vec<KeypointFrame>,
+    pub fits: Vec<ProxFit>,
+    pub marker_mask: Option<MarkerMask>,
+    pub scene_mesh: TriMesh,
+    pub sdf: SdfGrid,
+    /// Fraction of the model-mapped keypoints (over observed frames) hidden by the scene.
+    pub occluded_keypoint_fraction: f64,
+    /// Fraction of frames with at least one occluded marker.
+    pub frames_with_occluded_markers: f64,
+}
+
+/// Writes a synthetic recording; see the crate documentation.
+pub fn synthesize(opts: &SynthOptions) -> Result<SynthRecording> {
+    opts.validate()?;
+    let model = posed::load_model(opts)?;
+    let posed = posed::pose(opts, &model)?;
+    let stage = stage::Stage::build(opts, &posed)?;
+    let observed = observe::keypoints(opts, &posed, &stage)?;
+    let mut rng = observed.rng;
+    let fits = fits::initial_fits(opts, &posed, &stage, &model, &mut rng);
+    let marker_mask = observe::marker_mask(opts, &posed, &stage, &model)?;
+    write::recording(
+        &posed,
+        &stage,
+        &fits,
+        &observed.keypoints,
+        &observed.keypoints_gt,
+        marker_mask.as_ref(),
+    )?;
+    let frames_with_occluded_markers = marker_mask.as_ref().map_or(0.0, |m| {
+        m.occluded_frames().iter().filter(|o| **o).count() as f64 / m.frames as f64
+    });
+    Ok(SynthRecording {
+        layout: stage.layout,
+        frames: stage.frames,
+        intrinsics: stage.intrinsics,
+        cam2world: stage.cam2world,
+        keypoints: observed.keypoints,
+        fits: fits.fits,
+        marker_mask,
+        scene_mesh: stage.mesh,
+        sdf: stage.sdf,
+        occluded_keypoint_fraction: observed.occluded_fraction,
+        frames_with_occluded_markers,
+    })
+}

@@ -1,0 +1,53 @@
+//! `cargo xtask bench …`: benchmarks against the Python reference (docs/performance.md).
+
+use crate::venv::Venv;
+use crate::{build_lemo, cargo_example, repo_root, status};
+
+const AVAILABLE: &str = "body, metrics, scene, motion, prior, fit, render";
+
+/// `bench NAME [-- ARGS]`: the arguments after the name (a leading `--` is dropped) go to the
+/// benchmark.
+pub fn bench(venv: &Venv, rest: &[String]) -> Result<(), String> {
+    let Some(name) = rest.first() else {
+        return Err(format!(
+            "usage: cargo xtask bench NAME [-- ARGS]; available: {AVAILABLE}"
+        ));
+    };
+    let args: Vec<String> = rest[1..]
+        .iter()
+        .skip_while(|a| a.as_str() == "--")
+        .cloned()
+        .collect();
+    match name.as_str() {
+        "body" => {
+            let bin = build_lemo(venv, &[])?;
+            let mut a = vec!["--lemo".to_string(), bin.display().to_string()];
+            a.extend(args);
+            venv.python_script("crates/lemo-body/bench/bench_body.py", &a)
+        }
+        "metrics" => venv.python_script("crates/lemo-metrics/bench/bench_pskl.py", &args),
+        "scene" => {
+            let mut c = venv.cargo();
+            c.args([
+                "build",
+                "--release",
+                "-p",
+                "lemo-scene",
+                "--example",
+                "bench_scene",
+            ]);
+            status(c, "cargo build --example bench_scene")?;
+            let bin = repo_root().join("target/release/examples/bench_scene");
+            let mut a = vec!["--bin".to_string(), bin.display().to_string()];
+            a.extend(args);
+            venv.python_script("crates/lemo-scene/bench/bench_scene.py", &a)
+        }
+        "motion" => cargo_example(venv, "lemo-motion", "bench_repr", &args),
+        "prior" => cargo_example(venv, "lemo-prior", "bench_prior", &args),
+        "fit" => cargo_example(venv, "lemo-fit", "bench_stage2", &args),
+        "render" => cargo_example(venv, "lemo-render", "bench_render", &args),
+        other => Err(format!(
+            "unknown benchmark {other:?}; available: {AVAILABLE}"
+        )),
+    }
+}

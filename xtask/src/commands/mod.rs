@@ -1,0 +1,7 @@
+//! One module per `cargo xtask` command.
+
+pub mod bench;
+pub mod convert;
+pub mod fit;
+pub mod test;
+pub mod train;

@@ -1,0 +1,111 @@
+//! `cargo xtask train smooth|infill|pose`: a prior trained with its default recipe on the shipped
+//! clips (or on `--data`).
+
+use std::fs;
+
+use crate::venv::Venv;
+use crate::{lemo_fixtures, repo_root, run_lemo};
+
+const USAGE: &str = "usage: cargo xtask train smooth|infill|pose [--data D.npz] [--out runs/NAME] [ARGS of `lemo prior train`]";
+
+/// The shipped motion clips, sorted.
+fn shipped_motions() -> Result<Vec<String>, String> {
+    let dir = repo_root().join("fixtures/motion");
+    let mut motions: Vec<String> = fs::read_dir(&dir)
+        .map_err(|e| format!("reading {}: {e}", dir.display()))?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "npz"))
+        .map(|p| p.display().to_string())
+        .collect();
+    motions.sort();
+    Ok(motions)
+}
+
+/// `lemo prior dataset` on the shipped CMU clips on the Anny body, into `data`.
+fn build_dataset(venv: &Venv, kind: &str, data: &str) -> Result<(), String> {
+    let mut ds: Vec<String> = vec![
+        "prior".into(),
+        "dataset".into(),
+        kind.into(),
+        "--model".into(),
+        "fixtures/anny/anny_smplx55_tpose.npz".into(),
+    ];
+    if kind != "pose" {
+        let markers = if kind == "smooth" {
+            "fixtures/anny/SSM2_withhand.json"
+        } else {
+            "fixtures/anny/SSM2.json"
+        };
+        ds.extend(["--markers".to_string(), markers.to_string()]);
+    }
+    // few shipped clips: overlapping training clips every 20 frames (issue 4 recipe)
+    let stride = if kind == "pose" { "120" } else { "20" };
+    ds.extend([
+        "--stride".to_string(),
+        stride.to_string(),
+        "--out".to_string(),
+        data.to_string(),
+        "--motion".to_string(),
+    ]);
+    ds.extend(shipped_motions()?);
+    run_lemo(venv, &ds.iter().collect::<Vec<_>>())
+}
+
+/// The default recipes for the few shipped clips (47 overlapping training clips), each <= 10 min
+/// on 2 cores; the weights in fixtures/priors were made by them (docs/priors.md).
+fn default_recipe(kind: &str) -> Vec<(&'static str, String)> {
+    let masks = lemo_fixtures()
+        .join("mask_markers.npz")
+        .display()
+        .to_string();
+    match kind {
+        "pose" => vec![("--batch-size", "128".into()), ("--epochs", "300".into())],
+        "infill" => vec![
+            ("--batch-size", "5".into()),
+            ("--epochs", "45".into()),
+            ("--lr", "1e-3".into()),
+            ("--random-mask-epochs", "10".into()),
+            ("--masks", masks),
+        ],
+        _ => vec![
+            ("--batch-size", "10".into()),
+            ("--epochs", "12".into()),
+            ("--lr", "1e-3".into()),
+        ],
+    }
+}
+
+pub fn train(venv: &Venv, rest: &[String]) -> Result<(), String> {
+    let Some(kind) = rest
+        .first()
+        .filter(|k| ["smooth", "infill", "pose"].contains(&k.as_str()))
+    else {
+        return Err(USAGE.into());
+    };
+    let mut args: Vec<String> = rest.to_vec();
+    let out = match args.iter().position(|a| a == "--out") {
+        Some(i) => args
+            .get(i + 1)
+            .cloned()
+            .ok_or("train: --out needs a folder")?,
+        None => {
+            let o = format!("runs/{kind}");
+            args.extend(["--out".to_string(), o.clone()]);
+            o
+        }
+    };
+    if !args.iter().any(|a| a == "--data") {
+        let data = format!("{out}/data.npz");
+        build_dataset(venv, kind, &data)?;
+        args.extend(["--data".to_string(), data]);
+        for (flag, value) in default_recipe(kind) {
+            if !args.iter().any(|a| a == flag) {
+                args.extend([flag.to_string(), value]);
+            }
+        }
+    }
+    let mut full: Vec<String> = vec!["prior".into(), "train".into()];
+    full.extend(args);
+    run_lemo(venv, &full.iter().collect::<Vec<_>>())
+}
