@@ -211,21 +211,47 @@ pub const MARKER_NAMES_81: [&str; 81] = [
 
 /// The marker definitions, in [`MARKER_NAMES_81`] order.
 pub fn marker_defs() -> Vec<MarkerDef> {
-    use j::*;
-    let d =
-        |name: &str, a: usize, b: usize, s: f64, off: [f64; 3], dir: [f64; 3], parts: &[usize]| {
-            MarkerDef {
-                name: name.into(),
-                a,
-                b,
-                s,
-                offset: DVec3::from_array(off),
-                dir: DVec3::from_array(dir).normalize(),
-                parts: parts.to_vec(),
-                pick: Pick::Ray,
-            }
-        };
-    let tip = |name: &str, joint: usize| MarkerDef {
+    let left = [
+        left_head_markers(),
+        left_torso_markers(),
+        left_arm_markers(),
+        left_hand_markers(),
+        left_leg_markers(),
+        left_foot_markers(),
+    ]
+    .concat();
+    let mut all = [centre_torso_markers(), centre_face_markers()].concat();
+    all.extend(with_right_twins(&left));
+    all.extend(finger_tip_markers());
+    in_lemo_order(&all)
+}
+
+/// A marker picked along a ray from the anchor `lerp(J_a, J_b, s) + off` in direction `dir`
+/// (normalised), on the body parts `parts`.
+fn ray_marker(
+    name: &str,
+    a: usize,
+    b: usize,
+    s: f64,
+    off: [f64; 3],
+    dir: [f64; 3],
+    parts: &[usize],
+) -> MarkerDef {
+    MarkerDef {
+        name: name.into(),
+        a,
+        b,
+        s,
+        offset: DVec3::from_array(off),
+        dir: DVec3::from_array(dir).normalize(),
+        parts: parts.to_vec(),
+        pick: Pick::Ray,
+    }
+}
+
+/// A finger-tip marker: the most distal vertex of `joint`'s part along the finger.
+fn finger_tip(name: &str, joint: usize) -> MarkerDef {
+    MarkerDef {
         name: name.into(),
         a: joint,
         b: joint,
@@ -234,291 +260,14 @@ pub fn marker_defs() -> Vec<MarkerDef> {
         dir: DVec3::X, // replaced by the finger direction in `place_markers`
         parts: vec![joint],
         pick: Pick::Extreme,
-    };
-    let hand: Vec<usize> = (20..=20).chain(25..=39).collect();
-    let left = vec![
-        d(
-            "LANK",
-            L_ANKLE,
-            L_ANKLE,
-            0.0,
-            [0.0; 3],
-            [1.0, 0.0, 0.0],
-            &[L_KNEE, L_ANKLE],
-        ),
-        d(
-            "LFWT",
-            L_HIP,
-            L_HIP,
-            0.0,
-            [0.02, 0.08, 0.0],
-            [0.4, 0.0, 1.0],
-            &[PELVIS, SPINE1, L_HIP, SPINE2],
-        ),
-        d(
-            "LBAK",
-            SPINE3,
-            SPINE3,
-            0.0,
-            [0.07, -0.03, 0.0],
-            [0.2, 0.0, -1.0],
-            &[SPINE2, SPINE3],
-        ),
-        d(
-            "LBCEP",
-            L_SHOULDER,
-            L_ELBOW,
-            0.45,
-            [0.0; 3],
-            [0.0, 0.0, 1.0],
-            &[L_SHOULDER],
-        ),
-        d(
-            "LBSH",
-            L_COLLAR,
-            L_SHOULDER,
-            0.5,
-            [0.0; 3],
-            [0.0, 0.4, -1.0],
-            &[L_COLLAR, SPINE3, L_SHOULDER],
-        ),
-        d(
-            "LBUM",
-            L_HIP,
-            L_HIP,
-            0.0,
-            [-0.01, -0.05, 0.0],
-            [0.0, 0.0, -1.0],
-            &[PELVIS, L_HIP],
-        ),
-        d(
-            "LBUST",
-            SPINE3,
-            SPINE3,
-            0.0,
-            [0.09, 0.06, 0.0],
-            [0.0, 0.0, 1.0],
-            &[SPINE3, SPINE2, L_COLLAR],
-        ),
-        d(
-            "LCHEECK",
-            HEAD,
-            HEAD,
-            0.0,
-            [0.0, 0.04, 0.0],
-            [0.7, 0.0, 1.0],
-            &[HEAD, JAW],
-        ),
-        d(
-            "LELB",
-            L_ELBOW,
-            L_ELBOW,
-            0.0,
-            [0.0; 3],
-            [0.0, 1.0, -0.2],
-            &[L_SHOULDER, L_ELBOW],
-        ),
-        d(
-            "LELBIN",
-            L_ELBOW,
-            L_ELBOW,
-            0.0,
-            [0.0; 3],
-            [0.0, -1.0, 0.0],
-            &[L_SHOULDER, L_ELBOW],
-        ),
-        d(
-            "LFIN",
-            L_MIDDLE1,
-            L_MIDDLE1,
-            0.0,
-            [0.0; 3],
-            [0.0, 1.0, 0.0],
-            &hand,
-        ),
-        d(
-            "LFRM2",
-            L_ELBOW,
-            L_WRIST,
-            0.5,
-            [0.0; 3],
-            [0.0, 1.0, 0.0],
-            &[L_ELBOW],
-        ),
-        d(
-            "LFTHI",
-            L_HIP,
-            L_KNEE,
-            0.35,
-            [0.0; 3],
-            [0.2, 0.0, 1.0],
-            &[L_HIP],
-        ),
-        d(
-            "LFTHIIN",
-            L_HIP,
-            L_KNEE,
-            0.55,
-            [0.0; 3],
-            [-0.7, 0.0, 0.7],
-            &[L_HIP],
-        ),
-        d(
-            "LHEE",
-            L_ANKLE,
-            L_ANKLE,
-            0.0,
-            [0.0, -0.04, 0.0],
-            [0.0, -0.3, -1.0],
-            &[L_ANKLE, L_FOOT],
-        ),
-        d(
-            "LIWR",
-            L_WRIST,
-            L_WRIST,
-            0.0,
-            [0.0; 3],
-            [0.0, 0.0, 1.0],
-            &[L_ELBOW, L_WRIST],
-        ),
-        d(
-            "LKNE",
-            L_KNEE,
-            L_KNEE,
-            0.0,
-            [0.0; 3],
-            [1.0, 0.0, 0.0],
-            &[L_HIP, L_KNEE],
-        ),
-        d(
-            "LKNI",
-            L_KNEE,
-            L_KNEE,
-            0.0,
-            [0.0; 3],
-            [-1.0, 0.0, 0.0],
-            &[L_HIP, L_KNEE],
-        ),
-        d(
-            "LMT1",
-            L_FOOT,
-            L_FOOT,
-            0.0,
-            [0.0; 3],
-            [-1.0, 0.0, 0.2],
-            &[L_ANKLE, L_FOOT],
-        ),
-        d(
-            "LMT5",
-            L_ANKLE,
-            L_FOOT,
-            0.8,
-            [0.0; 3],
-            [1.0, 0.0, 0.0],
-            &[L_ANKLE, L_FOOT],
-        ),
-        d(
-            "LNWST",
-            SPINE2,
-            SPINE2,
-            0.0,
-            [0.0; 3],
-            [1.0, 0.0, 0.5],
-            &[SPINE1, SPINE2, PELVIS],
-        ),
-        d(
-            "LOWR",
-            L_WRIST,
-            L_WRIST,
-            0.0,
-            [0.0; 3],
-            [0.0, 0.0, -1.0],
-            &[L_ELBOW, L_WRIST],
-        ),
-        d(
-            "LBWT",
-            L_HIP,
-            L_HIP,
-            0.0,
-            [-0.04, 0.09, 0.0],
-            [0.3, 0.0, -1.0],
-            &[PELVIS, SPINE1, SPINE2],
-        ),
-        d(
-            "LRSTBEEF",
-            L_ANKLE,
-            L_FOOT,
-            0.45,
-            [0.0; 3],
-            [0.0, 1.0, 0.3],
-            &[L_ANKLE, L_FOOT],
-        ),
-        d(
-            "LSHO",
-            L_SHOULDER,
-            L_SHOULDER,
-            0.0,
-            [0.0; 3],
-            [0.0, 1.0, 0.0],
-            &[L_SHOULDER, L_COLLAR],
-        ),
-        d(
-            "LTHI",
-            L_HIP,
-            L_KNEE,
-            0.45,
-            [0.0; 3],
-            [1.0, 0.0, 0.0],
-            &[L_HIP],
-        ),
-        d(
-            "LTHMB",
-            L_THUMB1 + 1,
-            L_THUMB1 + 1,
-            0.0,
-            [0.0; 3],
-            [0.0, 1.0, 0.3],
-            &[L_THUMB1, L_THUMB1 + 1, L_THUMB1 + 2],
-        ),
-        d(
-            "LTIB",
-            L_KNEE,
-            L_ANKLE,
-            0.5,
-            [0.0; 3],
-            [0.4, 0.0, 1.0],
-            &[L_KNEE],
-        ),
-        d(
-            "LTOE",
-            L_FOOT,
-            L_FOOT,
-            0.0,
-            [0.0; 3],
-            [0.0, 0.5, 1.0],
-            &[L_FOOT, L_ANKLE],
-        ),
-        d(
-            "LFHD",
-            HEAD,
-            HEAD,
-            0.0,
-            [0.0, 0.1, 0.0],
-            [0.5, 0.3, 1.0],
-            &[HEAD],
-        ),
-        d(
-            "LBHD",
-            HEAD,
-            HEAD,
-            0.0,
-            [0.0, 0.1, 0.0],
-            [0.5, 0.3, -1.0],
-            &[HEAD],
-        ),
-    ];
-    let mut all: Vec<MarkerDef> = vec![
-        d(
+    }
+}
+
+/// The markers on the body's midline: neck, chest, belly and back.
+fn centre_torso_markers() -> Vec<MarkerDef> {
+    use j::*;
+    vec![
+        ray_marker(
             "C7",
             SPINE3,
             NECK,
@@ -527,7 +276,7 @@ pub fn marker_defs() -> Vec<MarkerDef> {
             [0.0, 0.3, -1.0],
             &[SPINE3, NECK, L_COLLAR, L_COLLAR + 1],
         ),
-        d(
+        ray_marker(
             "CLAV",
             SPINE3,
             NECK,
@@ -536,7 +285,7 @@ pub fn marker_defs() -> Vec<MarkerDef> {
             [0.0, 0.2, 1.0],
             &[SPINE3, NECK, L_COLLAR, L_COLLAR + 1],
         ),
-        d(
+        ray_marker(
             "MBLLY",
             SPINE1,
             SPINE2,
@@ -545,7 +294,7 @@ pub fn marker_defs() -> Vec<MarkerDef> {
             [0.0, 0.0, 1.0],
             &[SPINE1, SPINE2, PELVIS],
         ),
-        d(
+        ray_marker(
             "STRN",
             SPINE3,
             NECK,
@@ -554,7 +303,7 @@ pub fn marker_defs() -> Vec<MarkerDef> {
             [0.0, 0.0, 1.0],
             &[SPINE3, SPINE2],
         ),
-        d(
+        ray_marker(
             "T8",
             SPINE3,
             NECK,
@@ -563,7 +312,14 @@ pub fn marker_defs() -> Vec<MarkerDef> {
             [0.0, 0.0, -1.0],
             &[SPINE3, SPINE2],
         ),
-        d(
+    ]
+}
+
+/// The chin and mouth markers (on the face's midline region).
+fn centre_face_markers() -> Vec<MarkerDef> {
+    use j::*;
+    vec![
+        ray_marker(
             "CHN1",
             HEAD,
             HEAD,
@@ -572,7 +328,7 @@ pub fn marker_defs() -> Vec<MarkerDef> {
             [0.25, -0.3, 1.0],
             &[HEAD, JAW],
         ),
-        d(
+        ray_marker(
             "CHN2",
             HEAD,
             HEAD,
@@ -581,7 +337,7 @@ pub fn marker_defs() -> Vec<MarkerDef> {
             [-0.25, -0.3, 1.0],
             &[HEAD, JAW],
         ),
-        d(
+        ray_marker(
             "MTH3",
             HEAD,
             HEAD,
@@ -590,7 +346,7 @@ pub fn marker_defs() -> Vec<MarkerDef> {
             [0.35, 0.0, 1.0],
             &[HEAD, JAW],
         ),
-        d(
+        ray_marker(
             "MTH7",
             HEAD,
             HEAD,
@@ -599,8 +355,336 @@ pub fn marker_defs() -> Vec<MarkerDef> {
             [-0.35, 0.0, 1.0],
             &[HEAD, JAW],
         ),
-    ];
-    for l in &left {
+    ]
+}
+
+/// The left head markers: cheek, front and back of the head.
+fn left_head_markers() -> Vec<MarkerDef> {
+    use j::*;
+    vec![
+        ray_marker(
+            "LCHEECK",
+            HEAD,
+            HEAD,
+            0.0,
+            [0.0, 0.04, 0.0],
+            [0.7, 0.0, 1.0],
+            &[HEAD, JAW],
+        ),
+        ray_marker(
+            "LFHD",
+            HEAD,
+            HEAD,
+            0.0,
+            [0.0, 0.1, 0.0],
+            [0.5, 0.3, 1.0],
+            &[HEAD],
+        ),
+        ray_marker(
+            "LBHD",
+            HEAD,
+            HEAD,
+            0.0,
+            [0.0, 0.1, 0.0],
+            [0.5, 0.3, -1.0],
+            &[HEAD],
+        ),
+    ]
+}
+
+/// The left torso markers: waist, back, buttock and bust.
+fn left_torso_markers() -> Vec<MarkerDef> {
+    use j::*;
+    vec![
+        ray_marker(
+            "LFWT",
+            L_HIP,
+            L_HIP,
+            0.0,
+            [0.02, 0.08, 0.0],
+            [0.4, 0.0, 1.0],
+            &[PELVIS, SPINE1, L_HIP, SPINE2],
+        ),
+        ray_marker(
+            "LBAK",
+            SPINE3,
+            SPINE3,
+            0.0,
+            [0.07, -0.03, 0.0],
+            [0.2, 0.0, -1.0],
+            &[SPINE2, SPINE3],
+        ),
+        ray_marker(
+            "LBUM",
+            L_HIP,
+            L_HIP,
+            0.0,
+            [-0.01, -0.05, 0.0],
+            [0.0, 0.0, -1.0],
+            &[PELVIS, L_HIP],
+        ),
+        ray_marker(
+            "LBUST",
+            SPINE3,
+            SPINE3,
+            0.0,
+            [0.09, 0.06, 0.0],
+            [0.0, 0.0, 1.0],
+            &[SPINE3, SPINE2, L_COLLAR],
+        ),
+        ray_marker(
+            "LNWST",
+            SPINE2,
+            SPINE2,
+            0.0,
+            [0.0; 3],
+            [1.0, 0.0, 0.5],
+            &[SPINE1, SPINE2, PELVIS],
+        ),
+        ray_marker(
+            "LBWT",
+            L_HIP,
+            L_HIP,
+            0.0,
+            [-0.04, 0.09, 0.0],
+            [0.3, 0.0, -1.0],
+            &[PELVIS, SPINE1, SPINE2],
+        ),
+    ]
+}
+
+/// The left arm markers: shoulder, upper arm, elbow, forearm and wrist.
+fn left_arm_markers() -> Vec<MarkerDef> {
+    use j::*;
+    vec![
+        ray_marker(
+            "LBCEP",
+            L_SHOULDER,
+            L_ELBOW,
+            0.45,
+            [0.0; 3],
+            [0.0, 0.0, 1.0],
+            &[L_SHOULDER],
+        ),
+        ray_marker(
+            "LBSH",
+            L_COLLAR,
+            L_SHOULDER,
+            0.5,
+            [0.0; 3],
+            [0.0, 0.4, -1.0],
+            &[L_COLLAR, SPINE3, L_SHOULDER],
+        ),
+        ray_marker(
+            "LELB",
+            L_ELBOW,
+            L_ELBOW,
+            0.0,
+            [0.0; 3],
+            [0.0, 1.0, -0.2],
+            &[L_SHOULDER, L_ELBOW],
+        ),
+        ray_marker(
+            "LELBIN",
+            L_ELBOW,
+            L_ELBOW,
+            0.0,
+            [0.0; 3],
+            [0.0, -1.0, 0.0],
+            &[L_SHOULDER, L_ELBOW],
+        ),
+        ray_marker(
+            "LFRM2",
+            L_ELBOW,
+            L_WRIST,
+            0.5,
+            [0.0; 3],
+            [0.0, 1.0, 0.0],
+            &[L_ELBOW],
+        ),
+        ray_marker(
+            "LIWR",
+            L_WRIST,
+            L_WRIST,
+            0.0,
+            [0.0; 3],
+            [0.0, 0.0, 1.0],
+            &[L_ELBOW, L_WRIST],
+        ),
+        ray_marker(
+            "LOWR",
+            L_WRIST,
+            L_WRIST,
+            0.0,
+            [0.0; 3],
+            [0.0, 0.0, -1.0],
+            &[L_ELBOW, L_WRIST],
+        ),
+        ray_marker(
+            "LSHO",
+            L_SHOULDER,
+            L_SHOULDER,
+            0.0,
+            [0.0; 3],
+            [0.0, 1.0, 0.0],
+            &[L_SHOULDER, L_COLLAR],
+        ),
+    ]
+}
+
+/// The left hand markers: middle finger and thumb.
+fn left_hand_markers() -> Vec<MarkerDef> {
+    use j::*;
+    let hand: Vec<usize> = (20..=20).chain(25..=39).collect();
+    vec![
+        ray_marker(
+            "LFIN",
+            L_MIDDLE1,
+            L_MIDDLE1,
+            0.0,
+            [0.0; 3],
+            [0.0, 1.0, 0.0],
+            &hand,
+        ),
+        ray_marker(
+            "LTHMB",
+            L_THUMB1 + 1,
+            L_THUMB1 + 1,
+            0.0,
+            [0.0; 3],
+            [0.0, 1.0, 0.3],
+            &[L_THUMB1, L_THUMB1 + 1, L_THUMB1 + 2],
+        ),
+    ]
+}
+
+/// The left leg markers: thigh, knee and shin.
+fn left_leg_markers() -> Vec<MarkerDef> {
+    use j::*;
+    vec![
+        ray_marker(
+            "LFTHI",
+            L_HIP,
+            L_KNEE,
+            0.35,
+            [0.0; 3],
+            [0.2, 0.0, 1.0],
+            &[L_HIP],
+        ),
+        ray_marker(
+            "LFTHIIN",
+            L_HIP,
+            L_KNEE,
+            0.55,
+            [0.0; 3],
+            [-0.7, 0.0, 0.7],
+            &[L_HIP],
+        ),
+        ray_marker(
+            "LKNE",
+            L_KNEE,
+            L_KNEE,
+            0.0,
+            [0.0; 3],
+            [1.0, 0.0, 0.0],
+            &[L_HIP, L_KNEE],
+        ),
+        ray_marker(
+            "LKNI",
+            L_KNEE,
+            L_KNEE,
+            0.0,
+            [0.0; 3],
+            [-1.0, 0.0, 0.0],
+            &[L_HIP, L_KNEE],
+        ),
+        ray_marker(
+            "LTHI",
+            L_HIP,
+            L_KNEE,
+            0.45,
+            [0.0; 3],
+            [1.0, 0.0, 0.0],
+            &[L_HIP],
+        ),
+        ray_marker(
+            "LTIB",
+            L_KNEE,
+            L_ANKLE,
+            0.5,
+            [0.0; 3],
+            [0.4, 0.0, 1.0],
+            &[L_KNEE],
+        ),
+    ]
+}
+
+/// The left foot markers: ankle, heel, metatarsals, instep and toe.
+fn left_foot_markers() -> Vec<MarkerDef> {
+    use j::*;
+    vec![
+        ray_marker(
+            "LANK",
+            L_ANKLE,
+            L_ANKLE,
+            0.0,
+            [0.0; 3],
+            [1.0, 0.0, 0.0],
+            &[L_KNEE, L_ANKLE],
+        ),
+        ray_marker(
+            "LHEE",
+            L_ANKLE,
+            L_ANKLE,
+            0.0,
+            [0.0, -0.04, 0.0],
+            [0.0, -0.3, -1.0],
+            &[L_ANKLE, L_FOOT],
+        ),
+        ray_marker(
+            "LMT1",
+            L_FOOT,
+            L_FOOT,
+            0.0,
+            [0.0; 3],
+            [-1.0, 0.0, 0.2],
+            &[L_ANKLE, L_FOOT],
+        ),
+        ray_marker(
+            "LMT5",
+            L_ANKLE,
+            L_FOOT,
+            0.8,
+            [0.0; 3],
+            [1.0, 0.0, 0.0],
+            &[L_ANKLE, L_FOOT],
+        ),
+        ray_marker(
+            "LRSTBEEF",
+            L_ANKLE,
+            L_FOOT,
+            0.45,
+            [0.0; 3],
+            [0.0, 1.0, 0.3],
+            &[L_ANKLE, L_FOOT],
+        ),
+        ray_marker(
+            "LTOE",
+            L_FOOT,
+            L_FOOT,
+            0.0,
+            [0.0; 3],
+            [0.0, 0.5, 1.0],
+            &[L_FOOT, L_ANKLE],
+        ),
+    ]
+}
+
+/// Each left marker followed by its right twin(s): the mirror image, except LIWR (no twin),
+/// LBUST (RBUSTLO, lower) and LFRM2 (also RFRM2IN, facing inwards).
+fn with_right_twins(left: &[MarkerDef]) -> Vec<MarkerDef> {
+    let mut all = Vec::new();
+    for l in left {
         all.push(l.clone());
         let rname = match l.name.as_str() {
             "LIWR" => continue,
@@ -619,6 +703,13 @@ pub fn marker_defs() -> Vec<MarkerDef> {
             all.push(r);
         }
     }
+    all
+}
+
+/// The finger-tip markers of both hands (each right tip before its left twin).
+fn finger_tip_markers() -> Vec<MarkerDef> {
+    use j::*;
+    let mut all = Vec::new();
     for (n, jt) in [
         ("IDX3", L_INDEX1 + 2),
         ("MID3", L_MIDDLE1 + 2),
@@ -626,10 +717,15 @@ pub fn marker_defs() -> Vec<MarkerDef> {
         ("RNG3", L_RING1 + 2),
         ("THM4", L_THUMB1 + 2),
     ] {
-        let l = tip(&format!("L{n}"), jt);
+        let l = finger_tip(&format!("L{n}"), jt);
         all.push(l.mirrored(&format!("R{n}")));
         all.push(l);
     }
+    all
+}
+
+/// The definitions of `all` in [`MARKER_NAMES_81`] order.
+fn in_lemo_order(all: &[MarkerDef]) -> Vec<MarkerDef> {
     MARKER_NAMES_81
         .iter()
         .filter_map(|n| all.iter().find(|d| d.name == *n).cloned())

@@ -3,9 +3,10 @@
 //! (`make_fixtures`) were made. Nothing at run time needs this crate; it documents and
 //! reproduces `fixtures/anny/` and `fixtures/motion/`.
 //!
-//! ```no_run
+//! ```
 //! use lemo_assets::anny::{MeshBody, marker_defs, place_markers};
-//! let body = MeshBody::from_smplx_npz("fixtures/anny/anny_smplx55_tpose.npz".as_ref())?;
+//! let npz = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/anny/anny_smplx55_tpose.npz");
+//! let body = MeshBody::from_smplx_npz(npz.as_ref())?;
 //! let markers = place_markers(&body, &marker_defs())?;
 //! assert_eq!(markers.len(), 81);
 //! # Ok::<(), lemo_assets::AssetError>(())

@@ -98,13 +98,28 @@ impl MarkerMask {
     pub fn load_for_frames(path: &Path, frames: usize) -> Result<MarkerMask> {
         let a = lemo_io::read_npy(path)?;
         let m = if let [k] = a.shape[..] {
-            let row = Self::from_array(&Array { shape: vec![1, k], data: a.data.clone() }, path, "array")?;
-            MarkerMask { frames, markers: k, visible: row.visible.repeat(frames) }
+            let row = Self::from_array(
+                &Array {
+                    shape: vec![1, k],
+                    data: a.data.clone(),
+                },
+                path,
+                "array",
+            )?;
+            MarkerMask {
+                frames,
+                markers: k,
+                visible: row.visible.repeat(frames),
+            }
         } else {
             Self::from_array(&a, path, "array")?
         };
         if m.frames != frames {
-            return Err(mask_err(path, "array", format!("{} frames, expected {frames}", m.frames)));
+            return Err(mask_err(
+                path,
+                "array",
+                format!("{} frames, expected {frames}", m.frames),
+            ));
         }
         Ok(m)
     }

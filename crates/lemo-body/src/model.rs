@@ -209,7 +209,7 @@ pub struct BodyModel {
     /// The internal vertex order keeps skinning groups contiguous; `inverse[v]` = internal index
     /// of file vertex v.
     inverse: Tensor,
-    v_template: Tensor,        // [3, V, 1] component-major, internal order
+    v_template_cm: Tensor,     // [3, V, 1] component-major, internal order
     shape_dirs: Tensor,        // [3·V, S+E] component-major rows (c·V + v), internal order
     joint_template: Tensor,    // [J,3]
     joint_dirs: Tensor,        // [S+E, J*3]
@@ -218,7 +218,7 @@ pub struct BodyModel {
     hands_components: Option<(Tensor, Tensor)>, // [k,45] each
     pose_mean: Tensor,                          // [165]
     faces: Tensor,                              // [F,3] int64 file vertex ids
-    v_template_file: Tensor,                    // [V,3] file order
+    v_template: Tensor,                         // [V,3] file order
     extra_vertex_ids: Option<Tensor>,           // [21] file ids
     landmarks: Option<(Tensor, Tensor)>,        // face vertex ids [L,3] (file ids), bary [L,3]
     levels: Vec<FkLevel>,
@@ -273,337 +273,85 @@ impl BodyModel {
         vertex_joint_ids: Option<Vec<i64>>,
         opts: &LoadOptions,
     ) -> Result<BodyModel> {
-        if opts.kind != Kind::Float && opts.kind != Kind::Double {
-            return Err(BodyError::Config {
-                what: "LoadOptions.kind".into(),
-                message: format!("{:?}: expected Float or Double", opts.kind),
-            });
-        }
-        let path = npz.path.clone();
-        let invalid = |key: &str, message: String| BodyError::InvalidModel {
-            path: path.clone(),
-            key: key.to_string(),
-            message,
-        };
-        let (vt_shape, v_template) = npz.f64("v_template", &[Dim::Any, Dim::Is(3)])?;
-        let v = vt_shape[0];
-        if v == 0 {
-            return Err(invalid("v_template", "has no vertices".into()));
-        }
-        let (kt_shape, kintree) = npz.i64("kintree_table", &[Dim::Is(2), Dim::Any])?;
-        let j = kt_shape[1];
-        if j != NUM_JOINTS {
-            return Err(BodyError::Io(lemo_io::IoError::ShapeMismatch {
-                path: path.clone(),
-                key: "kintree_table".into(),
-                expected: format!("[2, {NUM_JOINTS}] (SMPL-X joints)"),
-                found: kt_shape,
-            }));
-        }
-        let mut parents: Vec<i64> = kintree[..j].to_vec();
-        parents[0] = -1; // as smplx: the root's entry in the file is arbitrary
-        for (i, &p) in parents.iter().enumerate().skip(1) {
-            if p < 0 || p as usize >= i {
-                return Err(invalid(
-                    "kintree_table",
-                    format!("joint {i} has parent {p}; parents must precede their children"),
-                ));
-            }
-        }
-        let (_, f) = npz.i64("f", &[Dim::Any, Dim::Is(3)])?;
-        if let Some(bad) = f.iter().find(|&&x| x < 0 || x as usize >= v) {
-            return Err(invalid(
-                "f",
-                format!("face vertex index {bad} out of range for {v} vertices"),
-            ));
-        }
-        let (sd_shape, shapedirs) = npz.f64("shapedirs", &[Dim::Is(v), Dim::Is(3), Dim::Any])?;
-        let s_total = sd_shape[2];
-        let (pd_shape, posedirs) = npz.f64("posedirs", &[Dim::Is(v), Dim::Is(3), Dim::Any])?;
-        let p = pd_shape[2];
-        if p != 0 && p != 9 * (j - 1) {
-            return Err(invalid(
-                "posedirs",
-                format!("has {p} pose blend columns, expected {} or 0", 9 * (j - 1)),
-            ));
-        }
-        let (_, j_regressor) = npz.f64("J_regressor", &[Dim::Is(j), Dim::Is(v)])?;
-        let (_, weights) = npz.f64("weights", &[Dim::Is(v), Dim::Is(j)])?;
-        if let Some(bad) = weights.iter().position(|&w| w < 0.0) {
-            return Err(invalid(
-                "weights",
-                format!("negative skinning weight at vertex {}", bad / j),
-            ));
-        }
-
-        // smplx's shape/expression column rules
-        let (max_betas, expr_start, max_expr) = if s_total >= 400 {
-            (300, 300, 100)
-        } else {
-            (s_total.min(10), 10, s_total.saturating_sub(10).min(10))
-        };
-        let num_betas = opts.num_betas.unwrap_or(10).min(max_betas);
-        let num_expression = opts.num_expression.unwrap_or(10).min(max_expr);
-        if let Some(n) = opts.num_betas.filter(|&n| n > max_betas) {
-            return Err(invalid(
-                "shapedirs",
-                format!("{n} betas requested, the file provides {max_betas}"),
-            ));
-        }
-        if let Some(n) = opts.num_expression.filter(|&n| n > max_expr) {
-            return Err(invalid(
-                "shapedirs",
-                format!("{n} expression coefficients requested, the file provides {max_expr}"),
-            ));
-        }
-
-        // hands
-        let hand_pca = opts.hand_pca;
-        let hands_components = match hand_pca {
-            None => None,
-            Some(k) => {
-                if k == 0 || k > 45 {
-                    return Err(BodyError::Config {
-                        what: "hand_pca".into(),
-                        message: format!("{k} components: expected 1..=45"),
-                    });
-                }
-                let (_, l) = npz.f64("hands_componentsl", &[Dim::Is(45), Dim::Is(45)])?;
-                let (_, r) = npz.f64("hands_componentsr", &[Dim::Is(45), Dim::Is(45)])?;
-                Some((l[..k * 45].to_vec(), r[..k * 45].to_vec()))
-            }
-        };
-        let hand_mean = |key: &str| -> Result<Vec<f64>> {
-            if opts.flat_hand_mean || !npz.contains(key) {
-                Ok(vec![0.0; 45])
-            } else {
-                Ok(npz.f64(key, &[Dim::Is(45)])?.1)
-            }
-        };
-        let mut pose_mean = vec![0.0; 165];
-        pose_mean[75..120].copy_from_slice(&hand_mean("hands_meanl")?);
-        pose_mean[120..165].copy_from_slice(&hand_mean("hands_meanr")?);
-
-        // landmarks
-        let landmarks = if npz.contains("lmk_faces_idx") && npz.contains("lmk_bary_coords") {
-            let (ls, lf) = npz.i64("lmk_faces_idx", &[Dim::Any])?;
-            let (_, lb) = npz.f64("lmk_bary_coords", &[Dim::Is(ls[0]), Dim::Is(3)])?;
-            let nf = f.len() / 3;
-            if let Some(bad) = lf.iter().find(|&&x| x < 0 || x as usize >= nf) {
-                return Err(invalid(
-                    "lmk_faces_idx",
-                    format!("face index {bad} out of range for {nf} faces"),
-                ));
-            }
-            if lf.is_empty() { None } else { Some((lf, lb)) }
-        } else {
-            None
-        };
-
-        let extra = match vertex_joint_ids {
-            Some(ids) => Some(ids),
-            None if v == SMPLX_NUM_VERTICES => Some(SMPLX_VERTEX_JOINT_IDS.to_vec()),
-            None => None,
-        };
-        if let Some(ids) = &extra {
-            if let Some(bad) = ids.iter().find(|&&x| x < 0 || x as usize >= v) {
-                return Err(invalid(
-                    "vertex joint ids",
-                    format!("vertex id {bad} out of range for {v} vertices"),
-                ));
-            }
-        }
-
+        check_load_kind(opts)?;
+        let (v, v_template) = read_template(npz)?;
+        let parents = read_kinematic_tree(npz)?;
+        let faces = read_faces(npz, v)?;
+        let (shape, pose) = read_blend_shapes(npz, v)?;
+        let skinning = read_skinning(npz, v)?;
+        let columns = ShapeColumns::select(&npz.path, shape.s_total, opts)?;
+        let hands = read_hands(npz, opts)?;
+        let landmarks = read_landmarks(npz, faces.len() / 3)?;
+        let extra = extra_vertex_joints(&npz.path, vertex_joint_ids, v)?;
         Ok(Self::build(BuildInput {
-            path,
+            path: npz.path.clone(),
             opts,
-            v,
             parents,
-            v_template,
-            shapedirs,
-            s_total,
-            num_betas,
-            expr_start,
-            num_expression,
-            posedirs,
-            p,
-            j_regressor,
-            weights,
-            hands_components,
-            hand_pca,
-            pose_mean,
-            faces: f,
-            extra,
+            mesh: MeshData {
+                v,
+                v_template,
+                faces,
+            },
+            shape,
+            columns,
+            pose,
+            skinning,
+            hands,
             landmarks,
+            extra,
         }))
     }
 
+    /// Puts the read arrays on the device in the model's layout: skinning groups and the internal
+    /// vertex order, shape basis, pose basis, kinematic levels, hands and landmarks.
     fn build(b: BuildInput<'_>) -> BodyModel {
-        let (kind, device) = (b.opts.kind, b.opts.device);
-        let j = NUM_JOINTS;
-        let v = b.v;
-        let t64 = |data: &[f64], shape: &[i64]| {
-            Tensor::from_slice(data)
-                .reshape(shape)
-                .to_kind(kind)
-                .to_device(device)
+        let conv = TensorMaker {
+            kind: b.opts.kind,
+            device: b.opts.device,
         };
-        let ti =
-            |data: &[i64], shape: &[i64]| Tensor::from_slice(data).reshape(shape).to_device(device);
-
-        // --- skinning groups: by each vertex's largest-weight joint ---
-        let mut primary = vec![0usize; v];
-        for (vi, prim) in primary.iter_mut().enumerate() {
-            let row = &b.weights[vi * j..(vi + 1) * j];
-            *prim = (0..j).fold(0, |best, k| if row[k] > row[best] { k } else { best });
-        }
-        let mut order: Vec<i64> = Vec::with_capacity(v);
-        let mut skin = Vec::new();
-        for g in 0..j {
-            let members: Vec<usize> = (0..v).filter(|&vi| primary[vi] == g).collect();
-            if members.is_empty() {
-                continue;
-            }
-            let mut support = vec![false; j];
-            for &vi in &members {
-                for (k, s) in support.iter_mut().enumerate() {
-                    if b.weights[vi * j + k] != 0.0 {
-                        *s = true;
-                    }
-                }
-            }
-            let joints: Vec<i64> = (0..j).filter(|&k| support[k]).map(|k| k as i64).collect();
-            let mut w = Vec::with_capacity(members.len() * joints.len());
-            for &vi in &members {
-                for &k in &joints {
-                    w.push(b.weights[vi * j + k as usize]);
-                }
-            }
-            let mut select = vec![0.0; joints.len() * j];
-            for (row, &k) in joints.iter().enumerate() {
-                select[row * j + k as usize] = 1.0;
-            }
-            skin.push(SkinGroup {
-                select: t64(&select, &[joints.len() as i64, j as i64]),
-                weights: t64(&w, &[members.len() as i64, joints.len() as i64]),
-            });
-            order.extend(members.iter().map(|&x| x as i64));
-        }
-        let mut inverse = vec![0i64; v];
-        for (internal, &file) in order.iter().enumerate() {
-            inverse[file as usize] = internal as i64;
-        }
-        let order_t = ti(&order, &[v as i64]);
-        let inverse_t = ti(&inverse, &[v as i64]);
-        let reorder_rows = |t: Tensor| t.index_select(0, &order_t);
-
-        let v_template_file = t64(&b.v_template, &[v as i64, 3]);
-        let v_template = reorder_rows(v_template_file.shallow_clone())
-            .transpose(0, 1)
-            .unsqueeze(-1)
-            .contiguous();
-
-        // --- shape + expression directions [S+E, V*3] ---
-        let cols: Vec<usize> = (0..b.num_betas)
-            .chain(b.expr_start..b.expr_start + b.num_expression)
-            .collect();
-        let nsd = cols.len();
-        let mut dirs = vec![0.0; nsd * v * 3];
-        for vi in 0..v {
-            for c in 0..3 {
-                for (k, &col) in cols.iter().enumerate() {
-                    dirs[k * v * 3 + vi * 3 + c] = b.shapedirs[(vi * 3 + c) * b.s_total + col];
-                }
-            }
-        }
-        let shape_dirs_file = t64(&dirs, &[nsd as i64, v as i64, 3]);
-        let jreg = t64(&b.j_regressor, &[j as i64, v as i64]);
-        let joint_template = jreg.matmul(&v_template_file);
-        let joint_dirs = Tensor::einsum("jv,kvc->kjc", &[&jreg, &shape_dirs_file], None::<i64>)
-            .reshape([nsd as i64, (j * 3) as i64]);
-        // [S+E, V, 3] -> [3, V, S+E] -> [3·V, S+E]
-        let shape_dirs = shape_dirs_file
-            .index_select(1, &order_t)
-            .permute([2, 1, 0])
-            .contiguous()
-            .reshape([(3 * v) as i64, nsd as i64]);
-
-        // --- pose blend shapes [P, V*3] (skipped when all zero, e.g. Anny) ---
-        let pose_dirs = if b.p > 0 && b.posedirs.iter().any(|&x| x != 0.0) {
-            // file layout [V, 3, P] -> [3, V, P] (internal vertex order) -> [3·V, P]
-            let pd = t64(&b.posedirs, &[v as i64, 3, b.p as i64])
-                .index_select(0, &order_t)
-                .permute([1, 0, 2]);
-            Some(pd.contiguous().reshape([(3 * v) as i64, b.p as i64]))
-        } else {
-            None
-        };
-
-        // --- kinematic tree levels ---
-        let mut depth = vec![0usize; j];
-        for i in 1..j {
-            depth[i] = depth[b.parents[i] as usize] + 1;
-        }
-        let max_depth = depth.iter().copied().max().unwrap_or(0);
-        let mut slot = vec![0i64; j];
-        let mut next = 1i64;
-        let mut levels = Vec::new();
-        for d in 1..=max_depth {
-            let js: Vec<i64> = (0..j)
-                .filter(|&i| depth[i] == d)
-                .map(|i| i as i64)
-                .collect();
-            let ps: Vec<i64> = js.iter().map(|&i| b.parents[i as usize]).collect();
-            let pslots: Vec<i64> = ps.iter().map(|&p| slot[p as usize]).collect();
-            for &jj in &js {
-                slot[jj as usize] = next;
-                next += 1;
-            }
-            let n = js.len() as i64;
-            levels.push(FkLevel {
-                joints: ti(&js, &[n]),
-                parents: ti(&ps, &[n]),
-                parent_slots: ti(&pslots, &[n]),
-            });
-        }
-        let fk_perm = ti(&slot, &[j as i64]);
-
-        let hands_components = b.hands_components.as_ref().map(|(l, r)| {
-            let k = l.len() as i64 / 45;
-            (t64(l, &[k, 45]), t64(r, &[k, 45]))
-        });
-        let landmarks = b.landmarks.as_ref().map(|(lf, lb)| {
-            let ids: Vec<i64> = lf
-                .iter()
-                .flat_map(|&fi| b.faces[fi as usize * 3..fi as usize * 3 + 3].to_vec())
-                .collect();
-            (
-                ti(&ids, &[lf.len() as i64, 3]),
-                t64(lb, &[lf.len() as i64, 3]),
-            )
-        });
+        let v = b.mesh.v;
+        let (skin, order) = skin_groups(&b.skinning.weights, v, &conv);
+        let inverse = inverse_permutation(&order);
+        let order_t = conv.ids(&order, &[v as i64]);
+        let inverse_t = conv.ids(&inverse, &[v as i64]);
+        let basis = shape_basis(
+            &b.mesh,
+            &b.shape,
+            &b.columns,
+            &b.skinning.j_regressor,
+            &order_t,
+            &conv,
+        );
+        let pose_dirs = pose_basis(&b.pose, v, &order_t, &conv);
+        let (levels, fk_perm) = kinematic_levels(&b.parents, &conv);
+        let hands_components = hand_components(&b.hands, &conv);
+        let landmarks = landmark_tensors(b.landmarks.as_ref(), &b.mesh.faces, &conv);
+        let faces = &b.mesh.faces;
 
         BodyModel {
             path: b.path,
-            kind,
-            device,
+            kind: conv.kind,
+            device: conv.device,
             num_vertices: v,
-            num_betas: b.num_betas,
-            num_expression: b.num_expression,
-            hand_pca: b.hand_pca,
+            num_betas: b.columns.num_betas,
+            num_expression: b.columns.num_expression,
+            hand_pca: b.hands.pca,
             parents: b.parents,
             inverse: inverse_t,
-            v_template,
-            shape_dirs,
-            joint_template,
-            joint_dirs,
+            v_template_cm: basis.v_template_cm,
+            shape_dirs: basis.shape_dirs,
+            joint_template: basis.joint_template,
+            joint_dirs: basis.joint_dirs,
             pose_dirs,
             skin,
             hands_components,
-            pose_mean: t64(&b.pose_mean, &[165]),
-            faces: ti(&b.faces, &[(b.faces.len() / 3) as i64, 3]),
-            v_template_file,
-            extra_vertex_ids: b.extra.as_ref().map(|ids| ti(ids, &[ids.len() as i64])),
+            pose_mean: conv.float(&b.hands.pose_mean, &[165]),
+            faces: conv.ids(faces, &[(faces.len() / 3) as i64, 3]),
+            v_template: basis.v_template,
+            extra_vertex_ids: b
+                .extra
+                .as_ref()
+                .map(|ids| conv.ids(ids, &[ids.len() as i64])),
             landmarks,
             levels,
             fk_perm,
@@ -668,7 +416,7 @@ impl BodyModel {
     }
     /// Rest vertices `[V, 3]`.
     pub fn v_template(&self) -> &Tensor {
-        &self.v_template_file
+        &self.v_template
     }
     /// Whether the model has non-zero pose blend shapes.
     pub fn has_pose_blend_shapes(&self) -> bool {
@@ -690,14 +438,14 @@ impl BodyModel {
         let v = self.num_vertices as i64;
         let (v_shaped, joints) = if coeffs.size()[1] == 0 {
             (
-                self.v_template.expand([3, v, bs], false),
+                self.v_template_cm.expand([3, v, bs], false),
                 self.joint_template
                     .unsqueeze(0)
                     .expand([bs, NUM_JOINTS as i64, 3], false),
             )
         } else {
             (
-                &self.v_template
+                &self.v_template_cm
                     + self
                         .shape_dirs
                         .matmul(&coeffs.transpose(0, 1))
@@ -832,21 +580,52 @@ impl BodyModel {
         b: i64,
     ) -> Result<BodyOutput> {
         let j = NUM_JOINTS as i64;
-        let v = self.num_vertices as i64;
         let rot = axis_angle_to_matrix(&full_pose.reshape([b * j, 3])).reshape([b, j, 3, 3]);
         let rest_joints = shaped.joints.expand([b, j, 3], false);
+        let v_posed = self.v_posed(shaped, &rot, b);
+        let (posed_joints, a_cm) = self.rigid_transforms(&rot, &rest_joints, b);
+        let vertices = self.skin(&a_cm, &v_posed, b);
+        let joints = self.output_joints(posed_joints, &vertices, b);
+        let tr = transl.unsqueeze(1);
+        Ok(BodyOutput {
+            vertices: vertices + &tr,
+            joints: joints + tr,
+        })
+    }
+
+    /// Pose blend shapes: the shaped vertices plus the pose correctives of the rotations `rot`
+    /// `[B, J, 3, 3]`, component-major `[3, V, B]` in internal vertex order.
+    fn v_posed(&self, shaped: &Shaped, rot: &Tensor, b: i64) -> Tensor {
+        let j = NUM_JOINTS as i64;
+        let v = self.num_vertices as i64;
         // vertices before skinning, component-major [3, V, B]
         let v_shaped = shaped.v_shaped.expand([3, v, b], false);
-        let v_posed = match &self.pose_dirs {
+        match &self.pose_dirs {
             Some(pd) => {
                 let eye = Tensor::eye(3, (self.kind, self.device));
                 let feat = (rot.narrow(1, 1, j - 1) - eye).reshape([b, (j - 1) * 9]);
                 &v_shaped + pd.matmul(&feat.transpose(0, 1)).view([3, v, b])
             }
             None => v_shaped,
-        };
+        }
+    }
 
-        // forward kinematics, one tree level at a time: world rotation and translation per joint,
+    /// Rigid transforms of the kinematic tree: the posed joints `[B, J, 3]` and the skinning
+    /// matrices `A_j = [R_j | t_j − R_j J_j]`, component-major `[J, 12·B]`.
+    fn rigid_transforms(&self, rot: &Tensor, rest_joints: &Tensor, b: i64) -> (Tensor, Tensor) {
+        let j = NUM_JOINTS as i64;
+        let (r_world, t_world) = self.forward_kinematics(rot, rest_joints);
+        // A_j = [R_j | t_j − R_j J_j]
+        let a_t = &t_world - r_world.matmul(&rest_joints.unsqueeze(-1)).squeeze_dim(-1);
+        let a = Tensor::cat(&[r_world.reshape([b, j, 9]), a_t], 2); // [B,J,12]
+        // component-major columns (c·B + b), so that every component of T is a [V, B] plane
+        let a_cm = a.permute([1, 2, 0]).reshape([j, 12 * b]); // [J, 12·B]
+        (t_world, a_cm)
+    }
+
+    /// Forward kinematics, one tree level at a time: the world rotation `[B, J, 3, 3]` and
+    /// translation `[B, J, 3]` of every joint, in joint order.
+    fn forward_kinematics(&self, rot: &Tensor, rest_joints: &Tensor) -> (Tensor, Tensor) {
         // stored level after level (`fk_perm` restores joint order)
         let mut r_all = rot.narrow(1, 0, 1); // [B,1,3,3] root
         let mut t_all = rest_joints.narrow(1, 0, 1); // [B,1,3]
@@ -862,17 +641,18 @@ impl BodyModel {
         }
         let r_world = r_all.index_select(1, &self.fk_perm); // [B,J,3,3] joint order
         let t_world = t_all.index_select(1, &self.fk_perm); // [B,J,3] posed joints
-        // A_j = [R_j | t_j − R_j J_j]
-        let a_t = &t_world - r_world.matmul(&rest_joints.unsqueeze(-1)).squeeze_dim(-1);
-        let a = Tensor::cat(&[r_world.reshape([b, j, 9]), a_t], 2); // [B,J,12]
-        // component-major columns (c·B + b), so that every component of T is a [V, B] plane
-        let a_cm = a.permute([1, 2, 0]).reshape([j, 12 * b]); // [J, 12·B]
+        (r_world, t_world)
+    }
 
+    /// Skinning of `v_posed` `[3, V, B]` by the matrices `a_cm` `[J, 12·B]`: vertices `[B, V, 3]`
+    /// in file order (before the translation).
+    fn skin(&self, a_cm: &Tensor, v_posed: &Tensor, b: i64) -> Tensor {
+        let v = self.num_vertices as i64;
         // skinning: T_v = Σ_j w_vj A_j, by groups of vertices with few joints; then
         // v = R_v · v_posed + t_v on contiguous [V, B] planes (no tiny batched products)
         let mut blocks = Vec::with_capacity(self.skin.len());
         for g in &self.skin {
-            blocks.push(g.weights.matmul(&g.select.matmul(&a_cm)));
+            blocks.push(g.weights.matmul(&g.select.matmul(a_cm)));
         }
         // (unbind, whose backward is one stack, rather than 12 selects, each of whose backward
         // would fill a full-size gradient)
@@ -884,12 +664,16 @@ impl BodyModel {
             })
             .collect();
         let verts_cvb = Tensor::stack(&rows, 0); // [3, V, B], internal vertex order
-        let vertices = verts_cvb
+        verts_cvb
             .index_select(1, &self.inverse)
             .permute([2, 1, 0])
-            .contiguous(); // [B, V, 3]
+            .contiguous() // [B, V, 3]
+    }
 
-        let mut joints = vec![t_world];
+    /// The output joints `[B, J', 3]`: the posed FK joints, then the extra vertex joints and the
+    /// face landmarks read off `vertices` `[B, V, 3]` (before the translation).
+    fn output_joints(&self, posed_joints: Tensor, vertices: &Tensor, b: i64) -> Tensor {
+        let mut joints = vec![posed_joints];
         if let Some(ids) = &self.extra_vertex_ids {
             joints.push(vertices.index_select(1, ids));
         }
@@ -904,36 +688,520 @@ impl BodyModel {
                 None::<Kind>,
             ));
         }
-        let joints = Tensor::cat(&joints, 1);
-        let tr = transl.unsqueeze(1);
-        Ok(BodyOutput {
-            vertices: vertices + &tr,
-            joints: joints + tr,
-        })
+        Tensor::cat(&joints, 1)
     }
 }
 
+/// Everything [`BodyModel::build`] needs, read and checked by [`BodyModel::from_npz`].
 struct BuildInput<'a> {
     path: PathBuf,
     opts: &'a LoadOptions,
-    v: usize,
     parents: Vec<i64>,
+    mesh: MeshData,
+    shape: ShapeData,
+    columns: ShapeColumns,
+    pose: PoseData,
+    skinning: SkinningData,
+    hands: HandData,
+    /// Face landmarks: face ids `[L]` and barycentric coordinates `[L, 3]`.
+    landmarks: Option<(Vec<i64>, Vec<f64>)>,
+    /// Extra vertex joint ids (file vertex ids).
+    extra: Option<Vec<i64>>,
+}
+
+/// The rest mesh as read: `v` vertices, `v_template` `[V, 3]` and faces `f` `[F, 3]`.
+struct MeshData {
+    v: usize,
     v_template: Vec<f64>,
+    faces: Vec<i64>,
+}
+
+/// Shape and expression blend shapes as read: `shapedirs` `[V, 3, S]`.
+struct ShapeData {
     shapedirs: Vec<f64>,
     s_total: usize,
+}
+
+/// The `shapedirs` columns used: betas `0..num_betas`, expression
+/// `expr_start..expr_start + num_expression`.
+struct ShapeColumns {
     num_betas: usize,
     expr_start: usize,
     num_expression: usize,
+}
+
+/// Pose blend shapes as read: `posedirs` `[V, 3, P]`.
+struct PoseData {
     posedirs: Vec<f64>,
     p: usize,
+}
+
+/// The joint regressor `[J, V]` and the skinning weights `[V, J]` as read.
+struct SkinningData {
     j_regressor: Vec<f64>,
     weights: Vec<f64>,
-    hands_components: Option<(Vec<f64>, Vec<f64>)>,
-    hand_pca: Option<usize>,
+}
+
+/// The hand pose setup: PCA width, the PCA components (left, right; `[k·45]` each) and the rest
+/// pose mean `[165]` (the mean hands at 75..165).
+struct HandData {
+    pca: Option<usize>,
+    components: Option<(Vec<f64>, Vec<f64>)>,
     pose_mean: Vec<f64>,
-    faces: Vec<i64>,
-    extra: Option<Vec<i64>>,
-    landmarks: Option<(Vec<i64>, Vec<f64>)>,
+}
+
+/// Only `Kind::Float` and `Kind::Double` models are supported.
+fn check_load_kind(opts: &LoadOptions) -> Result<()> {
+    if opts.kind != Kind::Float && opts.kind != Kind::Double {
+        return Err(BodyError::Config {
+            what: "LoadOptions.kind".into(),
+            message: format!("{:?}: expected Float or Double", opts.kind),
+        });
+    }
+    Ok(())
+}
+
+/// The error for an invalid array `key` of the model file at `path`.
+fn invalid(path: &Path, key: &str, message: String) -> BodyError {
+    BodyError::InvalidModel {
+        path: path.to_path_buf(),
+        key: key.to_string(),
+        message,
+    }
+}
+
+/// Reads the rest vertices `v_template` `[V, 3]` (V ≥ 1): `(V, data)`.
+fn read_template(npz: &Npz) -> Result<(usize, Vec<f64>)> {
+    let (vt_shape, v_template) = npz.f64("v_template", &[Dim::Any, Dim::Is(3)])?;
+    let v = vt_shape[0];
+    if v == 0 {
+        return Err(invalid(&npz.path, "v_template", "has no vertices".into()));
+    }
+    Ok((v, v_template))
+}
+
+/// Reads the kinematic tree `kintree_table` `[2, 55]`: each joint's parent, which must precede it
+/// (the root's parent is -1).
+fn read_kinematic_tree(npz: &Npz) -> Result<Vec<i64>> {
+    let (kt_shape, kintree) = npz.i64("kintree_table", &[Dim::Is(2), Dim::Any])?;
+    let j = kt_shape[1];
+    if j != NUM_JOINTS {
+        return Err(BodyError::Io(lemo_io::IoError::ShapeMismatch {
+            path: npz.path.clone(),
+            key: "kintree_table".into(),
+            expected: format!("[2, {NUM_JOINTS}] (SMPL-X joints)"),
+            found: kt_shape,
+        }));
+    }
+    let mut parents: Vec<i64> = kintree[..j].to_vec();
+    parents[0] = -1; // as smplx: the root's entry in the file is arbitrary
+    for (i, &p) in parents.iter().enumerate().skip(1) {
+        if p < 0 || p as usize >= i {
+            return Err(invalid(
+                &npz.path,
+                "kintree_table",
+                format!("joint {i} has parent {p}; parents must precede their children"),
+            ));
+        }
+    }
+    Ok(parents)
+}
+
+/// Reads the triangles `f` `[F, 3]` (vertex ids below `v`).
+fn read_faces(npz: &Npz, v: usize) -> Result<Vec<i64>> {
+    let (_, f) = npz.i64("f", &[Dim::Any, Dim::Is(3)])?;
+    if let Some(bad) = f.iter().find(|&&x| x < 0 || x as usize >= v) {
+        return Err(invalid(
+            &npz.path,
+            "f",
+            format!("face vertex index {bad} out of range for {v} vertices"),
+        ));
+    }
+    Ok(f)
+}
+
+/// Reads the blend shapes: `shapedirs` `[V, 3, S]` and `posedirs` `[V, 3, P]` (P = 9·54 or 0).
+fn read_blend_shapes(npz: &Npz, v: usize) -> Result<(ShapeData, PoseData)> {
+    let j = NUM_JOINTS;
+    let (sd_shape, shapedirs) = npz.f64("shapedirs", &[Dim::Is(v), Dim::Is(3), Dim::Any])?;
+    let s_total = sd_shape[2];
+    let (pd_shape, posedirs) = npz.f64("posedirs", &[Dim::Is(v), Dim::Is(3), Dim::Any])?;
+    let p = pd_shape[2];
+    if p != 0 && p != 9 * (j - 1) {
+        return Err(invalid(
+            &npz.path,
+            "posedirs",
+            format!("has {p} pose blend columns, expected {} or 0", 9 * (j - 1)),
+        ));
+    }
+    Ok((ShapeData { shapedirs, s_total }, PoseData { posedirs, p }))
+}
+
+/// Reads the joint regressor `J_regressor` `[J, V]` and the skinning `weights` `[V, J]`
+/// (non-negative).
+fn read_skinning(npz: &Npz, v: usize) -> Result<SkinningData> {
+    let j = NUM_JOINTS;
+    let (_, j_regressor) = npz.f64("J_regressor", &[Dim::Is(j), Dim::Is(v)])?;
+    let (_, weights) = npz.f64("weights", &[Dim::Is(v), Dim::Is(j)])?;
+    if let Some(bad) = weights.iter().position(|&w| w < 0.0) {
+        return Err(invalid(
+            &npz.path,
+            "weights",
+            format!("negative skinning weight at vertex {}", bad / j),
+        ));
+    }
+    Ok(SkinningData {
+        j_regressor,
+        weights,
+    })
+}
+
+impl ShapeColumns {
+    /// `smplx`'s shape/expression column rules for a file with `s_total` shape columns (v1.1,
+    /// ≥ 400: 300 betas then 100 expressions; older: 10 + 10); checks the requested counts.
+    fn select(path: &Path, s_total: usize, opts: &LoadOptions) -> Result<ShapeColumns> {
+        let (max_betas, expr_start, max_expr) = if s_total >= 400 {
+            (300, 300, 100)
+        } else {
+            (s_total.min(10), 10, s_total.saturating_sub(10).min(10))
+        };
+        let num_betas = opts.num_betas.unwrap_or(10).min(max_betas);
+        let num_expression = opts.num_expression.unwrap_or(10).min(max_expr);
+        if let Some(n) = opts.num_betas.filter(|&n| n > max_betas) {
+            return Err(invalid(
+                path,
+                "shapedirs",
+                format!("{n} betas requested, the file provides {max_betas}"),
+            ));
+        }
+        if let Some(n) = opts.num_expression.filter(|&n| n > max_expr) {
+            return Err(invalid(
+                path,
+                "shapedirs",
+                format!("{n} expression coefficients requested, the file provides {max_expr}"),
+            ));
+        }
+        Ok(ShapeColumns {
+            num_betas,
+            expr_start,
+            num_expression,
+        })
+    }
+
+    /// The used columns: the betas, then the expression coefficients.
+    fn columns(&self) -> Vec<usize> {
+        (0..self.num_betas)
+            .chain(self.expr_start..self.expr_start + self.num_expression)
+            .collect()
+    }
+}
+
+/// Reads the hands: the PCA components when `opts.hand_pca` asks for them, and the mean hand
+/// poses (zero when flat or absent).
+fn read_hands(npz: &Npz, opts: &LoadOptions) -> Result<HandData> {
+    let hand_pca = opts.hand_pca;
+    let hands_components = match hand_pca {
+        None => None,
+        Some(k) => {
+            if k == 0 || k > 45 {
+                return Err(BodyError::Config {
+                    what: "hand_pca".into(),
+                    message: format!("{k} components: expected 1..=45"),
+                });
+            }
+            let (_, l) = npz.f64("hands_componentsl", &[Dim::Is(45), Dim::Is(45)])?;
+            let (_, r) = npz.f64("hands_componentsr", &[Dim::Is(45), Dim::Is(45)])?;
+            Some((l[..k * 45].to_vec(), r[..k * 45].to_vec()))
+        }
+    };
+    let hand_mean = |key: &str| -> Result<Vec<f64>> {
+        if opts.flat_hand_mean || !npz.contains(key) {
+            Ok(vec![0.0; 45])
+        } else {
+            Ok(npz.f64(key, &[Dim::Is(45)])?.1)
+        }
+    };
+    let mut pose_mean = vec![0.0; 165];
+    pose_mean[75..120].copy_from_slice(&hand_mean("hands_meanl")?);
+    pose_mean[120..165].copy_from_slice(&hand_mean("hands_meanr")?);
+    Ok(HandData {
+        pca: hand_pca,
+        components: hands_components,
+        pose_mean,
+    })
+}
+
+/// Reads the face landmarks (`lmk_faces_idx` `[L]` below `nf` faces, `lmk_bary_coords`
+/// `[L, 3]`) when the file has both and L > 0.
+fn read_landmarks(npz: &Npz, nf: usize) -> Result<Option<(Vec<i64>, Vec<f64>)>> {
+    if !(npz.contains("lmk_faces_idx") && npz.contains("lmk_bary_coords")) {
+        return Ok(None);
+    }
+    let (ls, lf) = npz.i64("lmk_faces_idx", &[Dim::Any])?;
+    let (_, lb) = npz.f64("lmk_bary_coords", &[Dim::Is(ls[0]), Dim::Is(3)])?;
+    if let Some(bad) = lf.iter().find(|&&x| x < 0 || x as usize >= nf) {
+        return Err(invalid(
+            &npz.path,
+            "lmk_faces_idx",
+            format!("face index {bad} out of range for {nf} faces"),
+        ));
+    }
+    Ok(if lf.is_empty() { None } else { Some((lf, lb)) })
+}
+
+/// The extra vertex joint ids: `ids`, else `smplx`'s on the official mesh, else none; checked
+/// against the `v` vertices of the model at `path`.
+fn extra_vertex_joints(path: &Path, ids: Option<Vec<i64>>, v: usize) -> Result<Option<Vec<i64>>> {
+    let extra = match ids {
+        Some(ids) => Some(ids),
+        None if v == SMPLX_NUM_VERTICES => Some(SMPLX_VERTEX_JOINT_IDS.to_vec()),
+        None => None,
+    };
+    if let Some(ids) = &extra
+        && let Some(bad) = ids.iter().find(|&&x| x < 0 || x as usize >= v)
+    {
+        return Err(invalid(
+            path,
+            "vertex joint ids",
+            format!("vertex id {bad} out of range for {v} vertices"),
+        ));
+    }
+    Ok(extra)
+}
+
+/// Makes model tensors of one kind on one device from host arrays.
+struct TensorMaker {
+    kind: Kind,
+    device: Device,
+}
+
+impl TensorMaker {
+    /// A float tensor of the model's kind.
+    fn float(&self, data: &[f64], shape: &[i64]) -> Tensor {
+        Tensor::from_slice(data)
+            .reshape(shape)
+            .to_kind(self.kind)
+            .to_device(self.device)
+    }
+
+    /// An int64 tensor (ids).
+    fn ids(&self, data: &[i64], shape: &[i64]) -> Tensor {
+        Tensor::from_slice(data)
+            .reshape(shape)
+            .to_device(self.device)
+    }
+}
+
+/// Skinning groups (vertices grouped by their largest-weight joint, groups in joint order) and
+/// the internal vertex order that keeps each group contiguous (internal index → file vertex).
+fn skin_groups(weights: &[f64], v: usize, conv: &TensorMaker) -> (Vec<SkinGroup>, Vec<i64>) {
+    let primary = primary_joints(weights, v);
+    let mut order: Vec<i64> = Vec::with_capacity(v);
+    let mut skin = Vec::new();
+    for g in 0..NUM_JOINTS {
+        let members: Vec<usize> = (0..v).filter(|&vi| primary[vi] == g).collect();
+        if members.is_empty() {
+            continue;
+        }
+        skin.push(skin_group(weights, &members, conv));
+        order.extend(members.iter().map(|&x| x as i64));
+    }
+    (skin, order)
+}
+
+/// Each vertex's largest-weight joint (the first one on ties).
+fn primary_joints(weights: &[f64], v: usize) -> Vec<usize> {
+    let j = NUM_JOINTS;
+    let mut primary = vec![0usize; v];
+    for (vi, prim) in primary.iter_mut().enumerate() {
+        let row = &weights[vi * j..(vi + 1) * j];
+        *prim = (0..j).fold(0, |best, k| if row[k] > row[best] { k } else { best });
+    }
+    primary
+}
+
+/// The skinning group of the vertices `members`: the joints with a non-zero weight on any of
+/// them (one-hot selection rows) and the members' weights on those joints.
+fn skin_group(weights: &[f64], members: &[usize], conv: &TensorMaker) -> SkinGroup {
+    let j = NUM_JOINTS;
+    let mut support = vec![false; j];
+    for &vi in members {
+        for (k, s) in support.iter_mut().enumerate() {
+            if weights[vi * j + k] != 0.0 {
+                *s = true;
+            }
+        }
+    }
+    let joints: Vec<i64> = (0..j).filter(|&k| support[k]).map(|k| k as i64).collect();
+    let mut w = Vec::with_capacity(members.len() * joints.len());
+    for &vi in members {
+        for &k in &joints {
+            w.push(weights[vi * j + k as usize]);
+        }
+    }
+    let mut select = vec![0.0; joints.len() * j];
+    for (row, &k) in joints.iter().enumerate() {
+        select[row * j + k as usize] = 1.0;
+    }
+    SkinGroup {
+        select: conv.float(&select, &[joints.len() as i64, j as i64]),
+        weights: conv.float(&w, &[members.len() as i64, joints.len() as i64]),
+    }
+}
+
+/// The inverse of the vertex order: `inverse[order[i]] = i` (the internal index of each file
+/// vertex).
+fn inverse_permutation(order: &[i64]) -> Vec<i64> {
+    let mut inverse = vec![0i64; order.len()];
+    for (internal, &file) in order.iter().enumerate() {
+        inverse[file as usize] = internal as i64;
+    }
+    inverse
+}
+
+/// The rest shape terms of a model (see [`shape_basis`]).
+struct ShapeBasis {
+    /// `[V, 3]` file order.
+    v_template: Tensor,
+    /// `[3, V, 1]` component-major, internal order.
+    v_template_cm: Tensor,
+    /// `[3·V, S+E]` component-major rows, internal order.
+    shape_dirs: Tensor,
+    /// `[J, 3]`
+    joint_template: Tensor,
+    /// `[S+E, J·3]`
+    joint_dirs: Tensor,
+}
+
+/// The shape basis: the rest template, the shape + expression directions, the joint template and
+/// the joint directions (regressed from the template and the directions).
+fn shape_basis(
+    mesh: &MeshData,
+    shape: &ShapeData,
+    columns: &ShapeColumns,
+    j_regressor: &[f64],
+    order_t: &Tensor,
+    conv: &TensorMaker,
+) -> ShapeBasis {
+    let (j, v) = (NUM_JOINTS, mesh.v);
+    let v_template = conv.float(&mesh.v_template, &[v as i64, 3]);
+    let v_template_cm = v_template
+        .shallow_clone()
+        .index_select(0, order_t)
+        .transpose(0, 1)
+        .unsqueeze(-1)
+        .contiguous();
+
+    // shape + expression directions [S+E, V*3]
+    let cols = columns.columns();
+    let nsd = cols.len();
+    let dirs = gather_shape_dirs(&shape.shapedirs, shape.s_total, &cols, v);
+    let shape_dirs_file = conv.float(&dirs, &[nsd as i64, v as i64, 3]);
+    let jreg = conv.float(j_regressor, &[j as i64, v as i64]);
+    let joint_template = jreg.matmul(&v_template);
+    let joint_dirs = Tensor::einsum("jv,kvc->kjc", &[&jreg, &shape_dirs_file], None::<i64>)
+        .reshape([nsd as i64, (j * 3) as i64]);
+    // [S+E, V, 3] -> [3, V, S+E] -> [3·V, S+E]
+    let shape_dirs = shape_dirs_file
+        .index_select(1, order_t)
+        .permute([2, 1, 0])
+        .contiguous()
+        .reshape([(3 * v) as i64, nsd as i64]);
+    ShapeBasis {
+        v_template,
+        v_template_cm,
+        shape_dirs,
+        joint_template,
+        joint_dirs,
+    }
+}
+
+/// The used `shapedirs` columns `cols`, direction-major `[S+E, V, 3]`, from the file's
+/// `[V, 3, s_total]`.
+fn gather_shape_dirs(shapedirs: &[f64], s_total: usize, cols: &[usize], v: usize) -> Vec<f64> {
+    let mut dirs = vec![0.0; cols.len() * v * 3];
+    for vi in 0..v {
+        for c in 0..3 {
+            for (k, &col) in cols.iter().enumerate() {
+                dirs[k * v * 3 + vi * 3 + c] = shapedirs[(vi * 3 + c) * s_total + col];
+            }
+        }
+    }
+    dirs
+}
+
+/// The pose blend shapes `[3·V, P]` (component-major rows, internal order); `None` when the file
+/// has none or they are all zero (e.g. Anny).
+fn pose_basis(pose: &PoseData, v: usize, order_t: &Tensor, conv: &TensorMaker) -> Option<Tensor> {
+    if pose.p > 0 && pose.posedirs.iter().any(|&x| x != 0.0) {
+        // file layout [V, 3, P] -> [3, V, P] (internal vertex order) -> [3·V, P]
+        let pd = conv
+            .float(&pose.posedirs, &[v as i64, 3, pose.p as i64])
+            .index_select(0, order_t)
+            .permute([1, 0, 2]);
+        Some(pd.contiguous().reshape([(3 * v) as i64, pose.p as i64]))
+    } else {
+        None
+    }
+}
+
+/// The kinematic tree by depth: one [`FkLevel`] per depth ≥ 1, and each joint's slot in the
+/// level-ordered FK output (`fk_perm`, `[J]`).
+fn kinematic_levels(parents: &[i64], conv: &TensorMaker) -> (Vec<FkLevel>, Tensor) {
+    let j = NUM_JOINTS;
+    let mut depth = vec![0usize; j];
+    for i in 1..j {
+        depth[i] = depth[parents[i] as usize] + 1;
+    }
+    let max_depth = depth.iter().copied().max().unwrap_or(0);
+    let mut slot = vec![0i64; j];
+    let mut next = 1i64;
+    let mut levels = Vec::new();
+    for d in 1..=max_depth {
+        let js: Vec<i64> = (0..j)
+            .filter(|&i| depth[i] == d)
+            .map(|i| i as i64)
+            .collect();
+        let ps: Vec<i64> = js.iter().map(|&i| parents[i as usize]).collect();
+        let pslots: Vec<i64> = ps.iter().map(|&p| slot[p as usize]).collect();
+        for &jj in &js {
+            slot[jj as usize] = next;
+            next += 1;
+        }
+        let n = js.len() as i64;
+        levels.push(FkLevel {
+            joints: conv.ids(&js, &[n]),
+            parents: conv.ids(&ps, &[n]),
+            parent_slots: conv.ids(&pslots, &[n]),
+        });
+    }
+    (levels, conv.ids(&slot, &[j as i64]))
+}
+
+/// The hand PCA components `[k, 45]` (left, right), when the model uses them.
+fn hand_components(hands: &HandData, conv: &TensorMaker) -> Option<(Tensor, Tensor)> {
+    hands.components.as_ref().map(|(l, r)| {
+        let k = l.len() as i64 / 45;
+        (conv.float(l, &[k, 45]), conv.float(r, &[k, 45]))
+    })
+}
+
+/// The landmarks as the vertex ids of their faces `[L, 3]` and barycentric coordinates `[L, 3]`.
+fn landmark_tensors(
+    landmarks: Option<&(Vec<i64>, Vec<f64>)>,
+    faces: &[i64],
+    conv: &TensorMaker,
+) -> Option<(Tensor, Tensor)> {
+    landmarks.map(|(lf, lb)| {
+        let ids: Vec<i64> = lf
+            .iter()
+            .flat_map(|&fi| faces[fi as usize * 3..fi as usize * 3 + 3].to_vec())
+            .collect();
+        (
+            conv.ids(&ids, &[lf.len() as i64, 3]),
+            conv.float(lb, &[lf.len() as i64, 3]),
+        )
+    })
 }
 
 fn check_finite(name: &str, t: &Tensor) -> Result<()> {

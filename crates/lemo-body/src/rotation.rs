@@ -256,7 +256,7 @@ pub mod cpu {
         DQuat::from_axis_angle(aa / angle, angle)
     }
 
-    /// Spherical interpolation between two axis-angle rotations (shortest path), `s` in [0, 1].
+    /// Spherical interpolation between two axis-angle rotations (shortest path), `s` in `[0, 1]`.
     pub fn slerp_axis_angle(a: DVec3, b: DVec3, s: f64) -> DVec3 {
         let qa = axis_angle_to_quat(a);
         let mut qb = axis_angle_to_quat(b);

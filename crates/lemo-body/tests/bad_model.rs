@@ -1,6 +1,8 @@
 //! Bad model files and bad parameters give errors that name the file, the key, the expected and
 //! the found shape; nothing panics.
 #![allow(clippy::unwrap_used)]
+// One test walks through the bad-file cases in turn; splitting the scenario would not help.
+#![allow(clippy::too_many_lines)]
 
 use std::path::{Path, PathBuf};
 

@@ -4,18 +4,21 @@
 //! `lemo eval`, `lemo fit` and the experiments), and markdown and PNG reports ([`table`],
 //! [`plot`], [`report`]). The metric definitions themselves are `lemo-metrics`'.
 //!
-//! ```no_run
+//! ```
 //! use lemo_eval::{EvalMotion, EvalOptions, LoadContext, evaluate};
 //! use lemo_body::{BodyModel, LoadOptions};
+//! let fixtures = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures");
 //! let model = BodyModel::load(
-//!     "fixtures/anny/anny_smplx55_tpose.npz",
+//!     format!("{fixtures}/anny/anny_smplx55_tpose.npz"),
 //!     &LoadOptions { flat_hand_mean: true, ..LoadOptions::default() },
 //! )?;
 //! let ctx = LoadContext { model: Some(&model), ..LoadContext::default() };
-//! let pred = EvalMotion::load("fit.npz".as_ref(), &ctx)?;
-//! let gt = EvalMotion::load("ground_truth.npz".as_ref(), &ctx)?;
+//! // a fit would be `pred`; a motion against itself has zero error
+//! let clip = format!("{fixtures}/motion/cmu_131_02_walk.npz");
+//! let pred = EvalMotion::load(clip.as_ref(), &ctx)?;
+//! let gt = EvalMotion::load(clip.as_ref(), &ctx)?;
 //! let m = evaluate(&pred, &gt, &EvalOptions::default())?;
-//! println!("MPJPE {:.1} mm", m.joints.mpjpe_mm);
+//! assert!(m.joints.mpjpe_mm < 1e-6);
 //! # Ok::<(), lemo_eval::EvalError>(())
 //! ```
 

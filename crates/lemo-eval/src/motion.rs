@@ -1,4 +1,4 @@
-//! Motions to evaluate, as files hold them: point arrays (`joints` [T, J, 3], optionally
+//! Motions to evaluate, as files hold them: point arrays (`joints` `[T, J, 3]`, optionally
 //! `vertices`, `markers`, `contact`, `joints_2d`, `keypoints`, `sdf`), or motion parameters in any
 //! flavour `lemo_motion::amass` reads, posed on a body model by `lemo_motion::posed`.
 

@@ -282,26 +282,23 @@ pub fn plot_power_spectra(
     plot_lines(path, &spec, &series)
 }
 
-/// Grouped bars: one group per category (e.g. joint), one bar per method.
-pub fn plot_grouped_bars(
+/// Checks that there are bars and that every group has one finite value per category.
+fn validate_groups(
     path: &Path,
-    spec: &PlotSpec,
     categories: &[String],
     groups: &[(String, Vec<f64>)],
-) -> Result<PlotOutcome> {
+) -> Result<()> {
     if categories.is_empty() || groups.is_empty() {
         return Err(report_err(path, "no bars to plot"));
     }
     for (name, v) in groups {
         if v.len() != categories.len() {
-            return Err(report_err(
-                path,
-                format!(
-                    "group {name:?}: {} values for {} categories",
-                    v.len(),
-                    categories.len()
-                ),
-            ));
+            let msg = format!(
+                "group {name:?}: {} values for {} categories",
+                v.len(),
+                categories.len()
+            );
+            return Err(report_err(path, msg));
         }
         if v.iter().any(|x| !x.is_finite()) {
             return Err(report_err(
@@ -310,6 +307,17 @@ pub fn plot_grouped_bars(
             ));
         }
     }
+    Ok(())
+}
+
+/// Grouped bars: one group per category (e.g. joint), one bar per method.
+pub fn plot_grouped_bars(
+    path: &Path,
+    spec: &PlotSpec,
+    categories: &[String],
+    groups: &[(String, Vec<f64>)],
+) -> Result<PlotOutcome> {
+    validate_groups(path, categories, groups)?;
     let ymax = groups
         .iter()
         .flat_map(|(_, v)| v.iter().copied())

@@ -42,7 +42,7 @@ fn projected_body25(rec: &ProxRecording, joints: &PointArray) -> (Vec<f64>, Vec<
     (proj, kp, conf)
 }
 
-/// 2DJE of world-frame `joints` [T, J, 3] projected into the recording's camera against its
+/// 2DJE of world-frame `joints` `[T, J, 3]` projected into the recording's camera against its
 /// OpenPose keypoints (BODY_25 without 1, 9, 12; slots the model cannot fill left out).
 pub fn joint_error_2d(
     rec: &ProxRecording,
@@ -74,7 +74,7 @@ pub fn joint_error_2d(
     )?)
 }
 
-/// Non-collision of world-frame `vertices` [T, V, 3] in the recording's scene SDF.
+/// Non-collision of world-frame `vertices` `[T, V, 3]` in the recording's scene SDF.
 pub fn non_collision(rec: &ProxRecording, vertices: &PointArray) -> Result<m::NonCollision> {
     let frames = rec.frames.len();
     if vertices.frames != frames {

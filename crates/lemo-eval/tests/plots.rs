@@ -1,6 +1,8 @@
 #![allow(clippy::unwrap_used)]
 //! The PNG plots are written whole, as valid PNGs of the requested size. Set LEMO_KEEP_PLOTS=DIR to
 //! keep them for a look.
+// Scenario tests and benchmark drivers read top to bottom; their length is not split up.
+#![allow(clippy::too_many_lines)]
 
 use std::path::PathBuf;
 

@@ -3,8 +3,10 @@
 //! objective (`tests/reference/objective_ref.py --bench`, the real `smplx` model) + torch.optim.Adam,
 //! same inputs, same machine, same run, 2 threads each.
 //!
-//! usage: bench_stage2 [ITERATIONS=10] [REPETITIONS=3]   (needs $LEMO_PYTHON)
+//! usage: bench_stage2 `[ITERATIONS=10]` `[REPETITIONS=3]`   (needs $LEMO_PYTHON)
 #![allow(clippy::unwrap_used)]
+// Scenario tests and benchmark drivers read top to bottom; their length is not split up.
+#![allow(clippy::too_many_lines)]
 
 #[path = "../tests/common/reference.rs"]
 mod reference;

@@ -21,6 +21,7 @@ use tch::{Device, Kind, Tensor};
 use crate::config::{AmassPerFrameConfig, AmassTemporalConfig, OptimizerConfig};
 use crate::error::{FitError, Result};
 use crate::infill;
+use crate::objective::InfillTargets;
 use crate::optim::Adam;
 use crate::params::flat_f64 as flat;
 use crate::problem::{BodyAssets, InfillPrior, PosePrior};
@@ -62,6 +63,45 @@ struct Vars {
     rhand: Tensor,
 }
 
+impl Vars {
+    fn map(&self, f: impl Fn(&Tensor) -> Tensor) -> Vars {
+        Vars {
+            transl: f(&self.transl),
+            orient: f(&self.orient),
+            pose: f(&self.pose),
+            lhand: f(&self.lhand),
+            rhand: f(&self.rhand),
+        }
+    }
+
+    /// Fresh leaves requiring gradients.
+    fn leaves(&self) -> Vars {
+        self.map(|x| x.detach().copy().set_requires_grad(true))
+    }
+
+    fn detached(&self) -> Vars {
+        self.map(Tensor::detach)
+    }
+
+    fn copy(&self) -> Vars {
+        self.map(Tensor::copy)
+    }
+
+    /// The leaves by name, for the optimiser.
+    fn named(&self) -> std::collections::BTreeMap<String, Tensor> {
+        [
+            ("transl", &self.transl),
+            ("orient", &self.orient),
+            ("pose", &self.pose),
+            ("lhand", &self.lhand),
+            ("rhand", &self.rhand),
+        ]
+        .into_iter()
+        .map(|(k, t)| (k.to_string(), t.shallow_clone()))
+        .collect()
+    }
+}
+
 impl<'a> MarkerFit<'a> {
     fn body_pose(&self, pose: &Tensor) -> Result<Tensor> {
         match self.pose_prior {
@@ -90,13 +130,8 @@ impl<'a> MarkerFit<'a> {
             + hands.square().mean(Kind::Float) * hand_w
     }
 
-    /// Fits `gt` (a Z-up world motion of T >= 11 frames, e.g. a 120-frame LEMO clip).
-    pub fn fit(
-        &self,
-        gt: &SmplxMotion,
-        perframe: &AmassPerFrameConfig,
-        temporal: &AmassTemporalConfig,
-    ) -> Result<AmassResult> {
+    /// Checks that `gt` is a Z-up motion of at least 11 frames.
+    fn check_input(gt: &SmplxMotion) -> Result<()> {
         if gt.up != UpAxis::Z {
             return Err(FitError::Config {
                 field: "motion".into(),
@@ -110,15 +145,14 @@ impl<'a> MarkerFit<'a> {
                 message: format!("{t_n} frames: at least 11 are needed"),
             });
         }
-        let dev = self.device;
-        let nb = self.body.model.num_betas();
-        let mut betas_v = gt.betas.clone();
-        betas_v.resize(nb, 0.0);
-        let betas1 = Tensor::from_slice(&betas_v)
-            .to_kind(Kind::Float)
-            .reshape([1, nb as i64])
-            .to_device(dev);
-        // the observations: markers of the ground-truth motion
+        Ok(())
+    }
+
+    /// The observations (the ground truth's 67 markers, the lower body occluded in every frame),
+    /// infilled by the fine-tuned prior: the targets `[T−1, 67, 3]` with the contacts, and the
+    /// fine-tuning log.
+    fn infilled_targets(&self, gt: &SmplxMotion) -> Result<(InfillTargets, infill::FinetuneLog)> {
+        let t_n = gt.num_frames();
         let gt_out = lemo_motion::posed::forward_motion(&self.body.model, gt)?;
         let markers = flat(&gt_out.vertices.index_select(1, &self.body.markers67))?;
         let joints = flat(&gt_out.joints.narrow(1, 0, 3))?;
@@ -136,7 +170,7 @@ impl<'a> MarkerFit<'a> {
                 visible[t * N_SSM2 + k] = false;
             }
         }
-        let (targets, ft) = infill::targets(
+        infill::targets(
             self.infill,
             &markers,
             &pelvis,
@@ -144,20 +178,22 @@ impl<'a> MarkerFit<'a> {
             &visible,
             self.finetune_steps,
             self.finetune_lr,
-            dev,
+            self.device,
         )?
         .ok_or_else(|| FitError::Config {
             field: "mask".into(),
             message: "no marker is occluded".into(),
-        })?;
-        let n = t_n - 1; // the representation's frames
-        let tgt = targets.markers.shallow_clone(); // [n, 67, 3]
+        })
+    }
 
-        // per-frame fit, warm-started
-        let tgt_v = flat(&tgt)?;
+    /// Frame 0's start: facing from the infilled shoulders, the translation that puts the rest
+    /// markers' centroid on the infilled ones' (SMPL-X rotates about the rest pelvis:
+    /// `v = R·(v_rest − j0) + j0 + t`), mean pose.
+    fn first_frame_start(&self, tgt: &Tensor, betas1: &Tensor) -> Result<Vars> {
+        let dev = self.device;
+        let tgt_v = flat(tgt)?;
         let m0 = |k: usize| DVec3::new(tgt_v[3 * k], tgt_v[3 * k + 1], tgt_v[3 * k + 2]);
-        let right = (m0(RSHO) - m0(LSHO)) * DVec3::new(1.0, 1.0, 0.0);
-        let right = right.normalize_or(DVec3::X);
+        let right = ((m0(RSHO) - m0(LSHO)) * DVec3::new(1.0, 1.0, 0.0)).normalize_or(DVec3::X);
         let up = DVec3::Z;
         let fwd = up.cross(right);
         let r0 = glam::DMat3::from_cols(-right, up, fwd); // body x = left, y = up, z = forward
@@ -180,7 +216,6 @@ impl<'a> MarkerFit<'a> {
             DVec3::new(rest_c[0], rest_c[1], rest_c[2]),
             DVec3::new(j0[0], j0[1], j0[2]),
         );
-        // SMPL-X rotates about the rest pelvis: v = R·(v_rest − j0) + j0 + t
         let transl0 = centroid - r0 * (rest_c - j0) - j0;
         let pose_w = if self.pose_prior.is_some() { 32 } else { 63 };
         let hand_w = self.body.hand_dim as i64;
@@ -190,80 +225,77 @@ impl<'a> MarkerFit<'a> {
                 .reshape([1, 3])
                 .to_device(dev)
         };
-        let mut cur = Vars {
+        Ok(Vars {
             transl: vec1(transl0.to_array()),
             orient: vec1(aa0.to_array()),
             pose: Tensor::zeros([1, pose_w], (Kind::Float, dev)),
             lhand: Tensor::zeros([1, hand_w], (Kind::Float, dev)),
             rhand: Tensor::zeros([1, hand_w], (Kind::Float, dev)),
+        })
+    }
+
+    /// One frame fitted to its infilled markers from `start` with Adam: the result and the final
+    /// loss.
+    fn fit_frame(
+        &self,
+        t: usize,
+        start: &Vars,
+        target: &Tensor,
+        betas1: &Tensor,
+        cfg: &AmassPerFrameConfig,
+    ) -> Result<(Vars, f64)> {
+        let opt_cfg = if t == 0 {
+            &cfg.first_frame
+        } else {
+            &cfg.later_frames
         };
-        let mut frames: Vec<Vars> = Vec::with_capacity(n);
-        let mut pf_losses = Vec::with_capacity(n);
-        for t in 0..n {
-            let opt_cfg = if t == 0 {
-                &perframe.first_frame
-            } else {
-                &perframe.later_frames
-            };
-            let OptimizerConfig::Adam { iterations, .. } = opt_cfg else {
-                return Err(FitError::Config {
-                    field: "amass_perframe.first_frame.kind".into(),
-                    message: "AMASS fitting runs Adam".into(),
-                });
-            };
-            let leaf = |x: &Tensor| x.detach().copy().set_requires_grad(true);
-            let v = Vars {
-                transl: leaf(&cur.transl),
-                orient: leaf(&cur.orient),
-                pose: leaf(&cur.pose),
-                lhand: leaf(&cur.lhand),
-                rhand: leaf(&cur.rhand),
-            };
-            let named = [
-                ("transl", &v.transl),
-                ("orient", &v.orient),
-                ("pose", &v.pose),
-                ("lhand", &v.lhand),
-                ("rhand", &v.rhand),
-            ]
-            .into_iter()
-            .map(|(k, t)| (k.to_string(), t.shallow_clone()))
-            .collect();
-            let target = tgt.get(t as i64).unsqueeze(0);
-            let mut adam = Adam::new(opt_cfg.lr_at(0));
-            let mut last = f64::NAN;
-            for it in 0..*iterations {
-                Adam::zero_grad(&named);
-                let (verts, _) = self.forward(&v, &betas1)?;
-                let m = verts.index_select(1, &self.body.markers67);
-                let e = (m - &target).abs().mean(Kind::Float) * perframe.marker
-                    + self.priors(&v, &betas1, perframe.pose, perframe.shape, perframe.hand);
-                last = e.double_value(&[]);
-                if !last.is_finite() {
-                    return Err(FitError::NonFinite {
-                        what: format!("AMASS per-frame loss, frame {t}, iteration {it}"),
-                        value: last,
-                    });
-                }
-                e.backward();
-                adam.lr = opt_cfg.lr_at(it);
-                adam.update(&named);
-            }
-            pf_losses.push(last);
-            cur = Vars {
-                transl: v.transl.detach(),
-                orient: v.orient.detach(),
-                pose: v.pose.detach(),
-                lhand: v.lhand.detach(),
-                rhand: v.rhand.detach(),
-            };
-            frames.push(Vars {
-                transl: cur.transl.copy(),
-                orient: cur.orient.copy(),
-                pose: cur.pose.copy(),
-                lhand: cur.lhand.copy(),
-                rhand: cur.rhand.copy(),
+        let OptimizerConfig::Adam { iterations, .. } = opt_cfg else {
+            return Err(FitError::Config {
+                field: "amass_perframe.first_frame.kind".into(),
+                message: "AMASS fitting runs Adam".into(),
             });
+        };
+        let v = start.leaves();
+        let named = v.named();
+        let mut adam = Adam::new(opt_cfg.lr_at(0));
+        let mut last = f64::NAN;
+        for it in 0..*iterations {
+            Adam::zero_grad(&named);
+            let (verts, _) = self.forward(&v, betas1)?;
+            let m = verts.index_select(1, &self.body.markers67);
+            let e = (m - target).abs().mean(Kind::Float) * cfg.marker
+                + self.priors(&v, betas1, cfg.pose, cfg.shape, cfg.hand);
+            last = e.double_value(&[]);
+            if !last.is_finite() {
+                return Err(FitError::NonFinite {
+                    what: format!("AMASS per-frame loss, frame {t}, iteration {it}"),
+                    value: last,
+                });
+            }
+            e.backward();
+            adam.lr = opt_cfg.lr_at(it);
+            adam.update(&named);
+        }
+        Ok((v.detached(), last))
+    }
+
+    /// Every frame fitted in turn, warm-started from the previous one: the frames stacked and the
+    /// final loss per frame.
+    fn fit_frames(
+        &self,
+        tgt: &Tensor,
+        betas1: &Tensor,
+        cfg: &AmassPerFrameConfig,
+    ) -> Result<(Vars, Vec<f64>)> {
+        let n = tgt.size()[0] as usize;
+        let mut cur = self.first_frame_start(tgt, betas1)?;
+        let (mut frames, mut losses) = (Vec::with_capacity(n), Vec::with_capacity(n));
+        for t in 0..n {
+            let (v, last) =
+                self.fit_frame(t, &cur, &tgt.get(t as i64).unsqueeze(0), betas1, cfg)?;
+            losses.push(last);
+            frames.push(v.copy());
+            cur = v;
         }
         let cat = |f: &dyn Fn(&Vars) -> &Tensor| {
             Tensor::cat(&frames.iter().map(f).collect::<Vec<_>>(), 0)
@@ -275,49 +307,43 @@ impl<'a> MarkerFit<'a> {
             lhand: cat(&|v| &v.lhand),
             rhand: cat(&|v| &v.rhand),
         };
-        let perframe_motion = self.to_motion(&stacked, &betas_v, gt)?;
+        Ok((stacked, losses))
+    }
 
-        // temporal fit of all frames
-        let OptimizerConfig::Adam { iterations, .. } = &temporal.optimizer else {
+    /// The temporal fit of all frames from the per-frame result: markers, priors, the
+    /// contact-aware foot term (the predicted contacts) and `E_smooth`.
+    fn fit_temporal(
+        &self,
+        start: &Vars,
+        targets: &InfillTargets,
+        betas1: &Tensor,
+        cfg: &AmassTemporalConfig,
+    ) -> Result<(Vars, Vec<f64>)> {
+        let OptimizerConfig::Adam { iterations, .. } = &cfg.optimizer else {
             return Err(FitError::Config {
                 field: "amass_temporal.optimizer.kind".into(),
                 message: "AMASS fitting runs Adam".into(),
             });
         };
-        let leaf = |x: &Tensor| x.detach().copy().set_requires_grad(true);
-        let v = Vars {
-            transl: leaf(&stacked.transl),
-            orient: leaf(&stacked.orient),
-            pose: leaf(&stacked.pose),
-            lhand: leaf(&stacked.lhand),
-            rhand: leaf(&stacked.rhand),
-        };
-        let named = [
-            ("transl", &v.transl),
-            ("orient", &v.orient),
-            ("pose", &v.pose),
-            ("lhand", &v.lhand),
-            ("rhand", &v.rhand),
-        ]
-        .into_iter()
-        .map(|(k, t)| (k.to_string(), t.shallow_clone()))
-        .collect();
+        let v = start.leaves();
+        let named = v.named();
         let foot_cfg = lemo_scene::losses::FootContactConfig {
-            weight: temporal.foot,
-            speed_threshold_mps: temporal.foot_speed_threshold_m_per_s,
+            weight: cfg.foot,
+            speed_threshold_mps: cfg.foot_speed_threshold_m_per_s,
             fps: self.fps,
         };
+        let tgt = &targets.markers;
         // contacts of frames 0..n−1 (the foot term needs n − 1 velocity rows)
-        let labels = targets.contacts.narrow(0, 0, n as i64 - 1);
-        let mut adam = Adam::new(temporal.optimizer.lr_at(0));
-        let mut t_losses = Vec::with_capacity(*iterations);
+        let labels = targets.contacts.narrow(0, 0, tgt.size()[0] - 1);
+        let mut adam = Adam::new(cfg.optimizer.lr_at(0));
+        let mut losses = Vec::with_capacity(*iterations);
         for it in 0..*iterations {
             Adam::zero_grad(&named);
-            let (verts, joints) = self.forward(&v, &betas1)?;
+            let (verts, joints) = self.forward(&v, betas1)?;
             let m = verts.index_select(1, &self.body.markers67);
-            let mut e = (m - &tgt).abs().mean(Kind::Float) * temporal.marker
-                + self.priors(&v, &betas1, temporal.pose, temporal.shape, temporal.hand);
-            if temporal.foot > 0.0 {
+            let mut e = (m - tgt).abs().mean(Kind::Float) * cfg.marker
+                + self.priors(&v, betas1, cfg.pose, cfg.shape, cfg.hand);
+            if cfg.foot > 0.0 {
                 e += lemo_scene::losses::foot_contact(
                     &verts,
                     &self.body.foot_parts,
@@ -325,9 +351,9 @@ impl<'a> MarkerFit<'a> {
                     &foot_cfg,
                 )?;
             }
-            if temporal.smooth > 0.0 {
+            if cfg.smooth > 0.0 {
                 let m81 = verts.index_select(1, &self.body.markers81);
-                e += self.smooth.energy(&m81, &joints)? * temporal.smooth;
+                e += self.smooth.energy(&m81, &joints)? * cfg.smooth;
             }
             let val = e.double_value(&[]);
             if !val.is_finite() {
@@ -336,27 +362,39 @@ impl<'a> MarkerFit<'a> {
                     value: val,
                 });
             }
-            t_losses.push(val);
+            losses.push(val);
             e.backward();
-            adam.lr = temporal.optimizer.lr_at(it);
+            adam.lr = cfg.optimizer.lr_at(it);
             adam.update(&named);
         }
-        let temporal_motion = self.to_motion(
-            &Vars {
-                transl: v.transl.detach(),
-                orient: v.orient.detach(),
-                pose: v.pose.detach(),
-                lhand: v.lhand.detach(),
-                rhand: v.rhand.detach(),
-            },
-            &betas_v,
-            gt,
-        )?;
+        Ok((v.detached(), losses))
+    }
+
+    /// Fits `gt` (a Z-up world motion of T >= 11 frames, e.g. a 120-frame LEMO clip).
+    pub fn fit(
+        &self,
+        gt: &SmplxMotion,
+        perframe: &AmassPerFrameConfig,
+        temporal: &AmassTemporalConfig,
+    ) -> Result<AmassResult> {
+        Self::check_input(gt)?;
+        let nb = self.body.model.num_betas();
+        let mut betas_v = gt.betas.clone();
+        betas_v.resize(nb, 0.0);
+        let betas1 = Tensor::from_slice(&betas_v)
+            .to_kind(Kind::Float)
+            .reshape([1, nb as i64])
+            .to_device(self.device);
+        let (targets, ft) = self.infilled_targets(gt)?;
+        let (stacked, pf_losses) = self.fit_frames(&targets.markers, &betas1, perframe)?;
+        let perframe_motion = self.to_motion(&stacked, &betas_v, gt)?;
+        let (fitted, t_losses) = self.fit_temporal(&stacked, &targets, &betas1, temporal)?;
+        let temporal_motion = self.to_motion(&fitted, &betas_v, gt)?;
         let c = flat(&targets.contacts)?;
         Ok(AmassResult {
             perframe: perframe_motion,
             temporal: temporal_motion,
-            targets: flat(&tgt)?,
+            targets: flat(&targets.markers)?,
             occluded_markers: AMASS_OCCLUDED.to_vec(),
             contacts: c
                 .chunks_exact(4)

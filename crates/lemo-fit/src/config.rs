@@ -45,29 +45,30 @@ pub struct LrStep {
     pub lr: f64,
 }
 
+// Defaults of fields a configuration file may leave out: the optimiser's own (torch's), one place.
 fn one() -> f64 {
-    1.0
+    crate::optim::LbfgsConfig::default().lr
 }
 fn lbfgs_tolerance_grad() -> f64 {
-    1e-5
+    crate::optim::LbfgsConfig::default().tolerance_grad
 }
 fn lbfgs_tolerance_change() -> f64 {
-    1e-9
+    crate::optim::LbfgsConfig::default().tolerance_change
 }
 fn lbfgs_history() -> usize {
-    100
+    crate::optim::LbfgsConfig::default().history_size
 }
 
 impl OptimizerConfig {
     /// The Adam learning rate at iteration `it` (0-based).
     pub fn lr_at(&self, it: usize) -> f64 {
         match self {
+            // the steps increase (validated): the last one passed is the first from the end
             OptimizerConfig::Adam { lr, lr_steps, .. } => lr_steps
                 .iter()
-                .filter(|s| it > s.after)
-                .map(|s| s.lr)
-                .last()
-                .unwrap_or(*lr),
+                .rev()
+                .find(|s| it > s.after)
+                .map_or(*lr, |s| s.lr),
             OptimizerConfig::Lbfgs { lr, .. } => *lr,
         }
     }
@@ -380,108 +381,137 @@ impl FitConfig {
 
     /// Checks every value; errors name the field.
     pub fn validate(&self) -> Result<()> {
-        let s1 = &self.stage1;
-        s1.optimizer.validate("stage1.optimizer")?;
-        positive("stage1.rho_px", s1.rho_px)?;
-        positive("stage1.contact_rho_m", s1.contact_rho_m)?;
-        in_range("stage1.contact_angle_deg", s1.contact_angle_deg, 0.0, 180.0)?;
-        non_negative("stage1.depth_weight", s1.depth_weight)?;
-        if let Some(bad) = s1.ignore_body_keypoints.iter().find(|&&k| k >= 25) {
+        self.stage1.validate()?;
+        let s2 = &self.stage2;
+        validate_temporal(
+            "stage2",
+            &s2.window,
+            &s2.optimizer,
+            &s2.weights,
+            &s2.friction,
+            &s2.keypoints,
+        )?;
+        self.stage3.validate()?;
+        self.amass_perframe.validate()?;
+        self.amass_temporal.validate()
+    }
+}
+
+impl Stage1Phase {
+    fn validate(&self, field: &str) -> Result<()> {
+        let p = self;
+        for (name, v) in [
+            ("data", p.data),
+            ("pose", p.pose),
+            ("shape", p.shape),
+            ("expression", p.expression),
+            ("hand", p.hand),
+            ("bend", p.bend),
+            ("hand_keypoints", p.hand_keypoints),
+            ("face_keypoints", p.face_keypoints),
+            ("penetration", p.penetration),
+            ("contact", p.contact),
+            ("jaw[0]", p.jaw[0]),
+            ("jaw[1]", p.jaw[1]),
+            ("jaw[2]", p.jaw[2]),
+        ] {
+            non_negative(&format!("{field}.{name}"), v)?;
+        }
+        Ok(())
+    }
+}
+
+impl Stage1Config {
+    fn validate(&self) -> Result<()> {
+        self.optimizer.validate("stage1.optimizer")?;
+        positive("stage1.rho_px", self.rho_px)?;
+        positive("stage1.contact_rho_m", self.contact_rho_m)?;
+        in_range(
+            "stage1.contact_angle_deg",
+            self.contact_angle_deg,
+            0.0,
+            180.0,
+        )?;
+        non_negative("stage1.depth_weight", self.depth_weight)?;
+        if let Some(bad) = self.ignore_body_keypoints.iter().find(|&&k| k >= 25) {
             return Err(config_err(
                 "stage1.ignore_body_keypoints",
                 &format!("{bad} is not a BODY_25 keypoint (0..=24)"),
             ));
         }
-        if s1.phases.is_empty() && s1.source == Stage1Source::Fit {
+        if self.phases.is_empty() && self.source == Stage1Source::Fit {
             return Err(config_err(
                 "stage1.phases",
                 "at least one phase is needed to fit",
             ));
         }
-        for (i, p) in s1.phases.iter().enumerate() {
-            let f = format!("stage1.phases[{i}]");
-            for (name, v) in [
-                ("data", p.data),
-                ("pose", p.pose),
-                ("shape", p.shape),
-                ("expression", p.expression),
-                ("hand", p.hand),
-                ("bend", p.bend),
-                ("hand_keypoints", p.hand_keypoints),
-                ("face_keypoints", p.face_keypoints),
-                ("penetration", p.penetration),
-                ("contact", p.contact),
-                ("jaw[0]", p.jaw[0]),
-                ("jaw[1]", p.jaw[1]),
-                ("jaw[2]", p.jaw[2]),
-            ] {
-                non_negative(&format!("{f}.{name}"), v)?;
-            }
+        for (i, p) in self.phases.iter().enumerate() {
+            p.validate(&format!("stage1.phases[{i}]"))?;
         }
-        validate_temporal(
-            "stage2",
-            &self.stage2.window,
-            &self.stage2.optimizer,
-            &self.stage2.weights,
-            &self.stage2.friction,
-            &self.stage2.keypoints,
-        )?;
-        let s3 = &self.stage3;
+        Ok(())
+    }
+}
+
+impl Stage3Config {
+    fn validate(&self) -> Result<()> {
         validate_temporal(
             "stage3",
-            &s3.window,
-            &s3.optimizer,
-            &s3.weights,
-            &s3.friction,
-            &s3.keypoints,
+            &self.window,
+            &self.optimizer,
+            &self.weights,
+            &self.friction,
+            &self.keypoints,
         )?;
-        non_negative("stage3.infill.rec_weight", s3.infill.rec_weight)?;
-        non_negative("stage3.infill.contact_weight", s3.infill.contact_weight)?;
-        positive("stage3.infill.finetune_lr", s3.infill.finetune_lr)?;
+        let i = &self.infill;
+        non_negative("stage3.infill.rec_weight", i.rec_weight)?;
+        non_negative("stage3.infill.contact_weight", i.contact_weight)?;
+        positive("stage3.infill.finetune_lr", i.finetune_lr)?;
         non_negative(
             "stage3.infill.foot_speed_threshold_m_per_s",
-            s3.infill.foot_speed_threshold_m_per_s,
-        )?;
-        let a = &self.amass_perframe;
-        a.first_frame.validate("amass_perframe.first_frame")?;
-        a.later_frames.validate("amass_perframe.later_frames")?;
+            i.foot_speed_threshold_m_per_s,
+        )
+    }
+}
+
+impl AmassPerFrameConfig {
+    fn validate(&self) -> Result<()> {
+        self.first_frame.validate("amass_perframe.first_frame")?;
+        self.later_frames.validate("amass_perframe.later_frames")?;
         for (name, v) in [
-            ("marker", a.marker),
-            ("pose", a.pose),
-            ("shape", a.shape),
-            ("hand", a.hand),
+            ("marker", self.marker),
+            ("pose", self.pose),
+            ("shape", self.shape),
+            ("hand", self.hand),
         ] {
             non_negative(&format!("amass_perframe.{name}"), v)?;
         }
-        for (i, v) in a.init_transl.iter().chain(&a.init_orient).enumerate() {
-            if !v.is_finite() {
-                return Err(config_err(
-                    if i < 3 {
-                        "amass_perframe.init_transl"
-                    } else {
-                        "amass_perframe.init_orient"
-                    },
-                    "must be finite",
-                ));
-            }
+        if self.init_transl.iter().any(|v| !v.is_finite()) {
+            return Err(config_err("amass_perframe.init_transl", "must be finite"));
         }
-        let t = &self.amass_temporal;
-        t.optimizer.validate("amass_temporal.optimizer")?;
+        if self.init_orient.iter().any(|v| !v.is_finite()) {
+            return Err(config_err("amass_perframe.init_orient", "must be finite"));
+        }
+        Ok(())
+    }
+}
+
+impl AmassTemporalConfig {
+    fn validate(&self) -> Result<()> {
+        self.optimizer.validate("amass_temporal.optimizer")?;
         for (name, v) in [
-            ("marker", t.marker),
-            ("pose", t.pose),
-            ("shape", t.shape),
-            ("hand", t.hand),
-            ("foot", t.foot),
-            ("smooth", t.smooth),
+            ("marker", self.marker),
+            ("pose", self.pose),
+            ("shape", self.shape),
+            ("hand", self.hand),
+            ("foot", self.foot),
+            ("smooth", self.smooth),
         ] {
             non_negative(&format!("amass_temporal.{name}"), v)?;
         }
         non_negative(
             "amass_temporal.foot_speed_threshold_m_per_s",
-            t.foot_speed_threshold_m_per_s,
-        )?;
-        Ok(())
+            self.foot_speed_threshold_m_per_s,
+        )
     }
 }
 

@@ -136,21 +136,19 @@ pub fn energy(
     energy_posed(problem, p, &posed, keypoints, w, infill)
 }
 
-/// [`energy`] for an already posed batch.
-pub fn energy_posed(
+/// The named terms of one evaluation, in the order they are summed.
+type Terms = Vec<(&'static str, Tensor)>;
+
+/// The 2D keypoint term, over the keypoint slots with a weight only (the others may be unfillable
+/// by the model, whose zeros would project to NaN and poison the gradient).
+fn keypoint_term(
     problem: &Problem,
-    p: &MotionParams,
     posed: &Posed,
     keypoints: &Tensor,
     w: &Weights,
-    infill: Option<&InfillTargets>,
-) -> Result<Energy> {
+    t_n: i64,
+) -> Result<Option<Tensor>> {
     let dev = problem.device;
-    let t_n = p.frames() as i64;
-    let mut terms: Vec<(&'static str, Tensor)> = Vec::new();
-
-    // 2D keypoints (only the slots with a weight: the others may be unfillable by the model,
-    // whose zeros would project to NaN and poison the gradient)
     let used: Vec<i64> = w
         .keypoint_weights
         .iter()
@@ -158,37 +156,40 @@ pub fn energy_posed(
         .filter(|(_, x)| **x > 0.0)
         .map(|(k, _)| k as i64)
         .collect();
-    if w.data > 0.0 && !used.is_empty() {
-        let idx = Tensor::from_slice(&used).to_device(dev);
-        let mapped = problem.mapper.map(&posed.joints)?.index_select(1, &idx);
-        let proj = problem.intrinsics.project_tensor(&mapped)?; // [T,K,2]
-        let kps = keypoints.index_select(1, &idx);
-        let xy = kps.narrow(2, 0, 2);
-        let conf = kps.select(2, 2);
-        let kw: Vec<f64> = used
-            .iter()
-            .map(|&k| w.keypoint_weights[k as usize])
-            .collect();
-        let kw = Tensor::from_slice(&kw)
-            .to_kind(Kind::Float)
-            .to_device(dev)
-            .reshape([1, -1]);
-        let wc2 = (kw * conf).square().unsqueeze(2); // [T,K,1]
-        let r = &xy - &proj;
-        let e = match w.data_term {
-            DataTerm::Gmof { rho_px } => {
-                let r2 = r.square();
-                let rho2 = rho_px * rho_px;
-                (&wc2 * (&r2 * rho2) / (&r2 + rho2)).sum(Kind::Float) * (w.data * w.data)
-            }
-            // the mean runs over all 118 slots, as LEMO's
-            DataTerm::L1Mean => {
-                (&wc2 * r.abs()).sum(Kind::Float) / (t_n * NUM_KEYPOINTS as i64 * 2) as f64 * w.data
-            }
-        };
-        terms.push(("data_2d", e));
+    if w.data <= 0.0 || used.is_empty() {
+        return Ok(None);
     }
-    // per-frame priors (λ²)
+    let idx = Tensor::from_slice(&used).to_device(dev);
+    let mapped = problem.mapper.map(&posed.joints)?.index_select(1, &idx);
+    let proj = problem.intrinsics.project_tensor(&mapped)?; // [T,K,2]
+    let kps = keypoints.index_select(1, &idx);
+    let xy = kps.narrow(2, 0, 2);
+    let conf = kps.select(2, 2);
+    let kw: Vec<f64> = used
+        .iter()
+        .map(|&k| w.keypoint_weights[k as usize])
+        .collect();
+    let kw = Tensor::from_slice(&kw)
+        .to_kind(Kind::Float)
+        .to_device(dev)
+        .reshape([1, -1]);
+    let wc2 = (kw * conf).square().unsqueeze(2); // [T,K,1]
+    let r = &xy - &proj;
+    Ok(Some(match w.data_term {
+        DataTerm::Gmof { rho_px } => {
+            let r2 = r.square();
+            let rho2 = rho_px * rho_px;
+            (&wc2 * (&r2 * rho2) / (&r2 + rho2)).sum(Kind::Float) * (w.data * w.data)
+        }
+        // the mean runs over all 118 slots, as LEMO's
+        DataTerm::L1Mean => {
+            (&wc2 * r.abs()).sum(Kind::Float) / (t_n * NUM_KEYPOINTS as i64 * 2) as f64 * w.data
+        }
+    }))
+}
+
+/// The per-frame priors (weights squared, `λ²·‖x‖²`; the bending prior `λ²·Σ exp(s·θ)`).
+fn prior_terms(p: &MotionParams, posed: &Posed, w: &Weights, dev: tch::Device, terms: &mut Terms) {
     if w.pose > 0.0 {
         terms.push(("pose_prior", sq_sum(&p.pose) * (w.pose * w.pose)));
     }
@@ -196,10 +197,8 @@ pub fn energy_posed(
         terms.push(("shape_prior", sq_sum(&p.betas) * (w.shape * w.shape)));
     }
     if w.hand > 0.0 {
-        terms.push((
-            "hand_prior",
-            (sq_sum(&p.left_hand_pose) + sq_sum(&p.right_hand_pose)) * (w.hand * w.hand),
-        ));
+        let e = (sq_sum(&p.left_hand_pose) + sq_sum(&p.right_hand_pose)) * (w.hand * w.hand);
+        terms.push(("hand_prior", e));
     }
     if w.expression > 0.0 {
         terms.push((
@@ -226,7 +225,16 @@ pub fn energy_posed(
             * (w.bend * w.bend);
         terms.push(("bend_prior", e));
     }
-    // scene
+}
+
+/// The scene terms: penetration, PROX contact, LEMO friction.
+fn scene_terms(
+    problem: &Problem,
+    posed: &Posed,
+    w: &Weights,
+    t_n: i64,
+    terms: &mut Terms,
+) -> Result<()> {
     if w.penetration > 0.0 {
         terms.push((
             "penetration",
@@ -236,17 +244,15 @@ pub fn energy_posed(
     if let Some(c) = &w.contact
         && c.weight > 0.0
     {
-        let faces = problem.body.model.faces().to_device(dev);
-        terms.push((
-            "contact",
-            losses::contact(
-                &posed.vertices_world,
-                &faces,
-                &problem.body.contact,
-                problem.contact_scene()?,
-                c,
-            )?,
-        ));
+        let faces = problem.body.model.faces().to_device(problem.device);
+        let e = losses::contact(
+            &posed.vertices_world,
+            &faces,
+            &problem.body.contact,
+            problem.contact_scene()?,
+            c,
+        )?;
+        terms.push(("contact", e));
     }
     if let Some(f) = &w.friction
         && t_n >= 2
@@ -261,7 +267,66 @@ pub fn energy_posed(
         terms.push(("friction_normal", fr.normal));
         terms.push(("friction_tangent", fr.tangent));
     }
-    // motion priors
+    Ok(())
+}
+
+/// Stage 3's terms: the L1 pull of the occluded markers to the infilled ones (a mean over the
+/// occluded entries that differ) and the contact-aware foot term.
+fn infill_terms(
+    problem: &Problem,
+    posed: &Posed,
+    w: &Weights,
+    inf: &InfillTargets,
+    t_n: i64,
+    terms: &mut Terms,
+) -> Result<()> {
+    if w.infill_rec > 0.0 {
+        let markers = posed
+            .vertices_world
+            .index_select(1, &problem.body.markers67)
+            .narrow(0, 0, t_n - 1);
+        let diff = (&inf.markers - markers).abs();
+        let mask = inf
+            .occluded
+            .unsqueeze(2)
+            .expand_as(&diff)
+            .logical_and(&diff.gt(0.0));
+        let count = mask.to_kind(Kind::Float).sum(Kind::Float).clamp_min(1.0);
+        let e = diff.where_self(&mask, &diff.zeros_like()).sum(Kind::Float) / count * w.infill_rec;
+        terms.push(("infill_rec", e));
+    }
+    if let Some(fc) = &w.infill_contact
+        && fc.weight > 0.0
+    {
+        let e = losses::foot_contact(
+            &posed.vertices_world,
+            &problem.body.foot_parts,
+            &inf.contacts,
+            fc,
+        )?;
+        terms.push(("infill_contact", e));
+    }
+    Ok(())
+}
+
+/// [`energy`] for an already posed batch: the 2D term, the priors, the scene terms, `E_smooth`
+/// and Stage 3's infilling terms, summed in that order.
+pub fn energy_posed(
+    problem: &Problem,
+    p: &MotionParams,
+    posed: &Posed,
+    keypoints: &Tensor,
+    w: &Weights,
+    infill: Option<&InfillTargets>,
+) -> Result<Energy> {
+    let dev = problem.device;
+    let t_n = p.frames() as i64;
+    let mut terms: Terms = Vec::new();
+    if let Some(e) = keypoint_term(problem, posed, keypoints, w, t_n)? {
+        terms.push(("data_2d", e));
+    }
+    prior_terms(p, posed, w, dev, &mut terms);
+    scene_terms(problem, posed, w, t_n, &mut terms)?;
     if w.smooth > 0.0 {
         let markers = posed
             .vertices_world
@@ -272,36 +337,7 @@ pub fn energy_posed(
         ));
     }
     if let Some(inf) = infill {
-        let n = t_n - 1;
-        if w.infill_rec > 0.0 {
-            let markers = posed
-                .vertices_world
-                .index_select(1, &problem.body.markers67)
-                .narrow(0, 0, n);
-            let diff = (&inf.markers - markers).abs();
-            let mask = inf
-                .occluded
-                .unsqueeze(2)
-                .expand_as(&diff)
-                .logical_and(&diff.gt(0.0));
-            let count = mask.to_kind(Kind::Float).sum(Kind::Float).clamp_min(1.0);
-            let e =
-                diff.where_self(&mask, &diff.zeros_like()).sum(Kind::Float) / count * w.infill_rec;
-            terms.push(("infill_rec", e));
-        }
-        if let Some(fc) = &w.infill_contact
-            && fc.weight > 0.0
-        {
-            terms.push((
-                "infill_contact",
-                losses::foot_contact(
-                    &posed.vertices_world,
-                    &problem.body.foot_parts,
-                    &inf.contacts,
-                    fc,
-                )?,
-            ));
-        }
+        infill_terms(problem, posed, w, inf, t_n, &mut terms)?;
     }
     let mut total = Tensor::zeros([0i64; 0], (Kind::Float, dev));
     for (_, t) in &terms {

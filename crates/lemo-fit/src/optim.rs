@@ -13,7 +13,82 @@ use crate::error::{FitError, Result};
 /// snapshot-able state).
 pub use lemo_prior::train::Adam;
 
-/// Settings of [`Lbfgs`] (torch's defaults).
+/// How often a non-finite loss may be answered by rolling back and halving the learning rate
+/// before [`adam_with_rollback`] gives up.
+pub const MAX_NAN_RETRIES: usize = 4;
+
+/// What [`adam_with_rollback`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct AdamOutcome {
+    /// Roll-backs after a non-finite loss.
+    pub retries: usize,
+    /// The factor the learning rate ended at (halved at every roll-back).
+    pub lr_scale: f64,
+}
+
+/// Runs `iterations` Adam steps on `params`: `eval(it)` computes the loss at the current
+/// parameters, runs `backward` and returns the loss; the step then uses `lr_at(it)`. When a loss
+/// is not finite, the parameters and Adam's state are rolled back to before the last update, the
+/// learning rate is halved for the rest of the run, and the step is retried — at most
+/// [`MAX_NAN_RETRIES`] times, after which the error names `what(it)`. `done(it)` is called after
+/// every update.
+pub fn adam_with_rollback(
+    params: &std::collections::BTreeMap<String, Tensor>,
+    iterations: usize,
+    lr_at: &dyn Fn(usize) -> f64,
+    eval: &mut dyn FnMut(usize) -> Result<f64>,
+    done: &mut dyn FnMut(usize),
+    what: &dyn Fn(usize) -> String,
+) -> Result<AdamOutcome> {
+    let mut adam = Adam::new(lr_at(0));
+    let mut out = AdamOutcome {
+        retries: 0,
+        lr_scale: 1.0,
+    };
+    // the parameters and optimiser state before the last update
+    let mut before: Option<(Vec<Tensor>, Adam)> = None;
+    let mut it = 0;
+    while it < iterations {
+        Adam::zero_grad(params);
+        let loss = eval(it)?;
+        if !loss.is_finite() {
+            let Some((saved, state)) = before.as_ref().filter(|_| out.retries < MAX_NAN_RETRIES)
+            else {
+                return Err(FitError::NonFinite {
+                    what: what(it),
+                    value: loss,
+                });
+            };
+            tch::no_grad(|| {
+                for (p, s) in params.values().zip(saved) {
+                    let mut p = p.shallow_clone();
+                    p.copy_(s);
+                }
+            });
+            adam = state.snapshot();
+            out.retries += 1;
+            out.lr_scale *= 0.5;
+            tracing::warn!(
+                "{}: non-finite loss {loss}; rolled back, learning rate × {}",
+                what(it),
+                out.lr_scale
+            );
+            continue;
+        }
+        before = Some((
+            params.values().map(|p| p.detach().copy()).collect(),
+            adam.snapshot(),
+        ));
+        adam.lr = lr_at(it) * out.lr_scale;
+        adam.update(params);
+        done(it);
+        it += 1;
+    }
+    Ok(out)
+}
+
+/// Settings of [`Lbfgs`]; the defaults are torch's (PROX-D's presets set `tolerance_grad` to 1e-5
+/// explicitly).
 #[derive(Clone, Debug)]
 pub struct LbfgsConfig {
     pub lr: f64,
@@ -131,9 +206,7 @@ impl Lbfgs {
                     &mut phi,
                     t0,
                     &d,
-                    loss,
-                    &g,
-                    gtd,
+                    (loss, &g, gtd),
                     self.cfg.tolerance_change,
                     25,
                 )?;
@@ -169,13 +242,13 @@ impl Lbfgs {
         let mut alphas = Vec::with_capacity(self.history.len());
         for (s, y, rho) in self.history.iter().rev() {
             let a = rho * dot(s, &q);
-            q = q - y * a;
+            q -= y * a;
             alphas.push(a);
         }
         let mut r = q * self.h_diag;
         for ((s, y, rho), a) in self.history.iter().zip(alphas.iter().rev()) {
             let b = rho * dot(y, &r);
-            r = r + s * (a - b);
+            r += s * (a - b);
         }
         r
     }
@@ -273,148 +346,182 @@ fn cubic_interpolate(
     (lo + hi) / 2.0
 }
 
-/// Strong-Wolfe line search along `d` from step `t`. `phi(t)` sets the parameters to `x0 + t d`
-/// and returns the loss and the flat gradient there. Returns (t, loss, gradient, evaluations).
-#[allow(clippy::too_many_arguments)]
-fn strong_wolfe(
-    phi: &mut dyn FnMut(f64) -> Result<(f64, Tensor)>,
-    mut t: f64,
-    d: &Tensor,
-    f0: f64,
-    g0: &Tensor,
-    gtd0: f64,
-    tolerance_change: f64,
-    max_ls: usize,
-) -> Result<(f64, f64, Tensor, usize)> {
-    const C1: f64 = 1e-4;
-    const C2: f64 = 0.9;
-    let d_norm = max_abs(d);
-    let mut evals = 0;
-    // the loss, gradient and directional derivative at step t
-    let mut eval_at = |t: f64, evals: &mut usize| -> Result<(f64, Tensor, f64)> {
-        let (f, g) = phi(t)?;
-        *evals += 1;
-        let gtd = dot(&g, d);
-        Ok((f, g, gtd))
-    };
-    let (mut f_new, mut g_new, mut gtd_new) = eval_at(t, &mut evals)?;
-    let (mut t_prev, mut f_prev, mut g_prev, mut gtd_prev) = (0.0, f0, g0.copy(), gtd0);
-    let mut done = false;
-    let mut iters = 0;
-    // bracketing phase
-    let mut bracket: Vec<(f64, f64, Tensor, f64)>; // (t, f, g, gtd)
-    loop {
-        if f_new > f0 + C1 * t * gtd0 || (iters > 1 && f_new >= f_prev) {
-            bracket = vec![
-                (t_prev, f_prev, g_prev, gtd_prev),
-                (t, f_new, g_new.copy(), gtd_new),
-            ];
-            break;
-        }
-        if gtd_new.abs() <= -C2 * gtd0 {
-            bracket = vec![(t, f_new, g_new.copy(), gtd_new)];
-            done = true;
-            break;
-        }
-        if gtd_new >= 0.0 {
-            bracket = vec![
-                (t_prev, f_prev, g_prev, gtd_prev),
-                (t, f_new, g_new.copy(), gtd_new),
-            ];
-            break;
-        }
-        let min_step = t + 0.01 * (t - t_prev);
-        let max_step = t * 10.0;
-        let tmp = t;
-        t = cubic_interpolate(
-            t_prev,
-            f_prev,
-            gtd_prev,
-            t,
-            f_new,
-            gtd_new,
-            Some((min_step, max_step)),
-        );
-        t_prev = tmp;
-        f_prev = f_new;
-        g_prev = g_new.copy();
-        gtd_prev = gtd_new;
-        (f_new, g_new, gtd_new) = eval_at(t, &mut evals)?;
-        iters += 1;
-        if iters == max_ls {
-            bracket = vec![
-                (0.0, f0, g0.copy(), gtd0),
-                (t, f_new, g_new.copy(), gtd_new),
-            ];
-            break;
+/// Sufficient decrease and curvature constants of the strong-Wolfe conditions (torch's).
+const WOLFE_C1: f64 = 1e-4;
+const WOLFE_C2: f64 = 0.9;
+
+/// A point on the search line: step, loss, flat gradient and directional derivative.
+struct LinePoint {
+    t: f64,
+    f: f64,
+    g: Tensor,
+    gtd: f64,
+}
+
+impl LinePoint {
+    fn copy(&self) -> LinePoint {
+        LinePoint {
+            t: self.t,
+            f: self.f,
+            g: self.g.copy(),
+            gtd: self.gtd,
         }
     }
-    // zoom phase
-    let mut insuf_progress = false;
-    while !done && iters < max_ls && bracket.len() == 2 {
-        let (lo_i, hi_i) = if bracket[0].1 <= bracket[1].1 {
-            (0, 1)
-        } else {
-            (1, 0)
-        };
-        if (bracket[1].0 - bracket[0].0).abs() * d_norm < tolerance_change {
-            break;
+}
+
+/// One strong-Wolfe line search (torch.optim.LBFGS's `_strong_wolfe`): a bracketing phase, then
+/// a zoom phase with cubic interpolation.
+struct LineSearch<'a> {
+    /// `phi(t)` sets the parameters to `x0 + t d` and returns the loss and flat gradient there.
+    phi: &'a mut dyn FnMut(f64) -> Result<(f64, Tensor)>,
+    d: &'a Tensor,
+    /// The start (step 0).
+    origin: LinePoint,
+    tolerance_change: f64,
+    max_ls: usize,
+    evals: usize,
+    iters: usize,
+}
+
+impl LineSearch<'_> {
+    fn eval(&mut self, t: f64) -> Result<LinePoint> {
+        let (f, g) = (self.phi)(t)?;
+        self.evals += 1;
+        let gtd = dot(&g, self.d);
+        Ok(LinePoint { t, f, g, gtd })
+    }
+
+    fn sufficient_decrease(&self, p: &LinePoint) -> bool {
+        p.f <= self.origin.f + WOLFE_C1 * p.t * self.origin.gtd
+    }
+
+    fn curvature(&self, p: &LinePoint) -> bool {
+        p.gtd.abs() <= -WOLFE_C2 * self.origin.gtd
+    }
+
+    /// Steps forward from `t` until an interval holds a point satisfying the conditions: the
+    /// bracket (one point when the conditions already hold, `done`) and whether it is done.
+    fn bracket(&mut self, mut t: f64) -> Result<(Vec<LinePoint>, bool)> {
+        let mut new = self.eval(t)?;
+        let mut prev = self.origin.copy();
+        loop {
+            if !self.sufficient_decrease(&new) || (self.iters > 1 && new.f >= prev.f) {
+                return Ok((vec![prev, new], false));
+            }
+            if self.curvature(&new) {
+                return Ok((vec![new], true));
+            }
+            if new.gtd >= 0.0 {
+                return Ok((vec![prev, new], false));
+            }
+            let (min_step, max_step) = (t + 0.01 * (t - prev.t), t * 10.0);
+            t = cubic_interpolate(
+                prev.t,
+                prev.f,
+                prev.gtd,
+                t,
+                new.f,
+                new.gtd,
+                Some((min_step, max_step)),
+            );
+            prev = new;
+            new = self.eval(t)?;
+            self.iters += 1;
+            if self.iters == self.max_ls {
+                return Ok((vec![self.origin.copy(), new], false));
+            }
         }
-        t = cubic_interpolate(
-            bracket[0].0,
-            bracket[0].1,
-            bracket[0].3,
-            bracket[1].0,
-            bracket[1].1,
-            bracket[1].3,
-            None,
-        );
-        // keep t away from the bracket ends
-        let (bmin, bmax) = (
-            bracket[0].0.min(bracket[1].0),
-            bracket[0].0.max(bracket[1].0),
-        );
+    }
+
+    /// The next step inside the bracket: the cubic interpolant's minimum, kept away from the ends.
+    fn zoom_step(bracket: &[LinePoint], insuf_progress: &mut bool) -> f64 {
+        let (a, b) = (&bracket[0], &bracket[1]);
+        let mut t = cubic_interpolate(a.t, a.f, a.gtd, b.t, b.f, b.gtd, None);
+        let (bmin, bmax) = (a.t.min(b.t), a.t.max(b.t));
         let eps = 0.1 * (bmax - bmin);
         if (bmax - t).min(t - bmin) < eps {
-            if insuf_progress || t >= bmax || t <= bmin {
+            if *insuf_progress || t >= bmax || t <= bmin {
                 t = if (t - bmax).abs() < (t - bmin).abs() {
                     bmax - eps
                 } else {
                     bmin + eps
                 };
-                insuf_progress = false;
+                *insuf_progress = false;
             } else {
-                insuf_progress = true;
+                *insuf_progress = true;
             }
         } else {
-            insuf_progress = false;
+            *insuf_progress = false;
         }
-        (f_new, g_new, gtd_new) = eval_at(t, &mut evals)?;
-        iters += 1;
-        if f_new > f0 + C1 * t * gtd0 || f_new >= bracket[lo_i].1 {
-            bracket[hi_i] = (t, f_new, g_new.copy(), gtd_new);
-        } else {
-            if gtd_new.abs() <= -C2 * gtd0 {
-                done = true;
-            } else if gtd_new * (bracket[hi_i].0 - bracket[lo_i].0) >= 0.0 {
-                bracket[hi_i] = (
-                    bracket[lo_i].0,
-                    bracket[lo_i].1,
-                    bracket[lo_i].2.copy(),
-                    bracket[lo_i].3,
-                );
-            }
-            bracket[lo_i] = (t, f_new, g_new.copy(), gtd_new);
-        }
+        t
     }
-    let best = if bracket.len() == 1 {
-        0
-    } else if bracket[0].1 <= bracket[1].1 {
+
+    /// Shrinks a two-point bracket until a point satisfies the conditions (or the search ends).
+    fn zoom(&mut self, mut bracket: Vec<LinePoint>, mut done: bool) -> Result<Vec<LinePoint>> {
+        let d_norm = max_abs(self.d);
+        let mut insuf_progress = false;
+        while !done && self.iters < self.max_ls && bracket.len() == 2 {
+            let (lo, hi) = if bracket[0].f <= bracket[1].f {
+                (0, 1)
+            } else {
+                (1, 0)
+            };
+            if (bracket[1].t - bracket[0].t).abs() * d_norm < self.tolerance_change {
+                break;
+            }
+            let t = Self::zoom_step(&bracket, &mut insuf_progress);
+            let new = self.eval(t)?;
+            self.iters += 1;
+            if !self.sufficient_decrease(&new) || new.f >= bracket[lo].f {
+                bracket[hi] = new;
+            } else {
+                if self.curvature(&new) {
+                    done = true;
+                } else if new.gtd * (bracket[hi].t - bracket[lo].t) >= 0.0 {
+                    bracket[hi] = bracket[lo].copy();
+                }
+                bracket[lo] = new;
+            }
+        }
+        Ok(bracket)
+    }
+}
+
+/// Strong-Wolfe line search along `d` from step `t` (the start: loss `f0`, gradient `g0`,
+/// directional derivative `gtd0`). `phi(t)` sets the parameters to `x0 + t d` and returns the loss
+/// and the flat gradient there. Returns (t, loss, gradient, evaluations); the caller sets the
+/// parameters from `t`.
+fn strong_wolfe(
+    phi: &mut dyn FnMut(f64) -> Result<(f64, Tensor)>,
+    t: f64,
+    d: &Tensor,
+    start: (f64, &Tensor, f64),
+    tolerance_change: f64,
+    max_ls: usize,
+) -> Result<(f64, f64, Tensor, usize)> {
+    let (f0, g0, gtd0) = start;
+    let origin = LinePoint {
+        t: 0.0,
+        f: f0,
+        g: g0.copy(),
+        gtd: gtd0,
+    };
+    let mut ls = LineSearch {
+        phi,
+        d,
+        origin,
+        tolerance_change,
+        max_ls,
+        evals: 0,
+        iters: 0,
+    };
+    let (bracket, done) = ls.bracket(t)?;
+    let mut bracket = ls.zoom(bracket, done)?;
+    let best = if bracket.len() == 1 || bracket[0].f <= bracket[1].f {
         0
     } else {
         1
     };
-    let (t, f, g, _) = bracket.swap_remove(best);
-    // the parameters must be at the returned step: the caller sets them from `t`
-    Ok((t, f, g, evals))
+    let p = bracket.swap_remove(best);
+    Ok((p.t, p.f, p.g, ls.evals))
 }

@@ -179,14 +179,14 @@ pub fn write_metadata(
         "recording": rec.display().to_string(),
         "model": sum(&paths.model)?,
         "weights": weights,
-        "config": serde_json::to_value(cfg).map_err(|e| json_err(out, e))?,
+        "config": serde_json::to_value(cfg).map_err(|e| json_err(out, &e))?,
         "stages": stages,
         "seconds": seconds,
     });
     write_json(&out.join("metadata.json"), &v)
 }
 
-fn json_err(path: &Path, e: serde_json::Error) -> FitError {
+fn json_err(path: &Path, e: &serde_json::Error) -> FitError {
     FitError::Json {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -194,7 +194,7 @@ fn json_err(path: &Path, e: serde_json::Error) -> FitError {
 }
 
 fn write_json(path: &Path, v: &impl Serialize) -> Result<()> {
-    let text = serde_json::to_string_pretty(v).map_err(|e| json_err(path, e))?;
+    let text = serde_json::to_string_pretty(v).map_err(|e| json_err(path, &e))?;
     Ok(lemo_io::write_atomic_bytes(path, text.as_bytes())?)
 }
 

@@ -23,7 +23,6 @@ use crate::config::{
 use crate::error::{FitError, Result};
 use crate::infill;
 use crate::objective::{self, DataTerm, InfillTargets, Weights, keypoint_weights};
-use crate::optim::Adam;
 use crate::params::{MotionParams, flat_f64};
 use crate::problem::Problem;
 use crate::windows::{Window, plan_windows};
@@ -279,6 +278,105 @@ fn window_targets(
     .map(|(t, log)| (t, log.losses)))
 }
 
+/// Zeroes the gradients of a window's first `frozen` frames (they keep the previous window's
+/// result and act as boundary conditions of the temporal terms).
+fn freeze_gradients(named: &std::collections::BTreeMap<String, tch::Tensor>, frozen: usize) {
+    if frozen == 0 {
+        return;
+    }
+    tch::no_grad(|| {
+        for t in named.values() {
+            let g = t.grad();
+            if g.defined() {
+                let _ = g.narrow(0, 0, frozen as i64).zero_();
+            }
+        }
+    });
+}
+
+/// One window's optimisation from `like` (its initial parameters): the result and its log.
+fn fit_window(
+    problem: &Problem,
+    stage: &TemporalStage,
+    weights: &Weights,
+    (k, win): (usize, &Window),
+    like: &MotionParams,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<(MotionParams, WindowLog)> {
+    let OptimizerConfig::Adam { iterations, .. } = &stage.optimizer else {
+        return Err(FitError::Config {
+            field: format!("{}.optimizer.kind", stage.name),
+            message: "the temporal stages run Adam (`adam`)".into(),
+        });
+    };
+    let (targets, finetune) = match window_targets(problem, stage, like, win)? {
+        Some((t, f)) => (Some(t), f),
+        None => (None, Vec::new()),
+    };
+    // everything but the betas is optimised
+    let (p, named) = like.with_leaves(|n| n != "betas");
+    let kp = problem
+        .keypoints
+        .narrow(0, win.start as i64, win.len as i64);
+    let mut terms: Vec<String> = Vec::new();
+    let mut rows = Vec::with_capacity(*iterations);
+    let mut eval = |_it: usize| -> Result<f64> {
+        let e = objective::energy(problem, &p, &kp, weights, targets.as_ref())?;
+        let total = e.total.double_value(&[]);
+        if !total.is_finite() {
+            return Ok(total);
+        }
+        if terms.is_empty() {
+            terms = e
+                .terms
+                .iter()
+                .map(|(n, _)| n.to_string())
+                .chain(["total".to_string()])
+                .collect();
+        }
+        let mut row: Vec<f64> = e.values().into_iter().map(|(_, v)| v).collect();
+        row.push(total);
+        rows.push(row);
+        e.total.backward();
+        freeze_gradients(&named, win.frozen);
+        Ok(total)
+    };
+    let what = |it: usize| {
+        format!(
+            "{} loss, window {k} (frames {}..{}), iteration {it}",
+            stage.name,
+            win.start,
+            win.end()
+        )
+    };
+    let lr_at = |it: usize| stage.optimizer.lr_at(it);
+    crate::optim::adam_with_rollback(
+        &named,
+        *iterations,
+        &lr_at,
+        &mut eval,
+        &mut |it| progress(k, it + 1),
+        &what,
+    )?;
+    let contacts = match &targets {
+        Some(t) => flat_f64(&t.contacts)?
+            .chunks_exact(4)
+            .map(|r| [r[0] > 0.5, r[1] > 0.5, r[2] > 0.5, r[3] > 0.5])
+            .collect(),
+        None => Vec::new(),
+    };
+    let log = WindowLog {
+        index: k,
+        window: *win,
+        terms,
+        iterations: rows,
+        finetune,
+        contacts,
+        resumed: false,
+    };
+    Ok((p.copy(), log))
+}
+
 /// Runs a temporal stage from `init` (all frames). `progress(window, iteration)` after every step.
 pub fn run(
     problem: &Problem,
@@ -294,11 +392,9 @@ pub fn run(
         });
     }
     let windows = plan_windows(problem.frames, &stage.window)?;
-    let OptimizerConfig::Adam { iterations, .. } = &stage.optimizer else {
-        return Err(FitError::Config {
-            field: format!("{}.optimizer.kind", stage.name),
-            message: "the temporal stages run Adam (`adam`)".into(),
-        });
+    let iterations = match &stage.optimizer {
+        OptimizerConfig::Adam { iterations, .. } => *iterations,
+        OptimizerConfig::Lbfgs { .. } => 0,
     };
     let weights = stage.objective_weights(problem);
     let mut cur = init.copy();
@@ -308,87 +404,19 @@ pub fn run(
     let mut logs = Vec::with_capacity(windows.len());
     for (k, win) in windows.iter().enumerate() {
         let like = cur.narrow(win.start, win.len);
-        if let Some((log, params)) = store.load(k, *win, &like, problem)? {
-            cur.assign(win.start, &params);
-            logs.push(log);
-            progress(k, *iterations);
-            continue;
-        }
-        let targets = window_targets(problem, stage, &like, win)?;
-        let (targets, finetune) = match targets {
-            Some((t, f)) => (Some(t), f),
-            None => (None, Vec::new()),
+        let (params, log) = match store.load(k, *win, &like, problem)? {
+            Some((log, params)) => {
+                progress(k, iterations);
+                (params, log)
+            }
+            None => {
+                let (result, log) =
+                    fit_window(problem, stage, &weights, (k, win), &like, progress)?;
+                store.save(&log, &result)?;
+                (result, log)
+            }
         };
-        // everything but the betas is optimised
-        let (p, named) = like.with_leaves(|n| n != "betas");
-        let kp = problem
-            .keypoints
-            .narrow(0, win.start as i64, win.len as i64);
-        let mut adam = Adam::new(stage.optimizer.lr_at(0));
-        let mut terms: Vec<String> = Vec::new();
-        let mut rows = Vec::with_capacity(*iterations);
-        for it in 0..*iterations {
-            Adam::zero_grad(&named);
-            let e = objective::energy(problem, &p, &kp, &weights, targets.as_ref())?;
-            let total = e.total.double_value(&[]);
-            if !total.is_finite() {
-                return Err(FitError::NonFinite {
-                    what: format!(
-                        "{} loss, window {k} (frames {}..{}), iteration {it}",
-                        stage.name,
-                        win.start,
-                        win.end()
-                    ),
-                    value: total,
-                });
-            }
-            if terms.is_empty() {
-                terms = e
-                    .terms
-                    .iter()
-                    .map(|(n, _)| n.to_string())
-                    .chain(["total".to_string()])
-                    .collect();
-            }
-            let mut row: Vec<f64> = e.values().into_iter().map(|(_, v)| v).collect();
-            row.push(total);
-            rows.push(row);
-            e.total.backward();
-            if win.frozen > 0 {
-                tch::no_grad(|| {
-                    for t in named.values() {
-                        let g = t.grad();
-                        if g.defined() {
-                            let _ = g.narrow(0, 0, win.frozen as i64).zero_();
-                        }
-                    }
-                });
-            }
-            adam.lr = stage.optimizer.lr_at(it);
-            adam.update(&named);
-            progress(k, it + 1);
-        }
-        let result = p.copy();
-        let contacts = match &targets {
-            Some(t) => {
-                let c: Vec<f64> = flat_f64(&t.contacts)?;
-                c.chunks_exact(4)
-                    .map(|r| [r[0] > 0.5, r[1] > 0.5, r[2] > 0.5, r[3] > 0.5])
-                    .collect()
-            }
-            None => Vec::new(),
-        };
-        let log = WindowLog {
-            index: k,
-            window: *win,
-            terms,
-            iterations: rows,
-            finetune,
-            contacts,
-            resumed: false,
-        };
-        store.save(&log, &result)?;
-        cur.assign(win.start, &result);
+        cur.assign(win.start, &params);
         logs.push(log);
     }
     Ok((cur, logs))

@@ -94,12 +94,10 @@ mod tests {
             // each frame is free in at least one window, and frozen frames were fitted before
             let mut fitted = vec![false; n];
             for win in &w {
-                for f in win.start..win.start + win.frozen {
-                    assert!(fitted[f], "n = {n}: frame {f} frozen before being fitted");
+                for (f, done) in fitted.iter().enumerate().skip(win.start).take(win.frozen) {
+                    assert!(*done, "n = {n}: frame {f} frozen before being fitted");
                 }
-                for f in win.start + win.frozen..win.end() {
-                    fitted[f] = true;
-                }
+                fitted[win.start + win.frozen..win.end()].fill(true);
             }
             assert!(fitted.iter().all(|&x| x), "n = {n}");
         }

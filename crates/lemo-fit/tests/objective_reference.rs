@@ -3,6 +3,8 @@
 //! priors, penetration), a Stage 2 window (L1 2D term, priors, penetration, friction, E_smooth)
 //! and a Stage 3 window (Stage 2's terms and the infilling terms against given targets).
 #![allow(clippy::unwrap_used)]
+// Scenario tests and benchmark drivers read top to bottom; their length is not split up.
+#![allow(clippy::too_many_lines)]
 
 mod common;
 #[path = "common/reference.rs"]
@@ -107,8 +109,9 @@ fn python_objective_and_gradient_equal_pytorch() {
         ("stage2", &s2, None),
         ("stage3", &s3, Some(&targets)),
     ];
-    let mut rust: BTreeMap<String, (f64, Vec<(&'static str, f64)>, Vec<Vec<f64>>)> =
-        BTreeMap::new();
+    // per case: the total, the terms and the gradients
+    type Evaluated = (f64, Vec<(&'static str, f64)>, Vec<Vec<f64>>);
+    let mut rust: BTreeMap<String, Evaluated> = BTreeMap::new();
     for (name, w, inf) in &cases {
         let leaves: Vec<Tensor> = p0
             .tensors()

@@ -112,3 +112,49 @@ fn lbfgs_reports_a_non_finite_objective() {
     let e = opt.step(&params, &mut closure).unwrap_err().to_string();
     assert!(e.contains("not finite"), "{e}");
 }
+
+#[test]
+fn adam_rolls_back_and_halves_the_step_after_a_non_finite_loss() {
+    use lemo_fit::optim::{MAX_NAN_RETRIES, adam_with_rollback};
+    use std::collections::BTreeMap;
+    // minimise (x - 3)²; the loss is NaN wherever x > 6, which Adam's first step of 8 from 0
+    // overshoots and a step of 4 does not
+    let x = Tensor::from_slice(&[0.0f64]).set_requires_grad(true);
+    let named: BTreeMap<String, Tensor> = [("x".to_string(), x.shallow_clone())].into();
+    let mut eval = |_: usize| -> lemo_fit::Result<f64> {
+        let v = x.double_value(&[0]);
+        if v > 6.0 {
+            return Ok(f64::NAN);
+        }
+        let e = (&x - 3.0).square().sum(tch::Kind::Double);
+        e.backward();
+        Ok(e.double_value(&[]))
+    };
+    let out = adam_with_rollback(&named, 40, &|_| 8.0, &mut eval, &mut |_| {}, &|it| {
+        format!("it {it}")
+    })
+    .unwrap();
+    assert_eq!((out.retries, out.lr_scale), (1, 0.5), "{out:?}");
+    let v = x.double_value(&[0]);
+    assert!(v.is_finite() && v <= 6.0, "x = {v}");
+    // a loss that is never finite fails, naming the step, after the bounded retries
+    let y = Tensor::from_slice(&[0.0f64]).set_requires_grad(true);
+    let named: BTreeMap<String, Tensor> = [("y".to_string(), y.shallow_clone())].into();
+    let mut calls = 0;
+    let mut bad = |it: usize| -> lemo_fit::Result<f64> {
+        calls += 1;
+        if it == 0 {
+            let e = (&y - 1.0).square().sum(tch::Kind::Double);
+            e.backward();
+            return Ok(e.double_value(&[]));
+        }
+        Ok(f64::INFINITY)
+    };
+    let e = adam_with_rollback(&named, 5, &|_| 0.1, &mut bad, &mut |_| {}, &|it| {
+        format!("window 7, iteration {it}")
+    })
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("window 7, iteration 1"), "{e}");
+    assert_eq!(calls, 2 + MAX_NAN_RETRIES);
+}

@@ -1,6 +1,8 @@
 //! The whole pipeline on a short synthetic recording (a shipped CMU walk on the Anny body behind a
 //! counter that hides the legs part of the time): each stage must do its job.
 #![allow(clippy::unwrap_used)]
+// Scenario tests and benchmark drivers read top to bottom; their length is not split up.
+#![allow(clippy::too_many_lines)]
 
 mod common;
 

@@ -12,7 +12,7 @@ use crate::error::{MetricsError, Result, check_finite, check_len};
 /// The result over all frames.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NonCollision {
-    /// Mean of the per-frame scores, in [0, 1].
+    /// Mean of the per-frame scores, in `[0, 1]`.
     pub score: f64,
     /// Fraction of frames with at least one vertex at SDF < 0.
     pub penetrating_frame_ratio: f64,

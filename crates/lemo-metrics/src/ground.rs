@@ -26,9 +26,9 @@ pub struct SkatingConfig {
     pub fps: f64,
     pub up: UpAxis,
     pub floor_height_m: f64,
-    /// [ankle, toe] joint indices of the left foot.
+    /// `[ankle, toe]` joint indices of the left foot.
     pub left_foot: [usize; 2],
-    /// [ankle, toe] joint indices of the right foot.
+    /// `[ankle, toe]` joint indices of the right foot.
     pub right_foot: [usize; 2],
     /// The ankle counts as near the floor below this height (m).
     pub ankle_height_m: f64,

@@ -1,5 +1,7 @@
 #![allow(clippy::unwrap_used)]
 //! Analytic checks (known answers) and bad-input errors.
+// Scenario tests and benchmark drivers read top to bottom; their length is not split up.
+#![allow(clippy::too_many_lines)]
 
 use std::f64::consts::PI;
 

@@ -1,6 +1,8 @@
 #![allow(clippy::unwrap_used)]
 //! Every metric against the independent numpy reference (tests/reference/metrics_ref.py) on random
 //! data: equal within 1e-6 relative (or 1e-12 absolute for values near zero).
+// Scenario tests and benchmark drivers read top to bottom; their length is not split up.
+#![allow(clippy::too_many_lines)]
 
 use std::path::Path;
 use std::process::Command;

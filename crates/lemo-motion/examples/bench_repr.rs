@@ -9,6 +9,8 @@
 //! representations over 20 passes: the best wall time of a pass, and the mean thread CPU time of
 //! a pass (Linux `/proc/thread-self/schedstat` here, `time.thread_time()` in Python), which is
 //! robust on a shared, loaded machine.
+// The benchmark is one linear script (set up, time Rust, time numpy, report); kept whole.
+#![allow(clippy::too_many_lines)]
 
 #[path = "../tests/common_body/mod.rs"]
 mod common_body;

@@ -2,14 +2,14 @@
 //! `poses` files, detected from the keys) and its writer of the SMPL-X G flavour (the output
 //! format for motion). Every command that takes a motion reads it here.
 //!
-//! * SMPL-X G: `root_orient` [N,3], `pose_body` [N,63], `pose_hand` [N,90] (left | right),
-//!   `pose_jaw` [N,3], `pose_eye` [N,6] (left | right), `trans`, `betas`, `gender`,
-//!   `mocap_frame_rate`; `poses` [N,165] and `surface_model_type` are written but not required,
+//! * SMPL-X G: `root_orient` `[N,3]`, `pose_body` `[N,63]`, `pose_hand` `[N,90]` (left | right),
+//!   `pose_jaw` `[N,3]`, `pose_eye` `[N,6]` (left | right), `trans`, `betas`, `gender`,
+//!   `mocap_frame_rate`; `poses` `[N,165]` and `surface_model_type` are written but not required,
 //!   and hands, jaw and eyes rest when their keys are missing.
-//! * SMPL-X poses: `poses` [N,165] = root 3 | body 63 | jaw 3 | left eye 3 | right eye 3 | left
-//!   hand 45 | right hand 45 (SMPL-X's full-pose order), `trans` [N,3].
-//! * SMPL+H G: `poses` [N,156] = root 3 | body 63 | left hand 45 | right hand 45, `trans` [N,3],
-//!   `betas` [B], `gender`, `mocap_framerate`. Jaw and eyes are zero. (LEMO feeds these parameters
+//! * SMPL-X poses: `poses` `[N,165]` = root 3 | body 63 | jaw 3 | left eye 3 | right eye 3 | left
+//!   hand 45 | right hand 45 (SMPL-X's full-pose order), `trans` `[N,3]`.
+//! * SMPL+H G: `poses` `[N,156]` = root 3 | body 63 | left hand 45 | right hand 45, `trans` `[N,3]`,
+//!   `betas` `[B]`, `gender`, `mocap_framerate`. Jaw and eyes are zero. (LEMO feeds these parameters
 //!   straight into SMPL-X, a known approximation, docs/method.md §3.1.)
 //!
 //! The frame rate is `mocap_frame_rate`, `mocap_framerate` or `fps` (whichever is present), or
@@ -28,11 +28,11 @@ use crate::{MotionError, Result};
 /// Which parameter layout a file has.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Flavour {
-    /// AMASS SMPL+H G (`poses` [N, 156]).
+    /// AMASS SMPL+H G (`poses` `[N, 156]`).
     SmplhG,
     /// AMASS SMPL-X G (`root_orient`, `pose_body`, …).
     SmplxG,
-    /// SMPL-X full poses (`poses` [N, 165]).
+    /// SMPL-X full poses (`poses` `[N, 165]`).
     SmplxPoses,
 }
 

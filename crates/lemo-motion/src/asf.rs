@@ -95,10 +95,15 @@ pub fn read_asf(path: &Path) -> Result<Asf> {
     parse_asf(&text, path)
 }
 
-/// Parses ASF text; `path` is used in messages.
-pub fn parse_asf(text: &str, path: &Path) -> Result<Asf> {
-    let lines: Vec<(usize, Vec<&str>)> = text
-        .lines()
+/// One ASF line: its 1-based number and its tokens (comment removed).
+type AsfLine<'a> = (usize, Vec<&'a str>);
+
+/// One `:hierarchy` line: its number, the parent and the children.
+type HierarchyLine = (usize, String, Vec<String>);
+
+/// Splits ASF text into numbered token lines without comments, dropping blank lines.
+fn asf_lines(text: &str) -> Vec<AsfLine<'_>> {
+    text.lines()
         .enumerate()
         .map(|(i, l)| {
             (
@@ -111,235 +116,359 @@ pub fn parse_asf(text: &str, path: &Path) -> Result<Asf> {
             )
         })
         .filter(|(_, t)| !t.is_empty())
-        .collect();
-    let num = |s: &str, line: usize| -> Result<f64> {
-        let v: f64 = s
-            .parse()
-            .map_err(|_| perr(path, line, format!("expected a number, found `{s}`")))?;
-        if !v.is_finite() {
-            return Err(perr(path, line, "non-finite number"));
-        }
-        Ok(v)
+        .collect()
+}
+
+/// Parses a finite number of ASF line `line`.
+fn asf_num(path: &Path, s: &str, line: usize) -> Result<f64> {
+    let v: f64 = s
+        .parse()
+        .map_err(|_| perr(path, line, format!("expected a number, found `{s}`")))?;
+    if !v.is_finite() {
+        return Err(perr(path, line, "non-finite number"));
+    }
+    Ok(v)
+}
+
+/// Parses the first 3 tokens of `t` (ASF line `line`) as a vector.
+fn asf_vec3(path: &Path, t: &[&str], line: usize) -> Result<DVec3> {
+    if t.len() < 3 {
+        return Err(perr(path, line, "expected 3 numbers"));
+    }
+    Ok(DVec3::new(
+        asf_num(path, t[0], line)?,
+        asf_num(path, t[1], line)?,
+        asf_num(path, t[2], line)?,
+    ))
+}
+
+/// What the ASF sections declare, before bone frames and parents are resolved.
+struct AsfSections {
+    length_factor: f64,
+    deg: bool,
+    root_order: Vec<Dof>,
+    root_axis: Vec<Axis>,
+    root_position: DVec3,
+    root_orient: DVec3,
+    bones: Vec<Bone>,
+    /// The `axis` angles of each bone (file units).
+    bone_axis: Vec<DVec3>,
+    hierarchy: Vec<HierarchyLine>,
+}
+
+/// The fields of one `:bonedata` entry as read.
+#[derive(Default)]
+struct BoneFields {
+    name: Option<String>,
+    direction: Option<DVec3>,
+    length: Option<f64>,
+    axis: Option<(DVec3, Vec<Axis>)>,
+    dofs: Vec<Dof>,
+}
+
+/// Parses ASF text; `path` is used in messages.
+pub fn parse_asf(text: &str, path: &Path) -> Result<Asf> {
+    let lines = asf_lines(text);
+    let last_line = lines.last().map_or(1, |l| l.0);
+    let mut s = read_asf_sections(&lines, path, last_line)?;
+    if s.root_order.is_empty() {
+        return Err(perr(path, last_line, "no :root order"));
+    }
+    if s.bones.is_empty() {
+        return Err(perr(path, last_line, "no :bonedata"));
+    }
+    set_bone_frames(&mut s.bones, &s.bone_axis, s.deg);
+    let root_c = root_frame(&s.root_axis, s.root_orient, s.deg);
+    link_parents(&mut s.bones, &s.hierarchy, path, last_line)?;
+    let ordered = order_parents_first(&s.bones, path, last_line)?;
+    Ok(Asf {
+        metres_per_unit: 0.0254 / s.length_factor,
+        angles_in_degrees: s.deg,
+        root_order: s.root_order,
+        root_axis: s.root_axis,
+        root_position: s.root_position,
+        root_c,
+        bones: ordered,
+    })
+}
+
+/// Reads every section of the ASF lines (`last_line` is the number of the last one).
+fn read_asf_sections(lines: &[AsfLine<'_>], path: &Path, last_line: usize) -> Result<AsfSections> {
+    let mut s = AsfSections {
+        length_factor: 1.0,
+        deg: true,
+        root_order: Vec::new(),
+        root_axis: vec![Axis::X, Axis::Y, Axis::Z],
+        root_position: DVec3::ZERO,
+        root_orient: DVec3::ZERO,
+        bones: Vec::new(),
+        bone_axis: Vec::new(),
+        hierarchy: Vec::new(),
     };
-    let vec3 = |t: &[&str], line: usize| -> Result<DVec3> {
-        if t.len() < 3 {
-            return Err(perr(path, line, "expected 3 numbers"));
-        }
-        Ok(DVec3::new(
-            num(t[0], line)?,
-            num(t[1], line)?,
-            num(t[2], line)?,
-        ))
-    };
-    let mut length_factor = 1.0;
-    let mut deg = true;
-    let mut root_order = Vec::new();
-    let mut root_axis = vec![Axis::X, Axis::Y, Axis::Z];
-    let mut root_position = DVec3::ZERO;
-    let mut root_orient = DVec3::ZERO;
-    let mut root_orient_line = 0;
-    let mut bones: Vec<Bone> = Vec::new();
-    let mut bone_axis: Vec<(DVec3, usize)> = Vec::new();
-    let mut hierarchy: Vec<(usize, String, Vec<String>)> = Vec::new();
     let mut section = "";
     let mut i = 0;
-    let last_line = lines.last().map_or(1, |l| l.0);
     while i < lines.len() {
         let (ln, ref t) = lines[i];
         i += 1;
         if t[0].starts_with(':') {
             section = t[0];
-            if section == ":version" || section == ":name" {
-                continue;
-            }
             continue;
         }
         match section {
-            ":units" => match t[0] {
-                "length" => {
-                    length_factor = num(t.get(1).copied().unwrap_or(""), ln)?;
-                    if length_factor <= 0.0 {
-                        return Err(perr(path, ln, "length unit must be positive"));
-                    }
-                }
-                "angle" => {
-                    deg = match t.get(1).copied() {
-                        Some("deg") => true,
-                        Some("rad") => false,
-                        other => {
-                            return Err(perr(
-                                path,
-                                ln,
-                                format!("unknown angle unit {other:?} (deg or rad)"),
-                            ));
-                        }
-                    }
-                }
-                _ => {}
-            },
-            ":root" => match t[0] {
-                "order" => {
-                    root_order = t[1..]
-                        .iter()
-                        .map(|s| {
-                            parse_dof(s).ok_or_else(|| {
-                                perr(path, ln, format!("unknown root channel `{s}`"))
-                            })
-                        })
-                        .collect::<Result<_>>()?;
-                }
-                "axis" => {
-                    root_axis = t
-                        .get(1)
-                        .and_then(|s| parse_order(s))
-                        .ok_or_else(|| perr(path, ln, "bad root axis order"))?;
-                }
-                "position" => root_position = vec3(&t[1..], ln)?,
-                "orientation" => {
-                    root_orient = vec3(&t[1..], ln)?;
-                    root_orient_line = ln;
-                }
-                other => return Err(perr(path, ln, format!("unknown :root field `{other}`"))),
-            },
-            ":bonedata" => {
-                if t[0] != "begin" {
-                    return Err(perr(
-                        path,
-                        ln,
-                        format!("expected `begin` in :bonedata, found `{}`", t[0]),
-                    ));
-                }
-                let start = ln;
-                let mut name = None;
-                let mut direction = None;
-                let mut length = None;
-                let mut axis = None;
-                let mut dofs = Vec::new();
-                loop {
-                    let Some((bl, bt)) = lines.get(i) else {
-                        return Err(perr(
-                            path,
-                            last_line,
-                            format!("bone starting at line {start} has no `end` (truncated?)"),
-                        ));
-                    };
-                    let (bl, bt) = (*bl, bt.clone());
-                    i += 1;
-                    match bt[0] {
-                        "end" => break,
-                        "id" => {}
-                        "name" => {
-                            name = Some(
-                                bt.get(1)
-                                    .ok_or_else(|| perr(path, bl, "missing bone name"))?
-                                    .to_string(),
-                            )
-                        }
-                        "direction" => direction = Some(vec3(&bt[1..], bl)?),
-                        "length" => length = Some(num(bt.get(1).copied().unwrap_or(""), bl)?),
-                        "axis" => {
-                            let v = vec3(&bt[1..], bl)?;
-                            let order =
-                                bt.get(4).and_then(|s| parse_order(s)).ok_or_else(|| {
-                                    perr(path, bl, "axis needs 3 angles and an order such as XYZ")
-                                })?;
-                            axis = Some((v, order, bl));
-                        }
-                        "dof" => {
-                            dofs = bt[1..]
-                                .iter()
-                                .map(|s| match parse_dof(s) {
-                                    Some(d @ Dof::R(_)) => Ok(d),
-                                    _ => Err(perr(
-                                        path,
-                                        bl,
-                                        format!("unsupported dof `{s}` (rx, ry, rz)"),
-                                    )),
-                                })
-                                .collect::<Result<_>>()?;
-                        }
-                        "limits" => {}
-                        s if s.starts_with('(') => {}
-                        other => {
-                            return Err(perr(path, bl, format!("unknown bone field `{other}`")));
-                        }
-                    }
-                }
-                let name = name.ok_or_else(|| perr(path, start, "bone without a name"))?;
-                let direction = direction
-                    .ok_or_else(|| perr(path, start, format!("bone `{name}` has no direction")))?;
-                let length = length
-                    .ok_or_else(|| perr(path, start, format!("bone `{name}` has no length")))?;
-                let (av, order, al) =
-                    axis.ok_or_else(|| perr(path, start, format!("bone `{name}` has no axis")))?;
-                let dl = direction.length();
-                if dl < 1e-9 {
-                    return Err(perr(
-                        path,
-                        start,
-                        format!("bone `{name}` has a zero direction"),
-                    ));
-                }
-                if bones.iter().any(|b| b.name == name) || name == "root" {
-                    return Err(perr(path, start, format!("duplicate bone `{name}`")));
-                }
-                bones.push(Bone {
-                    name,
-                    direction: direction / dl,
-                    length,
-                    c: DMat3::IDENTITY,
-                    order,
-                    dofs,
-                    parent: None,
-                });
-                bone_axis.push((av, al));
-            }
-            ":hierarchy" => match t[0] {
-                "begin" | "end" => {}
-                p => hierarchy.push((
-                    ln,
-                    p.to_string(),
-                    t[1..].iter().map(|s| s.to_string()).collect(),
-                )),
-            },
+            ":units" => s.read_units_line(path, ln, t)?,
+            ":root" => s.read_root_line(path, ln, t)?,
+            ":bonedata" => s.read_bone_entry(lines, &mut i, path, ln, t, last_line)?,
+            ":hierarchy" => s.read_hierarchy_line(ln, t),
             _ => {}
         }
     }
-    let _ = root_orient_line;
-    if root_order.is_empty() {
-        return Err(perr(path, last_line, "no :root order"));
-    }
-    if bones.is_empty() {
-        return Err(perr(path, last_line, "no :bonedata"));
-    }
-    let ang = |v: DVec3| {
-        if deg {
-            v * std::f64::consts::PI / 180.0
-        } else {
-            v
+    Ok(s)
+}
+
+impl AsfSections {
+    /// Reads one `:units` line (`length`, `angle`; others are ignored).
+    fn read_units_line(&mut self, path: &Path, ln: usize, t: &[&str]) -> Result<()> {
+        match t[0] {
+            "length" => {
+                self.length_factor = asf_num(path, t.get(1).copied().unwrap_or(""), ln)?;
+                if self.length_factor <= 0.0 {
+                    return Err(perr(path, ln, "length unit must be positive"));
+                }
+            }
+            "angle" => {
+                self.deg = match t.get(1).copied() {
+                    Some("deg") => true,
+                    Some("rad") => false,
+                    other => {
+                        return Err(perr(
+                            path,
+                            ln,
+                            format!("unknown angle unit {other:?} (deg or rad)"),
+                        ));
+                    }
+                }
+            }
+            _ => {}
         }
-    };
-    for (b, (av, _)) in bones.iter_mut().zip(&bone_axis) {
-        let a = ang(*av);
+        Ok(())
+    }
+
+    /// Reads one `:root` line (`order`, `axis`, `position`, `orientation`).
+    fn read_root_line(&mut self, path: &Path, ln: usize, t: &[&str]) -> Result<()> {
+        match t[0] {
+            "order" => {
+                self.root_order = t[1..]
+                    .iter()
+                    .map(|s| {
+                        parse_dof(s)
+                            .ok_or_else(|| perr(path, ln, format!("unknown root channel `{s}`")))
+                    })
+                    .collect::<Result<_>>()?;
+            }
+            "axis" => {
+                self.root_axis = t
+                    .get(1)
+                    .and_then(|s| parse_order(s))
+                    .ok_or_else(|| perr(path, ln, "bad root axis order"))?;
+            }
+            "position" => self.root_position = asf_vec3(path, &t[1..], ln)?,
+            "orientation" => self.root_orient = asf_vec3(path, &t[1..], ln)?,
+            other => return Err(perr(path, ln, format!("unknown :root field `{other}`"))),
+        }
+        Ok(())
+    }
+
+    /// Reads one `begin … end` entry of `:bonedata` starting at line `ln` (tokens `t`); `i` is
+    /// the index of the next line and moves past the entry's `end`.
+    fn read_bone_entry(
+        &mut self,
+        lines: &[AsfLine<'_>],
+        i: &mut usize,
+        path: &Path,
+        ln: usize,
+        t: &[&str],
+        last_line: usize,
+    ) -> Result<()> {
+        if t[0] != "begin" {
+            return Err(perr(
+                path,
+                ln,
+                format!("expected `begin` in :bonedata, found `{}`", t[0]),
+            ));
+        }
+        let fields = read_bone_fields(lines, i, path, ln, last_line)?;
+        let (bone, axis) = fields.into_bone(path, ln)?;
+        if self.bones.iter().any(|b| b.name == bone.name) || bone.name == "root" {
+            return Err(perr(path, ln, format!("duplicate bone `{}`", bone.name)));
+        }
+        self.bones.push(bone);
+        self.bone_axis.push(axis);
+        Ok(())
+    }
+
+    /// Reads one `:hierarchy` line (`begin` and `end` are skipped).
+    fn read_hierarchy_line(&mut self, ln: usize, t: &[&str]) {
+        match t[0] {
+            "begin" | "end" => {}
+            p => self.hierarchy.push((
+                ln,
+                p.to_string(),
+                t[1..].iter().map(|s| s.to_string()).collect(),
+            )),
+        }
+    }
+}
+
+/// Reads the field lines of the bone entry begun at line `start`, up to its `end`.
+fn read_bone_fields(
+    lines: &[AsfLine<'_>],
+    i: &mut usize,
+    path: &Path,
+    start: usize,
+    last_line: usize,
+) -> Result<BoneFields> {
+    let mut fields = BoneFields::default();
+    loop {
+        let Some((bl, bt)) = lines.get(*i) else {
+            return Err(perr(
+                path,
+                last_line,
+                format!("bone starting at line {start} has no `end` (truncated?)"),
+            ));
+        };
+        *i += 1;
+        if bt[0] == "end" {
+            return Ok(fields);
+        }
+        fields.read_line(path, *bl, bt)?;
+    }
+}
+
+impl BoneFields {
+    /// Reads one field line (`bl`, tokens `bt`) of a bone entry.
+    fn read_line(&mut self, path: &Path, bl: usize, bt: &[&str]) -> Result<()> {
+        match bt[0] {
+            "id" => {}
+            "name" => {
+                self.name = Some(
+                    bt.get(1)
+                        .ok_or_else(|| perr(path, bl, "missing bone name"))?
+                        .to_string(),
+                );
+            }
+            "direction" => self.direction = Some(asf_vec3(path, &bt[1..], bl)?),
+            "length" => {
+                self.length = Some(asf_num(path, bt.get(1).copied().unwrap_or(""), bl)?);
+            }
+            "axis" => {
+                let v = asf_vec3(path, &bt[1..], bl)?;
+                let order = bt.get(4).and_then(|s| parse_order(s)).ok_or_else(|| {
+                    perr(path, bl, "axis needs 3 angles and an order such as XYZ")
+                })?;
+                self.axis = Some((v, order));
+            }
+            "dof" => {
+                self.dofs = bt[1..]
+                    .iter()
+                    .map(|s| match parse_dof(s) {
+                        Some(d @ Dof::R(_)) => Ok(d),
+                        _ => Err(perr(
+                            path,
+                            bl,
+                            format!("unsupported dof `{s}` (rx, ry, rz)"),
+                        )),
+                    })
+                    .collect::<Result<_>>()?;
+            }
+            "limits" => {}
+            s if s.starts_with('(') => {}
+            other => {
+                return Err(perr(path, bl, format!("unknown bone field `{other}`")));
+            }
+        }
+        Ok(())
+    }
+
+    /// The bone (frame `C` still identity, no parent) and its `axis` angles; `start` is the
+    /// entry's line.
+    fn into_bone(self, path: &Path, start: usize) -> Result<(Bone, DVec3)> {
+        let name = self
+            .name
+            .ok_or_else(|| perr(path, start, "bone without a name"))?;
+        let direction = self
+            .direction
+            .ok_or_else(|| perr(path, start, format!("bone `{name}` has no direction")))?;
+        let length = self
+            .length
+            .ok_or_else(|| perr(path, start, format!("bone `{name}` has no length")))?;
+        let (av, order) = self
+            .axis
+            .ok_or_else(|| perr(path, start, format!("bone `{name}` has no axis")))?;
+        let dl = direction.length();
+        if dl < 1e-9 {
+            return Err(perr(
+                path,
+                start,
+                format!("bone `{name}` has a zero direction"),
+            ));
+        }
+        let bone = Bone {
+            name,
+            direction: direction / dl,
+            length,
+            c: DMat3::IDENTITY,
+            order,
+            dofs: self.dofs,
+            parent: None,
+        };
+        Ok((bone, av))
+    }
+}
+
+/// Converts ASF angles to radians (`deg`: they are in degrees).
+fn asf_angles(v: DVec3, deg: bool) -> DVec3 {
+    if deg {
+        v * std::f64::consts::PI / 180.0
+    } else {
+        v
+    }
+}
+
+/// Sets each bone's frame `C` from its `axis` angles.
+fn set_bone_frames(bones: &mut [Bone], bone_axis: &[DVec3], deg: bool) {
+    for (b, av) in bones.iter_mut().zip(bone_axis) {
+        let a = asf_angles(*av, deg);
         let angles: Vec<f64> = b.order.iter().map(|ax| axis_comp(a, *ax)).collect();
         b.c = euler(&b.order, &angles, EulerConvention::ExtrinsicListed);
     }
-    let ro = ang(root_orient);
-    let root_c = euler(
-        &root_axis,
+}
+
+/// The root frame `C` from its `axis` order and `orientation` angles.
+fn root_frame(root_axis: &[Axis], root_orient: DVec3, deg: bool) -> DMat3 {
+    let ro = asf_angles(root_orient, deg);
+    euler(
+        root_axis,
         &root_axis
             .iter()
             .map(|ax| axis_comp(ro, *ax))
             .collect::<Vec<_>>(),
         EulerConvention::ExtrinsicListed,
-    );
-    // parents
+    )
+}
+
+/// Sets each bone's parent from the `:hierarchy` lines; every bone needs exactly one.
+fn link_parents(
+    bones: &mut [Bone],
+    hierarchy: &[HierarchyLine],
+    path: &Path,
+    last_line: usize,
+) -> Result<()> {
     let index: HashMap<String, usize> = bones
         .iter()
         .enumerate()
         .map(|(k, b)| (b.name.clone(), k))
         .collect();
-    for (ln, p, children) in &hierarchy {
+    for (ln, p, children) in hierarchy {
         if p != "root" && !index.contains_key(p) {
             return Err(perr(path, *ln, format!("unknown bone `{p}` in :hierarchy")));
         }
@@ -360,12 +489,16 @@ pub fn parse_asf(text: &str, path: &Path) -> Result<Asf> {
             format!("bone `{}` is not in :hierarchy", b.name),
         ));
     }
-    // order parents first
+    Ok(())
+}
+
+/// The bones reordered so that parents precede children (file order otherwise).
+fn order_parents_first(bones: &[Bone], path: &Path, last_line: usize) -> Result<Vec<Bone>> {
     let mut ordered: Vec<Bone> = Vec::with_capacity(bones.len());
     let mut placed: Vec<String> = vec!["root".to_string()];
     while ordered.len() < bones.len() {
         let before = ordered.len();
-        for b in &bones {
+        for b in bones {
             if !placed.contains(&b.name) && b.parent.as_ref().is_some_and(|p| placed.contains(p)) {
                 placed.push(b.name.clone());
                 ordered.push(b.clone());
@@ -375,15 +508,7 @@ pub fn parse_asf(text: &str, path: &Path) -> Result<Asf> {
             return Err(perr(path, last_line, "cycle in :hierarchy"));
         }
     }
-    Ok(Asf {
-        metres_per_unit: 0.0254 / length_factor,
-        angles_in_degrees: deg,
-        root_order,
-        root_axis,
-        root_position,
-        root_c,
-        bones: ordered,
-    })
+    Ok(ordered)
 }
 
 fn axis_comp(v: DVec3, a: Axis) -> f64 {
@@ -452,80 +577,23 @@ pub fn read_amc(path: &Path, asf: &Asf, opts: &AmcOptions) -> Result<SkeletonMot
 /// One AMC frame being read: (frame number, its line, values per bone, root values).
 type FrameValues = (usize, usize, Vec<Option<Vec<f64>>>, Option<Vec<f64>>);
 
+/// An AMC read in progress: the ASF, its skeleton and the poses of the frames finished so far.
+struct AmcReader<'a> {
+    path: &'a Path,
+    asf: &'a Asf,
+    skel: Skeleton,
+    bone_index: HashMap<&'a str, usize>,
+    rots: Vec<DMat3>,
+    trans: Vec<DVec3>,
+}
+
 /// Parses AMC text; `path` is used in messages.
 pub fn parse_amc(text: &str, path: &Path, asf: &Asf, opts: &AmcOptions) -> Result<SkeletonMotion> {
     crate::amass::check_fps(&path.display().to_string(), opts.fps)?;
-    let skel = asf.skeleton();
-    let nj = skel.len();
-    let bone_index: HashMap<&str, usize> = asf
-        .bones
-        .iter()
-        .enumerate()
-        .map(|(k, b)| (b.name.as_str(), k))
-        .collect();
-    let ang = |v: f64| {
-        if asf.angles_in_degrees {
-            v.to_radians()
-        } else {
-            v
-        }
-    };
-    let mut rots: Vec<DMat3> = Vec::new();
-    let mut trans: Vec<DVec3> = Vec::new();
-    // per frame state
+    let mut reader = AmcReader::new(path, asf);
+    let nj = reader.skel.len();
     let mut cur: Option<FrameValues> = None;
     let mut n_frames = 0usize;
-    let finish = |f: FrameValues, rots: &mut Vec<DMat3>, trans: &mut Vec<DVec3>| -> Result<()> {
-        let (no, line, vals, root) = f;
-        let root =
-            root.ok_or_else(|| perr(path, line, format!("frame {no} has no `root` line")))?;
-        let mut t = asf.root_position;
-        let mut axes_vals = [0.0; 3];
-        for (d, v) in asf.root_order.iter().zip(&root) {
-            match d {
-                Dof::T(a) => t += a.unit() * *v,
-                Dof::R(a) => axes_vals[*a as usize] = ang(*v),
-            }
-        }
-        let m = euler(
-            &asf.root_axis,
-            &asf.root_axis
-                .iter()
-                .map(|a| axes_vals[*a as usize])
-                .collect::<Vec<_>>(),
-            EulerConvention::ExtrinsicListed,
-        );
-        rots.push(asf.root_c * m * asf.root_c.transpose());
-        trans.push(t);
-        for (k, b) in asf.bones.iter().enumerate() {
-            let mut av = [0.0; 3];
-            match &vals[k] {
-                Some(v) => {
-                    for (d, x) in b.dofs.iter().zip(v) {
-                        if let Dof::R(a) = d {
-                            av[*a as usize] = ang(*x);
-                        }
-                    }
-                }
-                None if b.dofs.is_empty() => {}
-                None => {
-                    return Err(perr(
-                        path,
-                        line,
-                        format!("frame {no} has no line for bone `{}`", b.name),
-                    ));
-                }
-            }
-            let m = euler(
-                &b.order,
-                &b.order.iter().map(|a| av[*a as usize]).collect::<Vec<_>>(),
-                EulerConvention::ExtrinsicListed,
-            );
-            rots.push(b.c * m * b.c.transpose());
-            trans.push(skel.joints[k + 1].offset);
-        }
-        Ok(())
-    };
     for (i, raw) in text.lines().enumerate() {
         let ln = i + 1;
         let l = raw.trim();
@@ -533,10 +601,11 @@ pub fn parse_amc(text: &str, path: &Path, asf: &Asf, opts: &AmcOptions) -> Resul
             continue;
         }
         let t: Vec<&str> = l.split_whitespace().collect();
-        if t.len() == 1 && t[0].parse::<usize>().is_ok() {
-            let no: usize = t[0].parse().unwrap_or(0);
+        if t.len() == 1
+            && let Ok(no) = t[0].parse::<usize>()
+        {
             if let Some(f) = cur.take() {
-                finish(f, &mut rots, &mut trans)?;
+                reader.finish_frame(f)?;
             }
             if no != n_frames + 1 {
                 return Err(perr(
@@ -556,15 +625,67 @@ pub fn parse_amc(text: &str, path: &Path, asf: &Asf, opts: &AmcOptions) -> Resul
                 format!("`{}` before the first frame number", t[0]),
             ));
         };
-        let vals: Vec<f64> = t[1..]
+        reader.read_value_line(frame, ln, &t)?;
+    }
+    match cur.take() {
+        Some(f) => reader.finish_frame(f)?,
+        None => return Err(perr(path, text.lines().count().max(1), "no frames")),
+    }
+    debug_assert_eq!(reader.rots.len(), n_frames * nj);
+    SkeletonMotion::new(
+        reader.skel,
+        opts.fps,
+        reader.rots,
+        reader.trans,
+        &path.display().to_string(),
+    )
+}
+
+/// Parses the values of AMC line `ln` (the tokens after the bone name), all finite.
+fn amc_values(path: &Path, ln: usize, t: &[&str]) -> Result<Vec<f64>> {
+    t[1..]
+        .iter()
+        .map(|s| {
+            s.parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| perr(path, ln, format!("`{s}` is not a finite number")))
+        })
+        .collect()
+}
+
+impl<'a> AmcReader<'a> {
+    /// A reader for motions of `asf`, with no frame read yet.
+    fn new(path: &'a Path, asf: &'a Asf) -> AmcReader<'a> {
+        let bone_index: HashMap<&str, usize> = asf
+            .bones
             .iter()
-            .map(|s| {
-                s.parse::<f64>()
-                    .ok()
-                    .filter(|v| v.is_finite())
-                    .ok_or_else(|| perr(path, ln, format!("`{s}` is not a finite number")))
-            })
-            .collect::<Result<_>>()?;
+            .enumerate()
+            .map(|(k, b)| (b.name.as_str(), k))
+            .collect();
+        AmcReader {
+            path,
+            asf,
+            skel: asf.skeleton(),
+            bone_index,
+            rots: Vec::new(),
+            trans: Vec::new(),
+        }
+    }
+
+    /// An AMC angle in radians.
+    fn ang(&self, v: f64) -> f64 {
+        if self.asf.angles_in_degrees {
+            v.to_radians()
+        } else {
+            v
+        }
+    }
+
+    /// Stores the values of a `root` or bone line `ln` (tokens `t`) in `frame`.
+    fn read_value_line(&self, frame: &mut FrameValues, ln: usize, t: &[&str]) -> Result<()> {
+        let (path, asf) = (self.path, self.asf);
+        let vals = amc_values(path, ln, t)?;
         if t[0] == "root" {
             if vals.len() != asf.root_order.len() {
                 return Err(perr(
@@ -579,7 +700,7 @@ pub fn parse_amc(text: &str, path: &Path, asf: &Asf, opts: &AmcOptions) -> Resul
             }
             frame.3 = Some(vals);
         } else {
-            let k = *bone_index.get(t[0]).ok_or_else(|| {
+            let k = *self.bone_index.get(t[0]).ok_or_else(|| {
                 perr(
                     path,
                     ln,
@@ -600,13 +721,80 @@ pub fn parse_amc(text: &str, path: &Path, asf: &Asf, opts: &AmcOptions) -> Resul
             }
             frame.2[k] = Some(vals);
         }
+        Ok(())
     }
-    match cur.take() {
-        Some(f) => finish(f, &mut rots, &mut trans)?,
-        None => return Err(perr(path, text.lines().count().max(1), "no frames")),
+
+    /// Composes the pose of a fully read frame and appends it to `rots` / `trans`.
+    fn finish_frame(&mut self, f: FrameValues) -> Result<()> {
+        let (no, line, vals, root) = f;
+        let root =
+            root.ok_or_else(|| perr(self.path, line, format!("frame {no} has no `root` line")))?;
+        self.push_root(&root);
+        let asf = self.asf;
+        for (k, b) in asf.bones.iter().enumerate() {
+            let m = self.bone_rotation(b, vals[k].as_deref(), no, line)?;
+            self.rots.push(b.c * m * b.c.transpose());
+            self.trans.push(self.skel.joints[k + 1].offset);
+        }
+        Ok(())
     }
-    debug_assert_eq!(rots.len(), n_frames * nj);
-    SkeletonMotion::new(skel, opts.fps, rots, trans, &path.display().to_string())
+
+    /// Appends the root rotation and translation given by its AMC values.
+    fn push_root(&mut self, root: &[f64]) {
+        let asf = self.asf;
+        let mut t = asf.root_position;
+        let mut axes_vals = [0.0; 3];
+        for (d, v) in asf.root_order.iter().zip(root) {
+            match d {
+                Dof::T(a) => t += a.unit() * *v,
+                Dof::R(a) => axes_vals[*a as usize] = self.ang(*v),
+            }
+        }
+        let m = euler(
+            &asf.root_axis,
+            &asf.root_axis
+                .iter()
+                .map(|a| axes_vals[*a as usize])
+                .collect::<Vec<_>>(),
+            EulerConvention::ExtrinsicListed,
+        );
+        self.rots.push(asf.root_c * m * asf.root_c.transpose());
+        self.trans.push(t);
+    }
+
+    /// The rotation `M` of bone `b` from its values (none: zero angles, if it has no dof) in
+    /// frame `no` read at line `line`.
+    fn bone_rotation(
+        &self,
+        b: &Bone,
+        vals: Option<&[f64]>,
+        no: usize,
+        line: usize,
+    ) -> Result<DMat3> {
+        let mut av = [0.0; 3];
+        match vals {
+            Some(v) => {
+                for (d, x) in b.dofs.iter().zip(v) {
+                    if let Dof::R(a) = d {
+                        av[*a as usize] = self.ang(*x);
+                    }
+                }
+            }
+            None if b.dofs.is_empty() => {}
+            None => {
+                return Err(perr(
+                    self.path,
+                    line,
+                    format!("frame {no} has no line for bone `{}`", b.name),
+                ));
+            }
+        }
+        Ok(euler(
+            &b.order,
+            &b.order.iter().map(|a| av[*a as usize]).collect::<Vec<_>>(),
+            EulerConvention::ExtrinsicListed,
+        ))
+    }
 }
 
 #[cfg(test)]

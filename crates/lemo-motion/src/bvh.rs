@@ -65,278 +65,28 @@ pub fn read_bvh(path: &Path, opts: &BvhOptions) -> Result<Bvh> {
 
 /// Parses BVH text; `path` is used in messages.
 pub fn parse_bvh(text: &str, path: &Path, opts: &BvhOptions) -> Result<Bvh> {
-    let err = |line: usize, message: String| MotionError::Parse {
-        path: path.to_path_buf(),
-        line,
-        message,
-    };
     let lines: Vec<&str> = text.lines().collect();
     let motion_line = lines
         .iter()
         .position(|l| l.trim() == "MOTION")
         .ok_or_else(|| {
             err(
+                path,
                 lines.len().max(1),
                 "no MOTION section (file truncated?)".to_string(),
             )
         })?;
-    let toks: Vec<Tok> = lines[..motion_line]
-        .iter()
-        .enumerate()
-        .flat_map(|(i, l)| l.split_whitespace().map(move |s| Tok { s, line: i + 1 }))
-        .collect();
-    let mut pos = 0usize;
-    let last_line = motion_line.max(1);
-    let next = |pos: &mut usize, what: &str| -> Result<(&str, usize)> {
-        let t = toks
-            .get(*pos)
-            .ok_or_else(|| err(last_line, format!("hierarchy ends early: expected {what}")))?;
-        *pos += 1;
-        Ok((t.s, t.line))
-    };
-    let (h, hl) = next(&mut pos, "HIERARCHY")?;
-    if h != "HIERARCHY" {
-        return Err(err(hl, format!("expected HIERARCHY, found `{h}`")));
-    }
-    let mut joints: Vec<Joint> = Vec::new();
-    let mut channels: Vec<Vec<Channel>> = Vec::new();
-    // Stack of open blocks: Some(joint index) for joints, None for End Site.
-    let mut stack: Vec<Option<usize>> = Vec::new();
-    let num = |s: &str, line: usize, what: &str| -> Result<f64> {
-        let v: f64 = s
-            .parse()
-            .map_err(|_| err(line, format!("expected a number for {what}, found `{s}`")))?;
-        if !v.is_finite() {
-            return Err(err(line, format!("{what} is not finite")));
-        }
-        Ok(v)
-    };
-    while let Some(t) = toks.get(pos) {
-        let (word, line) = (t.s, t.line);
-        pos += 1;
-        match word {
-            "ROOT" | "JOINT" => {
-                if word == "ROOT" && !stack.is_empty() {
-                    return Err(err(line, "ROOT inside another joint".to_string()));
-                }
-                if word == "JOINT" && stack.is_empty() {
-                    return Err(err(line, "JOINT outside ROOT".to_string()));
-                }
-                if word == "ROOT" && !joints.is_empty() {
-                    return Err(err(line, "a second ROOT is not supported".to_string()));
-                }
-                let (name, _) = next(&mut pos, "a joint name")?;
-                if joints.iter().any(|j| j.name == name) {
-                    return Err(err(line, format!("duplicate joint name `{name}`")));
-                }
-                let parent = match stack.last() {
-                    Some(Some(p)) => Some(*p),
-                    Some(None) => return Err(err(line, "JOINT inside End Site".to_string())),
-                    None => None,
-                };
-                let (b, bl) = next(&mut pos, "{")?;
-                if b != "{" {
-                    return Err(err(
-                        bl,
-                        format!("expected `{{` after joint `{name}`, found `{b}`"),
-                    ));
-                }
-                joints.push(Joint {
-                    name: name.to_string(),
-                    parent,
-                    offset: DVec3::ZERO,
-                    end_site: None,
-                });
-                channels.push(Vec::new());
-                stack.push(Some(joints.len() - 1));
-                let mut seen_offset = false;
-                // OFFSET and CHANNELS
-                while let Some(t2) = toks.get(pos) {
-                    match t2.s {
-                        "OFFSET" => {
-                            pos += 1;
-                            let mut o = [0.0; 3];
-                            for v in &mut o {
-                                let (s, l) = next(&mut pos, "an OFFSET value")?;
-                                *v = num(s, l, "OFFSET")?;
-                            }
-                            let last = joints.len() - 1;
-                            joints[last].offset = DVec3::from_array(o);
-                            seen_offset = true;
-                        }
-                        "CHANNELS" => {
-                            pos += 1;
-                            let (s, l) = next(&mut pos, "a channel count")?;
-                            let n: usize = s.parse().map_err(|_| {
-                                err(l, format!("expected a channel count, found `{s}`"))
-                            })?;
-                            if n > 6 {
-                                return Err(err(l, format!("{n} channels (at most 6 supported)")));
-                            }
-                            let mut ch = Vec::with_capacity(n);
-                            for _ in 0..n {
-                                let (s, l) = next(&mut pos, "a channel name")?;
-                                ch.push(
-                                    parse_channel(s)
-                                        .ok_or_else(|| err(l, format!("unknown channel `{s}`")))?,
-                                );
-                            }
-                            let last = joints.len() - 1;
-                            channels[last] = ch;
-                        }
-                        _ => break,
-                    }
-                }
-                if !seen_offset {
-                    return Err(err(line, format!("joint `{name}` has no OFFSET")));
-                }
-            }
-            "End" => {
-                let (s, l) = next(&mut pos, "Site")?;
-                if s != "Site" {
-                    return Err(err(l, format!("expected `Site` after `End`, found `{s}`")));
-                }
-                let Some(Some(owner)) = stack.last().copied() else {
-                    return Err(err(line, "End Site outside a joint".to_string()));
-                };
-                let (b, bl) = next(&mut pos, "{")?;
-                if b != "{" {
-                    return Err(err(
-                        bl,
-                        format!("expected `{{` after End Site, found `{b}`"),
-                    ));
-                }
-                let (o, ol) = next(&mut pos, "OFFSET")?;
-                if o != "OFFSET" {
-                    return Err(err(ol, format!("expected OFFSET in End Site, found `{o}`")));
-                }
-                let mut v = [0.0; 3];
-                for x in &mut v {
-                    let (s, l) = next(&mut pos, "an OFFSET value")?;
-                    *x = num(s, l, "End Site OFFSET")?;
-                }
-                joints[owner].end_site = Some(DVec3::from_array(v));
-                stack.push(None);
-            }
-            "}" => {
-                if stack.pop().is_none() {
-                    return Err(err(line, "unbalanced `}`".to_string()));
-                }
-            }
-            other => return Err(err(line, format!("unexpected `{other}` in HIERARCHY"))),
-        }
-    }
-    if !stack.is_empty() {
-        return Err(err(
-            last_line,
-            format!("{} unclosed block(s) before MOTION", stack.len()),
-        ));
-    }
-    if joints.is_empty() {
-        return Err(err(last_line, "no ROOT joint".to_string()));
-    }
-
-    // MOTION section
+    let (joints, channels) = HierarchyReader::new(path, &lines[..motion_line]).read()?;
     let mut li = motion_line + 1;
-    let mut header = |key: &str| -> Result<(String, usize)> {
-        while li < lines.len() && lines[li].trim().is_empty() {
-            li += 1;
-        }
-        let l = lines
-            .get(li)
-            .ok_or_else(|| err(lines.len(), format!("file ends before `{key}`")))?;
-        let t = l.trim();
-        let rest = t
-            .strip_prefix(key)
-            .ok_or_else(|| err(li + 1, format!("expected `{key}`, found `{t}`")))?;
-        li += 1;
-        Ok((rest.trim().to_string(), li))
-    };
-    let (frames_s, fl) = header("Frames:")?;
-    let n_frames: usize = frames_s
-        .parse()
-        .map_err(|_| err(fl, format!("bad frame count `{frames_s}`")))?;
-    let (dt_s, dl) = header("Frame Time:")?;
-    let dt: f64 = dt_s
-        .parse()
-        .map_err(|_| err(dl, format!("bad frame time `{dt_s}`")))?;
-    if !(dt.is_finite() && dt > 0.0) {
-        return Err(err(
-            dl,
-            format!("frame time {dt} must be a positive number of seconds"),
-        ));
-    }
-    if n_frames == 0 {
-        return Err(err(fl, "zero frames".to_string()));
-    }
-    let n_ch: usize = channels.iter().map(Vec::len).sum();
-    let nj = joints.len();
-    let mut rots = Vec::with_capacity(n_frames * nj);
-    let mut trans = Vec::with_capacity(n_frames * nj);
-    let mut vals = Vec::with_capacity(n_ch);
-    let mut frame = 0usize;
-    while frame < n_frames {
-        let Some(l) = lines.get(li) else {
-            return Err(err(
-                lines.len(),
-                format!(
-                    "truncated MOTION section: {n_frames} frames declared, the file ends after {frame}"
-                ),
-            ));
-        };
-        li += 1;
-        if l.trim().is_empty() {
-            continue;
-        }
-        vals.clear();
-        for s in l.split_whitespace() {
-            let v: f64 = s
-                .parse()
-                .map_err(|_| err(li, format!("frame {frame}: `{s}` is not a number")))?;
-            if !v.is_finite() {
-                return Err(err(li, format!("frame {frame}: non-finite value `{s}`")));
-            }
-            vals.push(v);
-        }
-        if vals.len() != n_ch {
-            return Err(err(
-                li,
-                format!(
-                    "frame {frame} has {} values, the hierarchy has {n_ch} channels (truncated line?)",
-                    vals.len()
-                ),
-            ));
-        }
-        let mut k = 0;
-        for (j, ch) in channels.iter().enumerate() {
-            let mut axes = Vec::with_capacity(3);
-            let mut angles = Vec::with_capacity(3);
-            let mut t = joints[j].offset;
-            for c in ch {
-                match c {
-                    Channel::Position(a) => t += a.unit() * vals[k],
-                    Channel::Rotation(a) => {
-                        axes.push(*a);
-                        angles.push(vals[k].to_radians());
-                    }
-                }
-                k += 1;
-            }
-            rots.push(if axes.is_empty() {
-                DMat3::IDENTITY
-            } else {
-                euler(&axes, &angles, EulerConvention::IntrinsicListed)
-            });
-            trans.push(t);
-        }
-        frame += 1;
-    }
+    let (n_frames, dt) = read_motion_header(&lines, &mut li, path)?;
+    let (rots, trans) = read_frames(&lines, &mut li, n_frames, &joints, &channels, path)?;
     if let Some((extra, _)) = lines[li..]
         .iter()
         .enumerate()
         .find(|(_, l)| !l.trim().is_empty())
     {
         return Err(err(
+            path,
             li + extra + 1,
             format!("data after the {n_frames} declared frames"),
         ));
@@ -347,6 +97,403 @@ pub fn parse_bvh(text: &str, path: &Path, opts: &BvhOptions) -> Result<Bvh> {
     };
     let motion = SkeletonMotion::new(skeleton, 1.0 / dt, rots, trans, &path.display().to_string())?;
     Ok(Bvh { motion, channels })
+}
+
+/// A parse error at line `line` of `path`.
+fn err(path: &Path, line: usize, message: String) -> MotionError {
+    MotionError::Parse {
+        path: path.to_path_buf(),
+        line,
+        message,
+    }
+}
+
+/// Parses a finite number for `what` at line `line`.
+fn num(path: &Path, s: &str, line: usize, what: &str) -> Result<f64> {
+    let v: f64 = s.parse().map_err(|_| {
+        err(
+            path,
+            line,
+            format!("expected a number for {what}, found `{s}`"),
+        )
+    })?;
+    if !v.is_finite() {
+        return Err(err(path, line, format!("{what} is not finite")));
+    }
+    Ok(v)
+}
+
+/// The HIERARCHY section being read, token by token.
+struct HierarchyReader<'a> {
+    path: &'a Path,
+    toks: Vec<Tok<'a>>,
+    pos: usize,
+    /// The line reported when the section ends early (the MOTION line, at least 1).
+    last_line: usize,
+    joints: Vec<Joint>,
+    channels: Vec<Vec<Channel>>,
+    /// Stack of open blocks: Some(joint index) for joints, None for End Site.
+    stack: Vec<Option<usize>>,
+}
+
+impl<'a> HierarchyReader<'a> {
+    /// A reader of the lines before MOTION.
+    fn new(path: &'a Path, lines: &[&'a str]) -> HierarchyReader<'a> {
+        let toks: Vec<Tok> = lines
+            .iter()
+            .enumerate()
+            .flat_map(|(i, l)| l.split_whitespace().map(move |s| Tok { s, line: i + 1 }))
+            .collect();
+        HierarchyReader {
+            path,
+            toks,
+            pos: 0,
+            last_line: lines.len().max(1),
+            joints: Vec::new(),
+            channels: Vec::new(),
+            stack: Vec::new(),
+        }
+    }
+
+    /// The next token and its line; `what` names what was expected if there is none.
+    fn next(&mut self, what: &str) -> Result<(&'a str, usize)> {
+        let t = self.toks.get(self.pos).ok_or_else(|| {
+            err(
+                self.path,
+                self.last_line,
+                format!("hierarchy ends early: expected {what}"),
+            )
+        })?;
+        self.pos += 1;
+        Ok((t.s, t.line))
+    }
+
+    /// Reads the whole section: the joints and their channels.
+    fn read(mut self) -> Result<(Vec<Joint>, Vec<Vec<Channel>>)> {
+        let (h, hl) = self.next("HIERARCHY")?;
+        if h != "HIERARCHY" {
+            return Err(err(
+                self.path,
+                hl,
+                format!("expected HIERARCHY, found `{h}`"),
+            ));
+        }
+        while let Some(t) = self.toks.get(self.pos) {
+            let (word, line) = (t.s, t.line);
+            self.pos += 1;
+            match word {
+                "ROOT" | "JOINT" => self.read_joint(word, line)?,
+                "End" => self.read_end_site(line)?,
+                "}" => {
+                    if self.stack.pop().is_none() {
+                        return Err(err(self.path, line, "unbalanced `}`".to_string()));
+                    }
+                }
+                other => {
+                    return Err(err(
+                        self.path,
+                        line,
+                        format!("unexpected `{other}` in HIERARCHY"),
+                    ));
+                }
+            }
+        }
+        if !self.stack.is_empty() {
+            return Err(err(
+                self.path,
+                self.last_line,
+                format!("{} unclosed block(s) before MOTION", self.stack.len()),
+            ));
+        }
+        if self.joints.is_empty() {
+            return Err(err(self.path, self.last_line, "no ROOT joint".to_string()));
+        }
+        Ok((self.joints, self.channels))
+    }
+
+    /// Reads a `ROOT` or `JOINT` (`word`, at line `line`): its name, `{`, OFFSET and CHANNELS.
+    fn read_joint(&mut self, word: &str, line: usize) -> Result<()> {
+        let path = self.path;
+        if word == "ROOT" && !self.stack.is_empty() {
+            return Err(err(path, line, "ROOT inside another joint".to_string()));
+        }
+        if word == "JOINT" && self.stack.is_empty() {
+            return Err(err(path, line, "JOINT outside ROOT".to_string()));
+        }
+        if word == "ROOT" && !self.joints.is_empty() {
+            return Err(err(
+                path,
+                line,
+                "a second ROOT is not supported".to_string(),
+            ));
+        }
+        let (name, _) = self.next("a joint name")?;
+        if self.joints.iter().any(|j| j.name == name) {
+            return Err(err(path, line, format!("duplicate joint name `{name}`")));
+        }
+        let parent = match self.stack.last() {
+            Some(Some(p)) => Some(*p),
+            Some(None) => return Err(err(path, line, "JOINT inside End Site".to_string())),
+            None => None,
+        };
+        let (b, bl) = self.next("{")?;
+        if b != "{" {
+            return Err(err(
+                path,
+                bl,
+                format!("expected `{{` after joint `{name}`, found `{b}`"),
+            ));
+        }
+        self.joints.push(Joint {
+            name: name.to_string(),
+            parent,
+            offset: DVec3::ZERO,
+            end_site: None,
+        });
+        self.channels.push(Vec::new());
+        self.stack.push(Some(self.joints.len() - 1));
+        if !self.read_joint_fields()? {
+            return Err(err(path, line, format!("joint `{name}` has no OFFSET")));
+        }
+        Ok(())
+    }
+
+    /// Reads the OFFSET and CHANNELS of the last joint; returns whether there was an OFFSET.
+    fn read_joint_fields(&mut self) -> Result<bool> {
+        let mut seen_offset = false;
+        let last = self.joints.len() - 1;
+        while let Some(t2) = self.toks.get(self.pos) {
+            match t2.s {
+                "OFFSET" => {
+                    self.pos += 1;
+                    self.joints[last].offset = self.read_offset("OFFSET")?;
+                    seen_offset = true;
+                }
+                "CHANNELS" => {
+                    self.pos += 1;
+                    self.channels[last] = self.read_channels()?;
+                }
+                _ => break,
+            }
+        }
+        Ok(seen_offset)
+    }
+
+    /// Reads the 3 values of an OFFSET (`what` names them in messages).
+    fn read_offset(&mut self, what: &str) -> Result<DVec3> {
+        let mut o = [0.0; 3];
+        for v in &mut o {
+            let (s, l) = self.next("an OFFSET value")?;
+            *v = num(self.path, s, l, what)?;
+        }
+        Ok(DVec3::from_array(o))
+    }
+
+    /// Reads the channel count and names after `CHANNELS`.
+    fn read_channels(&mut self) -> Result<Vec<Channel>> {
+        let path = self.path;
+        let (s, l) = self.next("a channel count")?;
+        let n: usize = s
+            .parse()
+            .map_err(|_| err(path, l, format!("expected a channel count, found `{s}`")))?;
+        if n > 6 {
+            return Err(err(path, l, format!("{n} channels (at most 6 supported)")));
+        }
+        let mut ch = Vec::with_capacity(n);
+        for _ in 0..n {
+            let (s, l) = self.next("a channel name")?;
+            ch.push(
+                parse_channel(s).ok_or_else(|| err(path, l, format!("unknown channel `{s}`")))?,
+            );
+        }
+        Ok(ch)
+    }
+
+    /// Reads an `End Site` block (from `End`, at line `line`) up to its OFFSET values.
+    fn read_end_site(&mut self, line: usize) -> Result<()> {
+        let path = self.path;
+        let (s, l) = self.next("Site")?;
+        if s != "Site" {
+            return Err(err(
+                path,
+                l,
+                format!("expected `Site` after `End`, found `{s}`"),
+            ));
+        }
+        let Some(Some(owner)) = self.stack.last().copied() else {
+            return Err(err(path, line, "End Site outside a joint".to_string()));
+        };
+        let (b, bl) = self.next("{")?;
+        if b != "{" {
+            return Err(err(
+                path,
+                bl,
+                format!("expected `{{` after End Site, found `{b}`"),
+            ));
+        }
+        let (o, ol) = self.next("OFFSET")?;
+        if o != "OFFSET" {
+            return Err(err(
+                path,
+                ol,
+                format!("expected OFFSET in End Site, found `{o}`"),
+            ));
+        }
+        self.joints[owner].end_site = Some(self.read_offset("End Site OFFSET")?);
+        self.stack.push(None);
+        Ok(())
+    }
+}
+
+/// Reads the MOTION header line starting with `key` at or after line index `li` (blank lines
+/// skipped); returns the rest of it and its 1-based line, and moves `li` past it.
+fn motion_header(
+    lines: &[&str],
+    li: &mut usize,
+    key: &str,
+    path: &Path,
+) -> Result<(String, usize)> {
+    while *li < lines.len() && lines[*li].trim().is_empty() {
+        *li += 1;
+    }
+    let l = lines
+        .get(*li)
+        .ok_or_else(|| err(path, lines.len(), format!("file ends before `{key}`")))?;
+    let t = l.trim();
+    let rest = t
+        .strip_prefix(key)
+        .ok_or_else(|| err(path, *li + 1, format!("expected `{key}`, found `{t}`")))?;
+    *li += 1;
+    Ok((rest.trim().to_string(), *li))
+}
+
+/// Reads `Frames:` and `Frame Time:`; returns the frame count and the frame time (seconds).
+fn read_motion_header(lines: &[&str], li: &mut usize, path: &Path) -> Result<(usize, f64)> {
+    let (frames_s, fl) = motion_header(lines, li, "Frames:", path)?;
+    let n_frames: usize = frames_s
+        .parse()
+        .map_err(|_| err(path, fl, format!("bad frame count `{frames_s}`")))?;
+    let (dt_s, dl) = motion_header(lines, li, "Frame Time:", path)?;
+    let dt: f64 = dt_s
+        .parse()
+        .map_err(|_| err(path, dl, format!("bad frame time `{dt_s}`")))?;
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(err(
+            path,
+            dl,
+            format!("frame time {dt} must be a positive number of seconds"),
+        ));
+    }
+    if n_frames == 0 {
+        return Err(err(path, fl, "zero frames".to_string()));
+    }
+    Ok((n_frames, dt))
+}
+
+/// Reads the `n_frames` frame lines from line index `li` (blank lines skipped) and composes
+/// each joint's local rotation and translation, frame-major.
+fn read_frames(
+    lines: &[&str],
+    li: &mut usize,
+    n_frames: usize,
+    joints: &[Joint],
+    channels: &[Vec<Channel>],
+    path: &Path,
+) -> Result<(Vec<DMat3>, Vec<DVec3>)> {
+    let n_ch: usize = channels.iter().map(Vec::len).sum();
+    let nj = joints.len();
+    let mut rots = Vec::with_capacity(n_frames * nj);
+    let mut trans = Vec::with_capacity(n_frames * nj);
+    let mut vals = Vec::with_capacity(n_ch);
+    let mut frame = 0usize;
+    while frame < n_frames {
+        let Some(l) = lines.get(*li) else {
+            return Err(err(
+                path,
+                lines.len(),
+                format!(
+                    "truncated MOTION section: {n_frames} frames declared, the file ends after {frame}"
+                ),
+            ));
+        };
+        *li += 1;
+        if l.trim().is_empty() {
+            continue;
+        }
+        read_frame_values(l, *li, frame, n_ch, &mut vals, path)?;
+        pose_frame(&vals, joints, channels, &mut rots, &mut trans);
+        frame += 1;
+    }
+    Ok((rots, trans))
+}
+
+/// Parses frame `frame`'s line `l` (1-based line `line`) into `vals`: `n_ch` finite numbers.
+fn read_frame_values(
+    l: &str,
+    line: usize,
+    frame: usize,
+    n_ch: usize,
+    vals: &mut Vec<f64>,
+    path: &Path,
+) -> Result<()> {
+    vals.clear();
+    for s in l.split_whitespace() {
+        let v: f64 = s
+            .parse()
+            .map_err(|_| err(path, line, format!("frame {frame}: `{s}` is not a number")))?;
+        if !v.is_finite() {
+            return Err(err(
+                path,
+                line,
+                format!("frame {frame}: non-finite value `{s}`"),
+            ));
+        }
+        vals.push(v);
+    }
+    if vals.len() != n_ch {
+        return Err(err(
+            path,
+            line,
+            format!(
+                "frame {frame} has {} values, the hierarchy has {n_ch} channels (truncated line?)",
+                vals.len()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Appends each joint's rotation (Euler angles in degrees, listed order) and translation (OFFSET
+/// plus position channels) for one frame's channel values.
+fn pose_frame(
+    vals: &[f64],
+    joints: &[Joint],
+    channels: &[Vec<Channel>],
+    rots: &mut Vec<DMat3>,
+    trans: &mut Vec<DVec3>,
+) {
+    let mut k = 0;
+    for (j, ch) in channels.iter().enumerate() {
+        let mut axes = Vec::with_capacity(3);
+        let mut angles = Vec::with_capacity(3);
+        let mut t = joints[j].offset;
+        for c in ch {
+            match c {
+                Channel::Position(a) => t += a.unit() * vals[k],
+                Channel::Rotation(a) => {
+                    axes.push(*a);
+                    angles.push(vals[k].to_radians());
+                }
+            }
+            k += 1;
+        }
+        rots.push(if axes.is_empty() {
+            DMat3::IDENTITY
+        } else {
+            euler(&axes, &angles, EulerConvention::IntrinsicListed)
+        });
+        trans.push(t);
+    }
 }
 
 fn parse_channel(s: &str) -> Option<Channel> {

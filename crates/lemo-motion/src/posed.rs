@@ -15,7 +15,7 @@ use crate::{MotionError, Result, SmplxMotion};
 /// Frames posed per forward pass.
 pub const POSE_CHUNK_FRAMES: usize = 256;
 
-/// Markers [T, K, 3], the pelvis per frame and the frame-0 hips of one posed motion (the motion's
+/// Markers `[T, K, 3]`, the pelvis per frame and the frame-0 hips of one posed motion (the motion's
 /// world frame).
 #[derive(Debug)]
 pub struct PosedClip {
@@ -25,7 +25,8 @@ pub struct PosedClip {
     pub hips0: [DVec3; 2],
 }
 
-fn body_err(e: lemo_body::BodyError) -> MotionError {
+/// A body-model error as a motion error.
+fn body_err(e: &lemo_body::BodyError) -> MotionError {
     MotionError::Invalid {
         what: "posing the body model".into(),
         message: e.to_string(),
@@ -88,7 +89,7 @@ pub fn for_each_posed_chunk(
     while start < n {
         let end = (start + POSE_CHUNK_FRAMES).min(n);
         let params = chunk_params(model, motion, start..end);
-        let out = tch::no_grad(|| model.forward(&params)).map_err(body_err)?;
+        let out = tch::no_grad(|| model.forward(&params)).map_err(|e| body_err(&e))?;
         visit(start, out)?;
         start = end;
     }

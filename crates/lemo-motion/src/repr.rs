@@ -9,7 +9,7 @@
 //!   markers, root velocity and yaw channels, 4 contact labels) and [`decode_local_markers`], its
 //!   inverse.
 //! * [`GlobalMarkerStats`], [`LocalMarkerStats`]: normalisation statistics with LEMO's key names.
-//! * [`MarkerMask`]: occlusion masks [T, 67] and their application to channel 0.
+//! * [`MarkerMask`]: occlusion masks `[T, 67]` and their application to channel 0.
 
 use std::path::Path;
 
@@ -31,7 +31,7 @@ pub const LSHO: usize = 26;
 pub const RSHO: usize = 56;
 pub const LTHI: usize = 27;
 pub const RTHI: usize = 57;
-/// Contact label order: [L-heel, R-heel, L-toe, R-toe].
+/// Contact label order: `[L-heel, R-heel, L-toe, R-toe]`.
 pub const CONTACT_MARKERS: [usize; 4] = [LHEE, RHEE, LTOE, RTOE];
 /// The 22 lower-body markers occluded in LEMO's AMASS experiment.
 pub const AMASS_OCCLUDED: [usize; 22] = [
@@ -229,7 +229,7 @@ impl Image {
 // global_markers
 
 /// Normalisation statistics of `global_markers` (`preprocess_stats_smooth_withHand_global_markers.npz`):
-/// `Xmean` [1,1,243], `Xstd` [243].
+/// `Xmean` `[1,1,243]`, `Xstd` `[243]`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GlobalMarkerStats {
     pub xmean: Vec<f64>,
@@ -303,14 +303,14 @@ impl GlobalMarkerStats {
 #[derive(Clone, Debug)]
 pub struct GlobalMarkersRepr {
     pub frame: CanonicalFrame,
-    /// Canonical marker positions [T, K, 3].
+    /// Canonical marker positions `[T, K, 3]`.
     pub canonical: Points,
-    /// Padded normalised velocity image [1, 3K+2, T−1+16] (the network input).
+    /// Padded normalised velocity image `[1, 3K+2, T−1+16]` (the network input).
     pub padded: Image,
 }
 
 impl GlobalMarkersRepr {
-    /// `(X − Xmean) / Xstd`, [T, 3K] frame-major.
+    /// `(X − Xmean) / Xstd`, `[T, 3K]` frame-major.
     pub fn normalised(&self, stats: &GlobalMarkerStats) -> Vec<f64> {
         let d = self.canonical.count * 3;
         self.canonical
@@ -324,7 +324,7 @@ impl GlobalMarkersRepr {
             })
             .collect()
     }
-    /// The velocity image [1, 3K, T−1] (the padded image without its padding).
+    /// The velocity image `[1, 3K, T−1]` (the padded image without its padding).
     pub fn velocity(&self) -> Image {
         let (h, w) = (
             self.padded.rows - 2 * PAD_ROWS,
@@ -344,7 +344,7 @@ impl GlobalMarkersRepr {
     }
 }
 
-/// Builds `global_markers` (docs/method.md §3.3) from markers [T, 81, 3] and the frame-0 hip joints: the velocity
+/// Builds `global_markers` (docs/method.md §3.3) from markers `[T, 81, 3]` and the frame-0 hip joints: the velocity
 /// `X̃[:, t+1] − X̃[:, t]` of the normalised positions `X̃ = (X − Xmean)/Xstd`, reflect-padded.
 pub fn global_markers(
     markers: &Points,
@@ -472,9 +472,9 @@ pub fn gaussian_filter1d_nearest(x: &[f64], sigma: f64) -> Vec<f64> {
 /// (`preprocess_stats_infill_local_markers_4chan.npz`).
 #[derive(Clone, Debug, PartialEq)]
 pub struct LocalMarkerStats {
-    /// [208]
+    /// `[208]`
     pub xmean_local: Vec<f64>,
-    /// [208]
+    /// `[208]`
     pub xstd_local: Vec<f64>,
     pub xmean_global_xy: f64,
     pub xstd_global_xy: f64,
@@ -597,11 +597,11 @@ pub struct LocalMarkersRepr {
     pub rot_0_pivot: f64,
     /// Headings ψ_t of all T frames.
     pub headings: Vec<f64>,
-    /// Contact labels of frames 0..T−2: [L-heel, R-heel, L-toe, R-toe].
+    /// Contact labels of frames 0..T−2: `[L-heel, R-heel, L-toe, R-toe]`.
     pub contacts: Vec<[bool; 4]>,
-    /// Channel 0 un-normalised, [208, T−1] row-major: pelvis, 67 local markers, 4 contacts.
+    /// Channel 0 un-normalised, `[208, T−1]` row-major: pelvis, 67 local markers, 4 contacts.
     pub local: Vec<f64>,
-    /// Channels 1–3 un-normalised (each repeated over all 208 rows in the image), [T−1] each:
+    /// Channels 1–3 un-normalised (each repeated over all 208 rows in the image), `[T−1]` each:
     /// local root velocity x and y (m/frame) and yaw velocity (rad/frame).
     pub root_vel_x: Vec<f64>,
     pub root_vel_y: Vec<f64>,
@@ -622,7 +622,7 @@ impl LocalMarkersRepr {
         }
     }
 
-    /// The un-normalised image [4, 208, T−1].
+    /// The un-normalised image `[4, 208, T−1]`.
     pub fn raw_image(&self) -> Image {
         let w = self.cols();
         let mut data = Vec::with_capacity(4 * LOCAL_ROWS * w);
@@ -640,7 +640,7 @@ impl LocalMarkersRepr {
         }
     }
 
-    /// The normalised image [4, 208, T−1] (docs/method.md §3.6).
+    /// The normalised image `[4, 208, T−1]` (docs/method.md §3.6).
     pub fn normalised(&self, stats: &LocalMarkerStats) -> Image {
         let w = self.cols();
         let mut data = Vec::with_capacity(4 * LOCAL_ROWS * w);
@@ -662,7 +662,7 @@ impl LocalMarkersRepr {
         }
     }
 
-    /// The normalised image padded with (8, 8, 1, 1) reflect → [4, 210, T−1+16], built in one
+    /// The normalised image padded with (8, 8, 1, 1) reflect → `[4, 210, T−1+16]`, built in one
     /// pass (equal to `normalised(stats).reflect_pad(8, 8, 1, 1)`).
     pub fn padded(&self, stats: &LocalMarkerStats) -> Result<Image> {
         let w = self.cols();
@@ -727,8 +727,8 @@ fn wrap(a: f64) -> f64 {
     a.sin().atan2(a.cos())
 }
 
-/// Builds `local_markers_4chan` (docs/method.md §3.4) from the pelvis joint [T] and the 67 SSM2 markers
-/// [T, 67, 3] (Z-up world), and the frame-0 hip joints. Normalise and pad with
+/// Builds `local_markers_4chan` (docs/method.md §3.4) from the pelvis joint `[T]` and the 67 SSM2 markers
+/// `[T, 67, 3]` (Z-up world), and the frame-0 hip joints. Normalise and pad with
 /// [`LocalMarkersRepr::normalised`] / [`LocalMarkersRepr::padded`].
 pub fn local_markers_4chan(
     pelvis: &[DVec3],
@@ -737,6 +737,31 @@ pub fn local_markers_4chan(
     right_hip0: DVec3,
     facing: Facing,
 ) -> Result<LocalMarkersRepr> {
+    check_local_markers_input(pelvis, markers, facing)?;
+    let frame = CanonicalFrame::from_hips(left_hip0, right_hip0, pelvis[0])?;
+    let mut p = canonical_points(&frame, pelvis, markers);
+    // (a) contacts, before the floor shift
+    let contacts = foot_contacts(&p);
+    // (b) floor shift
+    let z_transl = shift_to_floor(&mut p);
+    let headings = facing_headings(&p, facing)?;
+    let ch = local_channels(&p, &headings, &contacts);
+    Ok(LocalMarkersRepr {
+        frame,
+        z_transl,
+        rot_0_pivot: headings[0],
+        headings,
+        contacts,
+        local: ch.local,
+        root_vel_x: ch.root_vel_x,
+        root_vel_y: ch.root_vel_y,
+        yaw_vel: ch.yaw_vel,
+    })
+}
+
+/// Checks the inputs of [`local_markers_4chan`]: 67 markers, one finite pelvis per frame, enough
+/// frames for the padding and a positive smoothing sigma.
+fn check_local_markers_input(pelvis: &[DVec3], markers: &Points, facing: Facing) -> Result<()> {
     let t_n = markers.frames;
     if markers.count != N_SSM2 {
         return Err(invalid(
@@ -773,21 +798,31 @@ pub fn local_markers_4chan(
             format!("pelvis of frame {i} is not finite"),
         ));
     }
-    let frame = CanonicalFrame::from_hips(left_hip0, right_hip0, pelvis[0])?;
-    // P [T, 68, 3] canonical
+    Ok(())
+}
+
+/// The pelvis and the 67 markers in the canonical frame, P `[T, 68, 3]` (point 0 = pelvis).
+fn canonical_points(frame: &CanonicalFrame, pelvis: &[DVec3], markers: &Points) -> Points {
+    let t_n = markers.frames;
     let np = N_SSM2 + 1;
     let mut p = Points {
         frames: t_n,
         count: np,
         data: vec![0.0; t_n * np * 3],
     };
-    for t in 0..t_n {
-        p.set(t, 0, frame.to_canonical(pelvis[t]));
+    for (t, &pel) in pelvis.iter().enumerate() {
+        p.set(t, 0, frame.to_canonical(pel));
         for k in 0..N_SSM2 {
             p.set(t, k + 1, frame.to_canonical(markers.get(t, k)));
         }
     }
-    // (a) contacts, before the floor shift
+    p
+}
+
+/// Foot contact labels of frames 0..T−1 (heels and toes slow and near the lowest marker).
+fn foot_contacts(p: &Points) -> Vec<[bool; 4]> {
+    let t_n = p.frames;
+    let np = p.count;
     let z_thr = (0..t_n)
         .flat_map(|t| (1..np).map(move |k| (t, k)))
         .map(|(t, k)| p.get(t, k).z)
@@ -803,14 +838,35 @@ pub fn local_markers_4chan(
             c[j] = speed < CONTACT_SPEED_M_S && a.z < z_thr;
         }
     }
-    // (b) floor shift
-    let z_transl = (0..t_n * np)
+    contacts
+}
+
+/// Shifts all points down so that the lowest one is at height 0; returns the shift.
+fn shift_to_floor(p: &mut Points) -> f64 {
+    let n = p.frames * p.count;
+    let z_transl = (0..n)
         .map(|i| p.data[3 * i + 2])
         .fold(f64::INFINITY, f64::min);
-    for i in 0..t_n * np {
+    for i in 0..n {
         p.data[3 * i + 2] -= z_transl;
     }
-    // facing
+    z_transl
+}
+
+/// The heading ψ_t of each frame, from the shoulders and thighs (smoothed as `facing` says).
+fn facing_headings(p: &Points, facing: Facing) -> Result<Vec<f64>> {
+    let (mut fx, mut fy) = facing_directions(p)?;
+    if let Facing::Smoothed { sigma_frames } = facing {
+        fx = gaussian_filter1d_nearest(&fx, sigma_frames);
+        fy = gaussian_filter1d_nearest(&fy, sigma_frames);
+    }
+    headings_of(&fx, &fy)
+}
+
+/// The unit facing direction (x, y) of each frame: perpendicular to the left→right shoulder and
+/// thigh axes.
+fn facing_directions(p: &Points) -> Result<(Vec<f64>, Vec<f64>)> {
+    let t_n = p.frames;
     let mut fx = vec![0.0; t_n];
     let mut fy = vec![0.0; t_n];
     for t in 0..t_n {
@@ -827,10 +883,12 @@ pub fn local_markers_4chan(
         fx[t] = -a.y;
         fy[t] = a.x;
     }
-    if let Facing::Smoothed { sigma_frames } = facing {
-        fx = gaussian_filter1d_nearest(&fx, sigma_frames);
-        fy = gaussian_filter1d_nearest(&fy, sigma_frames);
-    }
+    Ok((fx, fy))
+}
+
+/// The heading angle of each facing direction (re-normalised).
+fn headings_of(fx: &[f64], fy: &[f64]) -> Result<Vec<f64>> {
+    let t_n = fx.len();
     let mut headings = vec![0.0; t_n];
     for t in 0..t_n {
         let l = (fx[t] * fx[t] + fy[t] * fy[t]).sqrt();
@@ -842,6 +900,22 @@ pub fn local_markers_4chan(
         }
         headings[t] = (-fx[t] / l).atan2(fy[t] / l);
     }
+    Ok(headings)
+}
+
+/// The un-normalised channels of the image (see [`LocalMarkersRepr`]).
+struct LocalChannels {
+    local: Vec<f64>,
+    root_vel_x: Vec<f64>,
+    root_vel_y: Vec<f64>,
+    yaw_vel: Vec<f64>,
+}
+
+/// Channel 0 (points relative to the pelvis, rotated by −ψ_t, and the contacts) and channels 1–3
+/// (local root velocity and yaw velocity) of frames 0..T−1.
+fn local_channels(p: &Points, headings: &[f64], contacts: &[[bool; 4]]) -> LocalChannels {
+    let np = p.count;
+    let w_n = p.frames - 1;
     let mut local = vec![0.0; LOCAL_ROWS * w_n];
     let (mut root_vel_x, mut root_vel_y, mut yaw_vel) = (
         Vec::with_capacity(w_n),
@@ -867,20 +941,15 @@ pub fn local_markers_4chan(
         root_vel_y.push(vy);
         yaw_vel.push(wrap(headings[t + 1] - headings[t]));
     }
-    Ok(LocalMarkersRepr {
-        frame,
-        z_transl,
-        rot_0_pivot: headings[0],
-        headings,
-        contacts,
+    LocalChannels {
         local,
         root_vel_x,
         root_vel_y,
         yaw_vel,
-    })
+    }
 }
 
-/// Normalises (or, with `inverse`, de-normalises) a [4, 208, W] image with `stats`.
+/// Normalises (or, with `inverse`, de-normalises) a `[4, 208, W]` image with `stats`.
 pub fn normalise_local(img: &Image, stats: &LocalMarkerStats, inverse: bool) -> Image {
     let mut out = img.clone();
     let w = img.cols;
@@ -915,7 +984,7 @@ pub enum ContactRows {
 /// A decoded clip.
 #[derive(Clone, Debug)]
 pub struct DecodedLocal {
-    /// Pelvis + 67 markers [W, 68, 3] in the floor-shifted canonical frame.
+    /// Pelvis + 67 markers `[W, 68, 3]` in the floor-shifted canonical frame.
     pub points: Points,
     pub contacts: Vec<[bool; 4]>,
 }
@@ -928,7 +997,7 @@ impl DecodedLocal {
     }
 }
 
-/// Decodes a **normalised** [4, 208, W] image (docs/method.md §3.4, decoding): de-normalises it, integrates the
+/// Decodes a **normalised** `[4, 208, W]` image (docs/method.md §3.4, decoding): de-normalises it, integrates the
 /// root velocity and yaw from `rot_0_pivot`, and reads the contact rows. The global channels are
 /// read from row 0 (all rows hold the same value).
 pub fn decode_local_markers(
@@ -966,16 +1035,16 @@ pub fn decode_local_markers(
     let mut contacts = vec![[false; 4]; w_n];
     let mut psi = rot_0_pivot;
     let (mut tx, mut ty) = (0.0, 0.0);
-    for t in 0..w_n {
+    for (t, contact) in contacts.iter_mut().enumerate() {
         let (sn, cs) = psi.sin_cos();
         for k in 0..np {
             let (lx, ly) = (img.at(0, 3 * k, t), img.at(0, 3 * k + 1, t));
             let (gx, gy) = (cs * lx - sn * ly, sn * lx + cs * ly);
             points.set(t, k, DVec3::new(gx + tx, gy + ty, img.at(0, 3 * k + 2, t)));
         }
-        for j in 0..4 {
+        for (j, c) in contact.iter_mut().enumerate() {
             let v = img.at(0, CONTACT_ROW + j, t);
-            contacts[t][j] = match contact_rows {
+            *c = match contact_rows {
                 ContactRows::Labels => v > 0.5,
                 ContactRows::Logits => v > 0.0,
             };
@@ -991,7 +1060,7 @@ pub fn decode_local_markers(
 // ------------------------------------------------------------------------------------------------
 // occlusion masks
 
-/// Masks channel 0 of a normalised image [4, 208, W] in place (docs/method.md §3.4, masking): an occluded
+/// Masks channel 0 of a normalised image `[4, 208, W]` in place (docs/method.md §3.4, masking): an occluded
 /// marker's 3 rows become 0; a foot's contact rows (left: 204, 206; right: 205, 207) become 0
 /// where its heel or toe marker is occluded. The pelvis rows and the global channels are never
 /// masked. Frames 0..W of the mask are used.

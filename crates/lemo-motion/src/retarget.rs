@@ -24,7 +24,7 @@ use glam::{DMat3, DVec3};
 use lemo_io::{Dim, Npz};
 
 use crate::sequence::{Gender, SmplxMotion, UpAxis};
-use crate::skeleton::SkeletonMotion;
+use crate::skeleton::{Pose, Skeleton, SkeletonMotion};
 use crate::{MotionError, Result, invalid};
 use lemo_body::rotation::cpu::{axis_angle_to_mat3, frame, mat3_to_axis_angle};
 
@@ -201,111 +201,127 @@ fn bone(
     }
 }
 
+/// The CMU BVH bones of SMPL-X joints 0–11 (pelvis, legs, feet and spine).
+fn cmu_bvh_legs_and_spine() -> Vec<BoneMap> {
+    use SrcPoint::{End, Joint as J};
+    use TgtPoint::{Dir, Joint as T};
+    let (y, z) = (DVec3::Y, DVec3::Z);
+    vec![
+        bone(0, 1, T(2), J("LeftHip"), J("RightHip"), "Hips", y),
+        bone(1, 1, T(4), J("LeftHip"), J("LeftKnee"), "LeftHip", z),
+        bone(2, 2, T(5), J("RightHip"), J("RightKnee"), "RightHip", z),
+        bone(3, 3, T(6), J("Hips"), J("Chest"), "lowerback", z),
+        bone(4, 4, T(7), J("LeftKnee"), J("LeftAnkle"), "LeftKnee", z),
+        bone(5, 5, T(8), J("RightKnee"), J("RightAnkle"), "RightKnee", z),
+        bone(6, 6, T(9), J("Chest"), J("Chest2"), "Chest", z),
+        bone(7, 7, T(10), J("LeftAnkle"), J("LeftToe"), "LeftAnkle", y),
+        bone(8, 8, T(11), J("RightAnkle"), J("RightToe"), "RightAnkle", y),
+        bone(9, 9, T(12), J("Chest2"), J("Neck"), "lowerneck", z),
+        bone(10, 10, Dir(z), J("LeftToe"), End("LeftToe"), "LeftToe", y),
+        bone(
+            11,
+            11,
+            Dir(z),
+            J("RightToe"),
+            End("RightToe"),
+            "RightToe",
+            y,
+        ),
+    ]
+}
+
+/// The CMU BVH bones of SMPL-X joints 12–21 (neck, head, collars and arms).
+fn cmu_bvh_head_and_arms() -> Vec<BoneMap> {
+    use SrcPoint::{End, Joint as J};
+    use TgtPoint::{Dir, Joint as T};
+    let (y, z) = (DVec3::Y, DVec3::Z);
+    vec![
+        bone(12, 12, T(15), J("Neck"), J("Head"), "Neck", z),
+        bone(
+            13,
+            13,
+            T(16),
+            J("LeftCollar"),
+            J("LeftShoulder"),
+            "LeftCollar",
+            z,
+        ),
+        bone(
+            14,
+            14,
+            T(17),
+            J("RightCollar"),
+            J("RightShoulder"),
+            "RightCollar",
+            z,
+        ),
+        bone(15, 15, Dir(y), J("Head"), End("Head"), "Head", z),
+        bone(
+            16,
+            16,
+            T(18),
+            J("LeftShoulder"),
+            J("LeftElbow"),
+            "LeftShoulder",
+            z,
+        ),
+        bone(
+            17,
+            17,
+            T(19),
+            J("RightShoulder"),
+            J("RightElbow"),
+            "RightShoulder",
+            z,
+        ),
+        bone(
+            18,
+            18,
+            T(20),
+            J("LeftElbow"),
+            J("LeftWrist"),
+            "LeftElbow",
+            z,
+        ),
+        bone(
+            19,
+            19,
+            T(21),
+            J("RightElbow"),
+            J("RightWrist"),
+            "RightElbow",
+            z,
+        ),
+        bone(
+            20,
+            20,
+            T(LEFT_MIDDLE1),
+            J("LeftWrist"),
+            J("LFingers"),
+            "lhand",
+            z,
+        ),
+        bone(
+            21,
+            21,
+            T(RIGHT_MIDDLE1),
+            J("RightWrist"),
+            J("RFingers"),
+            "rhand",
+            z,
+        ),
+    ]
+}
+
 impl NameMap {
     /// The CMU BVH naming (cgspeed conversion: Hips, LeftHip, …, LFingers).
     pub fn cmu_bvh() -> NameMap {
-        use SrcPoint::{End, Joint as J};
-        use TgtPoint::{Dir, Joint as T};
-        let (y, z) = (DVec3::Y, DVec3::Z);
+        let mut bones = cmu_bvh_legs_and_spine();
+        bones.extend(cmu_bvh_head_and_arms());
         NameMap {
             name: "CMU BVH",
             legs: ["LeftHip", "RightHip", "LeftKnee", "LeftAnkle", "LeftToe"],
-            bones: vec![
-                bone(0, 1, T(2), J("LeftHip"), J("RightHip"), "Hips", y),
-                bone(1, 1, T(4), J("LeftHip"), J("LeftKnee"), "LeftHip", z),
-                bone(2, 2, T(5), J("RightHip"), J("RightKnee"), "RightHip", z),
-                bone(3, 3, T(6), J("Hips"), J("Chest"), "lowerback", z),
-                bone(4, 4, T(7), J("LeftKnee"), J("LeftAnkle"), "LeftKnee", z),
-                bone(5, 5, T(8), J("RightKnee"), J("RightAnkle"), "RightKnee", z),
-                bone(6, 6, T(9), J("Chest"), J("Chest2"), "Chest", z),
-                bone(7, 7, T(10), J("LeftAnkle"), J("LeftToe"), "LeftAnkle", y),
-                bone(8, 8, T(11), J("RightAnkle"), J("RightToe"), "RightAnkle", y),
-                bone(9, 9, T(12), J("Chest2"), J("Neck"), "lowerneck", z),
-                bone(10, 10, Dir(z), J("LeftToe"), End("LeftToe"), "LeftToe", y),
-                bone(
-                    11,
-                    11,
-                    Dir(z),
-                    J("RightToe"),
-                    End("RightToe"),
-                    "RightToe",
-                    y,
-                ),
-                bone(12, 12, T(15), J("Neck"), J("Head"), "Neck", z),
-                bone(
-                    13,
-                    13,
-                    T(16),
-                    J("LeftCollar"),
-                    J("LeftShoulder"),
-                    "LeftCollar",
-                    z,
-                ),
-                bone(
-                    14,
-                    14,
-                    T(17),
-                    J("RightCollar"),
-                    J("RightShoulder"),
-                    "RightCollar",
-                    z,
-                ),
-                bone(15, 15, Dir(y), J("Head"), End("Head"), "Head", z),
-                bone(
-                    16,
-                    16,
-                    T(18),
-                    J("LeftShoulder"),
-                    J("LeftElbow"),
-                    "LeftShoulder",
-                    z,
-                ),
-                bone(
-                    17,
-                    17,
-                    T(19),
-                    J("RightShoulder"),
-                    J("RightElbow"),
-                    "RightShoulder",
-                    z,
-                ),
-                bone(
-                    18,
-                    18,
-                    T(20),
-                    J("LeftElbow"),
-                    J("LeftWrist"),
-                    "LeftElbow",
-                    z,
-                ),
-                bone(
-                    19,
-                    19,
-                    T(21),
-                    J("RightElbow"),
-                    J("RightWrist"),
-                    "RightElbow",
-                    z,
-                ),
-                bone(
-                    20,
-                    20,
-                    T(LEFT_MIDDLE1),
-                    J("LeftWrist"),
-                    J("LFingers"),
-                    "lhand",
-                    z,
-                ),
-                bone(
-                    21,
-                    21,
-                    T(RIGHT_MIDDLE1),
-                    J("RightWrist"),
-                    J("RFingers"),
-                    "rhand",
-                    z,
-                ),
-            ],
+            bones,
         }
     }
 
@@ -374,18 +390,7 @@ impl NameMap {
             }
         }
         let (_, m, missing) = best.ok_or_else(|| invalid(what, "no name map"))?;
-        Err(MotionError::UnknownJoints {
-            what: what.into(),
-            map: m.name.into(),
-            missing,
-            present: motion
-                .skeleton
-                .joints
-                .iter()
-                .map(|j| j.name.as_str())
-                .collect::<Vec<_>>()
-                .join(", "),
-        })
+        Err(unknown_joints(what, m, missing, motion))
     }
 
     fn missing(&self, motion: &SkeletonMotion) -> Vec<String> {
@@ -425,7 +430,7 @@ struct Resolved {
     correction_rest: DMat3, // F(a_tgt_rest, s)ᵀ
 }
 
-fn src_point(m: &SkeletonMotion, pose: &crate::skeleton::Pose, p: (usize, bool)) -> DVec3 {
+fn src_point(m: &SkeletonMotion, pose: &Pose, p: (usize, bool)) -> DVec3 {
     if p.1 {
         m.end_site_m(pose, p.0).unwrap_or(pose.positions_m[p.0])
     } else {
@@ -450,40 +455,87 @@ pub fn retarget(
 ) -> Result<Retargeted> {
     let missing = map.missing(src);
     if !missing.is_empty() {
-        return Err(MotionError::UnknownJoints {
-            what: what.into(),
-            map: map.name.into(),
-            missing,
-            present: src
-                .skeleton
-                .joints
-                .iter()
-                .map(|j| j.name.as_str())
-                .collect::<Vec<_>>()
-                .join(", "),
-        });
+        return Err(unknown_joints(what, map, missing, src));
     }
     let sk = &src.skeleton;
-    let idx = |n: &str| sk.index_of(n).unwrap_or(0);
-    let pt = |p: SrcPoint| match p {
-        SrcPoint::Joint(n) => (idx(n), false),
-        SrcPoint::End(n) => (idx(n), true),
-    };
-    // rest check: left = +X, forward = +Z, up = +Y
     let rest = sk.rest_positions_m();
-    let [lh, rh, lk, la, lt] = map.legs.map(idx);
+    let legs = map.legs.map(|n| src_index(sk, n));
+    check_rest_orientation(&rest, legs, what)?;
+    let tj = &target.rest_joints;
+    let resolved = resolve_bones(map, sk, tj);
+    check_rest_lengths(&resolved, sk, &rest, what)?;
+    let [lh, rh, lk, la, _] = legs;
+    let scale = leg_scale(&rest, [lh, lk, la], tj);
+    let (globals, pelvis, errors) = pose_frames(src, target, &resolved, [lh, rh], scale);
+    let dy = floor_shift(target, &globals, &pelvis);
+    let m = smplx_motion(&globals, &pelvis, dy, src.fps, tj);
+    let motion = m.convert_up(UpAxis::Z, tj[0]);
+    motion.validate(what)?;
+    Ok(Retargeted {
+        motion,
+        bone_error_rad: errors,
+    })
+}
+
+/// The error for source joints that `map` needs but `motion` lacks.
+fn unknown_joints(
+    what: &str,
+    map: &NameMap,
+    missing: Vec<String>,
+    motion: &SkeletonMotion,
+) -> MotionError {
+    MotionError::UnknownJoints {
+        what: what.into(),
+        map: map.name.into(),
+        missing,
+        present: motion
+            .skeleton
+            .joints
+            .iter()
+            .map(|j| j.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", "),
+    }
+}
+
+/// The index of source joint `n` (0 if absent: the map was checked).
+fn src_index(sk: &Skeleton, n: &str) -> usize {
+    sk.index_of(n).unwrap_or(0)
+}
+
+/// A source point as (joint index, whether it is the joint's end site).
+fn src_point_index(sk: &Skeleton, p: SrcPoint) -> (usize, bool) {
+    match p {
+        SrcPoint::Joint(n) => (src_index(sk, n), false),
+        SrcPoint::End(n) => (src_index(sk, n), true),
+    }
+}
+
+/// The rest position (metres) of a source point, given the rest joint positions `rest`.
+fn rest_point(sk: &Skeleton, rest: &[DVec3], p: (usize, bool)) -> DVec3 {
+    if p.1 {
+        rest[p.0] + sk.joints[p.0].end_site.unwrap_or(DVec3::ZERO) * sk.metres_per_unit
+    } else {
+        rest[p.0]
+    }
+}
+
+/// Checks that the source rest pose is Y-up, facing +Z with left = +X, from the leg joints
+/// (left hip, right hip, left knee, left ankle, left toe).
+fn check_rest_orientation(rest: &[DVec3], legs: [usize; 5], what: &str) -> Result<()> {
+    let [lh, rh, lk, la, lt] = legs;
     if rest[lh].x <= rest[rh].x || rest[lk].y >= rest[lh].y || rest[lt].z <= rest[la].z {
         return Err(invalid(
             what,
             "source rest pose is not Y-up, facing +Z with left = +X (as CMU); not supported",
         ));
     }
-    let rest_end =
-        |j: usize| rest[j] + sk.joints[j].end_site.unwrap_or(DVec3::ZERO) * sk.metres_per_unit;
-    let rest_pt = |p: (usize, bool)| if p.1 { rest_end(p.0) } else { rest[p.0] };
-    let tj = &target.rest_joints;
-    let resolved: Vec<Resolved> = map
-        .bones
+    Ok(())
+}
+
+/// The map's bones with their source joints resolved and their rest correction `F(a_tgt_rest, s)ᵀ`.
+fn resolve_bones(map: &NameMap, sk: &Skeleton, tj: &[DVec3]) -> Vec<Resolved> {
+    map.bones
         .iter()
         .map(|b| {
             let a_t = match b.target_to {
@@ -492,15 +544,24 @@ pub fn retarget(
             };
             Resolved {
                 map: *b,
-                from: pt(b.src_from).0,
-                to: pt(b.src_to),
-                drv: idx(b.drv),
+                from: src_point_index(sk, b.src_from).0,
+                to: src_point_index(sk, b.src_to),
+                drv: src_index(sk, b.drv),
                 correction_rest: frame(a_t, b.secondary).transpose(),
             }
         })
-        .collect();
-    for r in &resolved {
-        let a = rest_pt(r.to) - rest[r.from];
+        .collect()
+}
+
+/// Checks that every source bone has a non-zero rest length.
+fn check_rest_lengths(
+    resolved: &[Resolved],
+    sk: &Skeleton,
+    rest: &[DVec3],
+    what: &str,
+) -> Result<()> {
+    for r in resolved {
+        let a = rest_point(sk, rest, r.to) - rest[r.from];
         if a.length() < 1e-6 {
             return Err(invalid(
                 what,
@@ -511,10 +572,28 @@ pub fn retarget(
             ));
         }
     }
-    // scale: leg lengths
+    Ok(())
+}
+
+/// The leg-length ratio target/source (hip–knee–ankle); `src_leg` is (left hip, knee, ankle).
+fn leg_scale(rest: &[DVec3], src_leg: [usize; 3], tj: &[DVec3]) -> f64 {
+    let [lh, lk, la] = src_leg;
     let src_leg = (rest[lk] - rest[lh]).length() + (rest[la] - rest[lk]).length();
     let tgt_leg = (tj[4] - tj[1]).length() + (tj[7] - tj[4]).length();
-    let scale = tgt_leg / src_leg;
+    tgt_leg / src_leg
+}
+
+/// Per frame: the target global rotations, the pelvis position (before the vertical shift) and
+/// the mean bone error; `hips` are the source (left, right) hip joints.
+fn pose_frames(
+    src: &SkeletonMotion,
+    target: &TargetSkeleton,
+    resolved: &[Resolved],
+    hips: [usize; 2],
+    scale: f64,
+) -> (Vec<[DMat3; 22]>, Vec<DVec3>, Vec<f64>) {
+    let tj = &target.rest_joints;
+    let [lh, rh] = hips;
     let n = src.num_frames();
     let mut globals: Vec<[DMat3; 22]> = Vec::with_capacity(n);
     let mut pelvis: Vec<DVec3> = Vec::with_capacity(n);
@@ -522,45 +601,79 @@ pub fn retarget(
     let tgt_hipmid_rel = (tj[1] + tj[2]) * 0.5 - tj[0];
     for t in 0..n {
         let pose = src.pose(t);
-        let mut g = [DMat3::IDENTITY; 22];
-        for r in &resolved {
-            let a = src_point(src, &pose, r.to) - pose.positions_m[r.from];
-            let s = pose.rotations[r.drv] * r.map.secondary;
-            g[r.map.target] = frame(a, s) * r.correction_rest;
-        }
+        let g = frame_globals(src, &pose, resolved);
         let hipmid = (pose.positions_m[lh] + pose.positions_m[rh]) * 0.5 * scale;
         let p0 = hipmid - g[0] * tgt_hipmid_rel;
         let posed = target.body_fk(&g, p0);
-        let mut e = 0.0;
-        for r in &resolved {
-            let a = (src_point(src, &pose, r.to) - pose.positions_m[r.from]).normalize();
-            let b = match r.map.target_to {
-                TgtPoint::Joint(c) if c < 22 => (posed[c] - posed[r.map.target_from]).normalize(),
-                TgtPoint::Joint(c) => {
-                    (g[r.map.target_from] * (tj[c] - tj[r.map.target_from])).normalize()
-                }
-                TgtPoint::Dir(d) => (g[r.map.target_from] * d).normalize(),
-            };
-            e += a.dot(b).clamp(-1.0, 1.0).acos();
-        }
-        errors.push(e / resolved.len() as f64);
+        errors.push(mean_bone_error(src, &pose, resolved, &g, &posed, tj));
         globals.push(g);
         pelvis.push(p0);
     }
-    // vertical placement: lowest foot joint of the clip at its rest height above the sole
+    (globals, pelvis, errors)
+}
+
+/// The target global rotations of one source pose: `G_j = F(a_src, G_drv·s) · F(a_tgt_rest, s)ᵀ`.
+fn frame_globals(src: &SkeletonMotion, pose: &Pose, resolved: &[Resolved]) -> [DMat3; 22] {
+    let mut g = [DMat3::IDENTITY; 22];
+    for r in resolved {
+        let a = src_point(src, pose, r.to) - pose.positions_m[r.from];
+        let s = pose.rotations[r.drv] * r.map.secondary;
+        g[r.map.target] = frame(a, s) * r.correction_rest;
+    }
+    g
+}
+
+/// The mean angle between the source bones of `pose` and the target bones posed by `g`.
+fn mean_bone_error(
+    src: &SkeletonMotion,
+    pose: &Pose,
+    resolved: &[Resolved],
+    g: &[DMat3; 22],
+    posed: &[DVec3; 22],
+    tj: &[DVec3],
+) -> f64 {
+    let mut e = 0.0;
+    for r in resolved {
+        let a = (src_point(src, pose, r.to) - pose.positions_m[r.from]).normalize();
+        let b = match r.map.target_to {
+            TgtPoint::Joint(c) if c < 22 => (posed[c] - posed[r.map.target_from]).normalize(),
+            TgtPoint::Joint(c) => {
+                (g[r.map.target_from] * (tj[c] - tj[r.map.target_from])).normalize()
+            }
+            TgtPoint::Dir(d) => (g[r.map.target_from] * d).normalize(),
+        };
+        e += a.dot(b).clamp(-1.0, 1.0).acos();
+    }
+    e / resolved.len() as f64
+}
+
+/// The vertical shift that puts the lowest foot joint of the clip at its rest height above the
+/// sole.
+fn floor_shift(target: &TargetSkeleton, globals: &[[DMat3; 22]], pelvis: &[DVec3]) -> f64 {
+    let tj = &target.rest_joints;
     let feet = [7usize, 8, 10, 11];
     let rest_foot = feet.iter().map(|&j| tj[j].y).fold(f64::INFINITY, f64::min) - target.sole_y;
     let mut lowest = f64::INFINITY;
-    for (g, p) in globals.iter().zip(&pelvis) {
+    for (g, p) in globals.iter().zip(pelvis) {
         let posed = target.body_fk(g, *p);
         for &j in &feet {
             lowest = lowest.min(posed[j].y);
         }
     }
-    let dy = rest_foot - lowest;
-    let mut m = SmplxMotion::zeros(n, src.fps, Gender::Neutral, vec![0.0; 10], UpAxis::Y);
-    for t in 0..n {
-        let g = &globals[t];
+    rest_foot - lowest
+}
+
+/// The Y-up SMPL-X motion of the global rotations and pelvis positions, shifted up by `dy`.
+fn smplx_motion(
+    globals: &[[DMat3; 22]],
+    pelvis: &[DVec3],
+    dy: f64,
+    fps: f64,
+    tj: &[DVec3],
+) -> SmplxMotion {
+    let n = globals.len();
+    let mut m = SmplxMotion::zeros(n, fps, Gender::Neutral, vec![0.0; 10], UpAxis::Y);
+    for (t, g) in globals.iter().enumerate() {
         m.global_orient[3 * t..3 * t + 3].copy_from_slice(&mat3_to_axis_angle(g[0]).to_array());
         for j in 1..22 {
             let p = SMPLX_BODY_PARENTS[j] as usize;
@@ -571,12 +684,7 @@ pub fn retarget(
         let tr = pelvis[t] + DVec3::new(0.0, dy, 0.0) - tj[0];
         m.transl[3 * t..3 * t + 3].copy_from_slice(&tr.to_array());
     }
-    let motion = m.convert_up(UpAxis::Z, tj[0]);
-    motion.validate(what)?;
-    Ok(Retargeted {
-        motion,
-        bone_error_rad: errors,
-    })
+    m
 }
 
 /// Global rotations of the 22 body joints of frame `t` of a SMPL-X motion.
@@ -591,7 +699,7 @@ pub fn body_globals(m: &SmplxMotion, t: usize) -> [DMat3; 22] {
     g
 }
 
-/// Posed body joints [22] of frame `t` of a SMPL-X motion on `target` (in the motion's world).
+/// Posed body joints `[22]` of frame `t` of a SMPL-X motion on `target` (in the motion's world).
 pub fn posed_body_joints(m: &SmplxMotion, target: &TargetSkeleton, t: usize) -> [DVec3; 22] {
     let g = body_globals(m, t);
     let tr = DVec3::new(m.transl[3 * t], m.transl[3 * t + 1], m.transl[3 * t + 2]);

@@ -67,19 +67,19 @@ pub struct SmplxMotion {
     pub gender: Gender,
     pub betas: Vec<f64>,
     pub up: UpAxis,
-    /// [N, 3]
+    /// `[N, 3]`
     pub global_orient: Vec<f64>,
-    /// [N, 63] (joints 1–21)
+    /// `[N, 63]` (joints 1–21)
     pub body_pose: Vec<f64>,
-    /// [N, 45] each, full axis-angle, flat hand mean (absolute rotations, as AMASS)
+    /// `[N, 45]` each, full axis-angle, flat hand mean (absolute rotations, as AMASS)
     pub left_hand_pose: Vec<f64>,
     pub right_hand_pose: Vec<f64>,
-    /// [N, 3]
+    /// `[N, 3]`
     pub jaw_pose: Vec<f64>,
-    /// [N, 3] each
+    /// `[N, 3]` each
     pub leye_pose: Vec<f64>,
     pub reye_pose: Vec<f64>,
-    /// [N, 3] metres
+    /// `[N, 3]` metres
     pub transl: Vec<f64>,
 }
 

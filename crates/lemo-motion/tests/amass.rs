@@ -1,5 +1,7 @@
 //! AMASS readers and writer on small files written by numpy (tests/reference/amass_files.py).
 #![allow(clippy::unwrap_used)]
+// Each test is one scenario against the numpy-written files; kept whole for readability.
+#![allow(clippy::too_many_lines)]
 
 use lemo_io::{Dim, Npz};
 use lemo_motion::amass::{Flavour, detect, read_amass, write_smplx_g};
@@ -106,7 +108,13 @@ fn python_reads_both_flavours_and_rejects_bad_files() {
     // SMPL-X G without hands, jaw and eyes: they rest
     let body_only = read_amass(&d.join("missing.npz")).expect("body-only SMPL-X G");
     assert_eq!(body_only.body_pose, body);
-    assert!(body_only.left_hand_pose.iter().chain(&body_only.jaw_pose).all(|&x| x == 0.0));
+    assert!(
+        body_only
+            .left_hand_pose
+            .iter()
+            .chain(&body_only.jaw_pose)
+            .all(|&x| x == 0.0)
+    );
     let e = err("shape.npz");
     assert!(e.contains("shape.npz") && e.contains("[9, 156]"), "{e}");
     let e = err("gender.npz");

@@ -1,4 +1,4 @@
-//! The BVH and ASF/AMC readers on the real CMU files in ../shared/data/cmu.
+//! The BVH and ASF/AMC readers on the real CMU files vendored in `fixtures/cmu/`.
 #![allow(clippy::unwrap_used)]
 
 use lemo_motion::asf::{AmcOptions, read_amc, read_asf};

@@ -2,6 +2,8 @@
 //! (tests/reference/repr_ref.py), on random motions of a marker body; round trips; statistics;
 //! occlusion masks (the real PROX masks).
 #![allow(clippy::unwrap_used)]
+// Each test is one end-to-end scenario against the numpy reference; kept whole for readability.
+#![allow(clippy::too_many_lines)]
 
 use glam::DVec3;
 use lemo_body::MarkerMask;

@@ -1,17 +1,17 @@
 //! Benchmarks of the priors (figures for docs/performance.md):
 //! 1. smoothness-prior training throughput (clips/s), Rust `train()` vs the PyTorch reference
 //!    (`py/bench_train.py`, same sizes, same threads), run alternately in the same process run;
-//! 2. encoder forward + backward on a 100-frame window ([1,1,245,115]) in achieved GFLOP/s,
+//! 2. encoder forward + backward on a 100-frame window (`[1,1,245,115]`) in achieved GFLOP/s,
 //!    next to a 2048² f32 matmul in libtorch.
 //!
-//! usage: cargo run --release -p lemo-prior --example bench_prior -- [BATCH STEPS T THREADS REPEATS]
+//! usage: cargo run --release -p lemo-prior --example bench_prior -- `[BATCH STEPS T THREADS REPEATS]`
 //! (defaults 2 3 120 2 4; needs $LEMO_PYTHON for the PyTorch side)
 
 use std::process::Command;
 use std::time::Instant;
 
 use lemo_prior::nets::SmoothPrior;
-use lemo_prior::train::{Dataset, PriorKind, RunDir, TrainConfig, train};
+use lemo_prior::train::{Dataset, PriorKind, RunDir, Start, TrainConfig, TrainOptions, train};
 use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
@@ -52,13 +52,18 @@ fn rust_train(batch: i64, steps: i64, t: i64) -> f64 {
         &data,
         None,
         &run,
-        Device::Cpu,
-        false,
-        false,
+        &TrainOptions::quiet(Device::Cpu, Start::Fresh),
     )
     .expect("warm-up");
     let _ = s1;
-    let s = train(&cfg, &data, None, &run, Device::Cpu, true, false).expect("train");
+    let s = train(
+        &cfg,
+        &data,
+        None,
+        &run,
+        &TrainOptions::quiet(Device::Cpu, Start::Resume),
+    )
+    .expect("train");
     s.clips_per_s
 }
 

@@ -816,69 +816,87 @@ fn losses_json(v: &[(&'static str, f64)]) -> serde_json::Value {
     )
 }
 
-/// Trains `cfg.kind` on `data`, writing into `run`. With `resume`, continues from
-/// `run/checkpoint.safetensors` exactly (parameters, Adam state, step; data order and masks are
-/// functions of (seed, step)). A non-finite loss stops the run with
-/// [`PriorError::NonFiniteLoss`], leaving the last checkpoint as it was.
-pub fn train(
-    cfg: &TrainConfig,
-    data: &Dataset,
-    masks: Option<&MaskPool>,
-    run: &RunDir,
-    device: Device,
-    resume: bool,
-    progress: bool,
-) -> Result<TrainSummary> {
-    cfg.validate()?;
-    data.validate(cfg.kind, "training data")?;
-    if cfg.kind == PriorKind::Infill && masks.is_none() && cfg.epochs > cfg.random_mask_epochs + 1 {
-        eprintln!(
-            "warning: no occlusion masks given: all epochs of the infilling prior use random-marker masks"
-        );
+/// Whether a run starts from scratch or continues from its checkpoint.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Start {
+    Fresh,
+    /// From `run/checkpoint.safetensors`, exactly (parameters, Adam state, step).
+    Resume,
+}
+
+/// Whether a progress bar is drawn.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Display {
+    ProgressBar,
+    Quiet,
+}
+
+/// How [`train`] runs.
+#[derive(Clone, Copy, Debug)]
+pub struct TrainOptions {
+    pub device: Device,
+    pub start: Start,
+    pub display: Display,
+}
+
+impl TrainOptions {
+    /// On `device`, without a progress bar.
+    pub fn quiet(device: Device, start: Start) -> TrainOptions {
+        TrainOptions {
+            device,
+            start,
+            display: Display::Quiet,
+        }
     }
+}
+
+/// Steps per epoch (the last incomplete batch is dropped, as LEMO's loader does).
+fn steps_per_epoch(cfg: &TrainConfig, data: &Dataset) -> Result<u64> {
     let n = data.train.size()[0] as u64;
     let bs = cfg.batch_size as u64;
-    let per_epoch = n / bs; // drop_last
-    if per_epoch == 0 {
+    if n / bs == 0 {
         return Err(PriorError::Invalid {
             what: "training data".into(),
             message: format!("{n} training samples < batch size {bs}"),
         });
     }
-    std::fs::create_dir_all(&run.dir).map_err(|source| lemo_io::IoError::Io {
-        path: run.dir.clone(),
-        source,
-    })?;
-    let (mut vs, net) = build_net(cfg, device)?;
-    let params = trainable(&vs);
-    let mut adam = Adam::new(cfg.lr);
-    if resume {
-        let path = run.checkpoint();
-        let nt = NamedTensors::read(&path)?;
-        let step: u64 = nt
-            .metadata
-            .get("step")
-            .and_then(|s| s.parse().ok())
-            .ok_or_else(|| PriorError::Checkpoint {
-                path: path.clone(),
-                message: "metadata `step` is missing".into(),
-            })?;
-        if nt.metadata.get("kind").map(String::as_str) != Some(cfg.kind.name()) {
-            return Err(PriorError::Checkpoint {
-                path,
-                message: format!(
-                    "is a {:?} checkpoint, not {}",
-                    nt.metadata.get("kind"),
-                    cfg.kind.name()
-                ),
-            });
-        }
-        nt.load_into(&mut vs, cfg.kind.name(), |k| k.starts_with("adam."))?;
-        adam.load_state(&nt, &params, step)?;
+    Ok(n / bs)
+}
+
+/// Loads `run`'s checkpoint into the network and the optimiser (its kind must be `cfg.kind`).
+fn resume_from(
+    run: &RunDir,
+    cfg: &TrainConfig,
+    vs: &mut VarStore,
+    adam: &mut Adam,
+    params: &BTreeMap<String, Tensor>,
+) -> Result<()> {
+    let path = run.checkpoint();
+    let nt = NamedTensors::read(&path)?;
+    let step: u64 = nt
+        .metadata
+        .get("step")
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| PriorError::Checkpoint {
+            path: path.clone(),
+            message: "metadata `step` is missing".into(),
+        })?;
+    if nt.metadata.get("kind").map(String::as_str) != Some(cfg.kind.name()) {
+        return Err(PriorError::Checkpoint {
+            path,
+            message: format!(
+                "is a {:?} checkpoint, not {}",
+                nt.metadata.get("kind"),
+                cfg.kind.name()
+            ),
+        });
     }
-    let total = (cfg.epochs * per_epoch).min(cfg.max_steps.unwrap_or(u64::MAX));
-    let start = adam.step;
-    let bar = if progress {
+    nt.load_into(vs, cfg.kind.name(), |k| k.starts_with("adam."))?;
+    adam.load_state(&nt, params, step)
+}
+
+fn training_bar(display: Display, cfg: &TrainConfig, total: u64, start: u64) -> ProgressBar {
+    let bar = if display == Display::ProgressBar {
         ProgressBar::new(total)
     } else {
         ProgressBar::hidden()
@@ -889,40 +907,97 @@ pub fn train(
     );
     bar.set_prefix(format!("train {}", cfg.kind.name()));
     bar.set_position(start);
+    bar
+}
+
+/// The error of a non-finite loss: which loss, its value, the step and the last checkpoint.
+fn non_finite(run: &RunDir, which: &str, value: f64, step: u64) -> PriorError {
+    let ck = run.checkpoint();
+    let checkpoint = if ck.exists() {
+        ck.display().to_string()
+    } else {
+        "none (no checkpoint was written yet)".to_string()
+    };
+    PriorError::NonFiniteLoss {
+        which: which.to_string(),
+        value,
+        step,
+        checkpoint,
+    }
+}
+
+/// The data order of an epoch: a permutation that is a function of (seed, epoch) only.
+fn epoch_order(cfg: &TrainConfig, n: i64, epoch: u64) -> Vec<i64> {
+    let mut perm: Vec<i64> = (0..n).collect();
+    perm.shuffle(&mut step_rng(cfg.seed, 0, epoch));
+    perm
+}
+
+/// Trains `cfg.kind` on `data`, writing into `run`. With [`Start::Resume`], continues from
+/// `run/checkpoint.safetensors` exactly (parameters, Adam state, step; data order and masks are
+/// functions of (seed, step)). A non-finite loss stops the run with
+/// [`PriorError::NonFiniteLoss`], leaving the last checkpoint as it was.
+pub fn train(
+    cfg: &TrainConfig,
+    data: &Dataset,
+    masks: Option<&MaskPool>,
+    run: &RunDir,
+    opts: &TrainOptions,
+) -> Result<TrainSummary> {
+    cfg.validate()?;
+    data.validate(cfg.kind, "training data")?;
+    if cfg.kind == PriorKind::Infill && masks.is_none() && cfg.epochs > cfg.random_mask_epochs + 1 {
+        eprintln!(
+            "warning: no occlusion masks given: all epochs of the infilling prior use random-marker masks"
+        );
+    }
+    let per_epoch = steps_per_epoch(cfg, data)?;
+    std::fs::create_dir_all(&run.dir).map_err(|source| lemo_io::IoError::Io {
+        path: run.dir.clone(),
+        source,
+    })?;
+    let (mut vs, net) = build_net(cfg, opts.device)?;
+    let params = trainable(&vs);
+    let mut adam = Adam::new(cfg.lr);
+    if opts.start == Start::Resume {
+        resume_from(run, cfg, &mut vs, &mut adam, &params)?;
+    }
+    let total = (cfg.epochs * per_epoch).min(cfg.max_steps.unwrap_or(u64::MAX));
+    let start = adam.step;
+    let bar = training_bar(opts.display, cfg, total, start);
     let clock = std::time::Instant::now();
-    let mut last_train = Vec::new();
-    let mut last_test = Vec::new();
-    let mut perm: Vec<i64> = Vec::new();
-    let mut perm_epoch = u64::MAX;
+    let (mut last_train, mut last_test) = (Vec::new(), Vec::new());
+    let n = data.train.size()[0];
+    let mut order: Option<(u64, Vec<i64>)> = None;
     while adam.step < total {
         let step = adam.step;
         let epoch = step / per_epoch;
-        if epoch != perm_epoch {
-            perm = (0..n as i64).collect();
-            perm.shuffle(&mut step_rng(cfg.seed, 0, epoch));
-            perm_epoch = epoch;
+        if order.as_ref().is_none_or(|(e, _)| *e != epoch) {
+            order = Some((epoch, epoch_order(cfg, n, epoch)));
         }
+        let perm = order
+            .as_ref()
+            .map(|(_, p)| p.as_slice())
+            .unwrap_or_default();
         let i = (step % per_epoch) as usize * cfg.batch_size;
-        let idx = Tensor::from_slice(&perm[i..i + cfg.batch_size]);
-        let batch = data.train.index_select(0, &idx).to_device(device);
+        let batch = data
+            .train
+            .index_select(0, &Tensor::from_slice(&perm[i..i + cfg.batch_size]))
+            .to_device(opts.device);
         tch::manual_seed((cfg.seed ^ 0x5eed).wrapping_add(step) as i64);
-        let mut rng = step_rng(cfg.seed, 1, step);
-        let loss = batch_loss(&net, cfg, &batch, epoch, &mut rng, masks, true)?;
+        let loss = batch_loss(
+            &net,
+            cfg,
+            &batch,
+            epoch,
+            &mut step_rng(cfg.seed, 1, step),
+            masks,
+            true,
+        )?;
         let values = loss.values();
         if let Some((which, v)) = values.iter().find(|(_, v)| !v.is_finite()) {
             bar.abandon();
-            let ck = run.checkpoint();
-            let ck = if ck.exists() {
-                ck.display().to_string()
-            } else {
-                "none (no checkpoint was written yet)".to_string()
-            };
-            return Err(PriorError::NonFiniteLoss {
-                which: which.to_string(),
-                value: *v,
-                step,
-                checkpoint: ck,
-            });
+            return Err(non_finite(run, which, *v, step));
         }
         Adam::zero_grad(&params);
         loss.total.backward();
@@ -931,11 +1006,9 @@ pub fn train(
         let done = adam.step;
         bar.set_position(done);
         if done.is_multiple_of(cfg.test_every) || done == total {
-            last_test = test_losses(&net, cfg, &data.test, device)?;
-            append_log(
-                run,
-                &serde_json::json!({"step": done, "epoch": epoch, "train": losses_json(&last_train), "test": losses_json(&last_test)}),
-            )?;
+            last_test = test_losses(&net, cfg, &data.test, opts.device)?;
+            let line = serde_json::json!({"step": done, "epoch": epoch, "train": losses_json(&last_train), "test": losses_json(&last_test)});
+            append_log(run, &line)?;
         }
         let msg: Vec<String> = last_train
             .iter()
@@ -956,7 +1029,7 @@ pub fn train(
     Ok(TrainSummary {
         steps: adam.step,
         steps_this_run,
-        clips_per_s: (steps_this_run * bs) as f64 / secs.max(1e-9),
+        clips_per_s: (steps_this_run * cfg.batch_size as u64) as f64 / secs.max(1e-9),
         last_train,
         last_test,
     })

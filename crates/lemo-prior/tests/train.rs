@@ -1,12 +1,16 @@
 //! Training loop behaviour: exact resume (parameters, Adam state, data order, masks), NaN stop that
 //! keeps the last good checkpoint, real-mask schedule, bad input.
 #![allow(clippy::unwrap_used)]
+// Scenario tests and benchmark drivers read top to bottom; their length is not split up.
+#![allow(clippy::too_many_lines)]
 
 use std::path::Path;
 
 use lemo_prior::PriorError;
 use lemo_prior::checkpoint::NamedTensors;
-use lemo_prior::train::{Dataset, MaskPool, PriorKind, RunDir, TrainConfig, train};
+use lemo_prior::train::{
+    Dataset, MaskPool, PriorKind, RunDir, Start, TrainConfig, TrainOptions, train,
+};
 use tch::{Device, Kind, Tensor};
 
 fn infill_data(n: i64, w: i64) -> Dataset {
@@ -74,7 +78,14 @@ fn resume_continues_exactly() {
         dir: tempfile::tempdir().expect("tempdir").keep(),
     };
     let c = cfg(PriorKind::Infill);
-    let sa = train(&c, &data, Some(&pool), &a, Device::Cpu, false, false).expect("run A");
+    let sa = train(
+        &c,
+        &data,
+        Some(&pool),
+        &a,
+        &TrainOptions::quiet(Device::Cpu, Start::Fresh),
+    )
+    .expect("run A");
     assert_eq!(sa.steps, 4);
 
     let b = RunDir {
@@ -82,9 +93,23 @@ fn resume_continues_exactly() {
     };
     let mut c2 = c.clone();
     c2.max_steps = Some(2);
-    let sb1 = train(&c2, &data, Some(&pool), &b, Device::Cpu, false, false).expect("run B part 1");
+    let sb1 = train(
+        &c2,
+        &data,
+        Some(&pool),
+        &b,
+        &TrainOptions::quiet(Device::Cpu, Start::Fresh),
+    )
+    .expect("run B part 1");
     assert_eq!(sb1.steps, 2);
-    let sb2 = train(&c, &data, Some(&pool), &b, Device::Cpu, true, false).expect("run B resumed");
+    let sb2 = train(
+        &c,
+        &data,
+        Some(&pool),
+        &b,
+        &TrainOptions::quiet(Device::Cpu, Start::Resume),
+    )
+    .expect("run B resumed");
     assert_eq!((sb2.steps, sb2.steps_this_run), (4, 2));
 
     let (wa, wb) = (weights(&a), weights(&b));
@@ -123,7 +148,14 @@ fn non_finite_loss_stops_and_keeps_the_last_checkpoint() {
     let mut c = cfg(PriorKind::Infill);
     c.lr = 1e30; // the first update blows the weights up; the second loss is not finite
     c.checkpoint_every = 1;
-    let err = train(&c, &data, None, &run, Device::Cpu, false, false).expect_err("must stop");
+    let err = train(
+        &c,
+        &data,
+        None,
+        &run,
+        &TrainOptions::quiet(Device::Cpu, Start::Fresh),
+    )
+    .expect_err("must stop");
     match &err {
         PriorError::NonFiniteLoss {
             step, checkpoint, ..
@@ -166,7 +198,14 @@ fn smooth_and_pose_priors_train_and_bad_input_is_rejected() {
     c.epochs = 3;
     c.lr = 1e-3;
     c.test_every = 1;
-    let s = train(&c, &data, None, &run, Device::Cpu, false, false).expect("smooth");
+    let s = train(
+        &c,
+        &data,
+        None,
+        &run,
+        &TrainOptions::quiet(Device::Cpu, Start::Fresh),
+    )
+    .expect("smooth");
     let log = std::fs::read_to_string(run.log()).expect("log");
     let tests: Vec<f64> = log
         .lines()
@@ -198,7 +237,14 @@ fn smooth_and_pose_priors_train_and_bad_input_is_rejected() {
     };
     let mut c = cfg(PriorKind::Pose);
     c.batch_size = 8;
-    let s = train(&c, &data, None, &run, Device::Cpu, false, false).expect("pose");
+    let s = train(
+        &c,
+        &data,
+        None,
+        &run,
+        &TrainOptions::quiet(Device::Cpu, Start::Fresh),
+    )
+    .expect("pose");
     assert_eq!(s.steps, 4);
     assert!(s.last_test.iter().all(|(_, v)| v.is_finite()));
 
@@ -212,9 +258,7 @@ fn smooth_and_pose_priors_train_and_bad_input_is_rejected() {
         &bad,
         None,
         &run,
-        Device::Cpu,
-        false,
-        false,
+        &TrainOptions::quiet(Device::Cpu, Start::Fresh),
     )
     .expect_err("201 rows");
     assert!(e.to_string().contains("243"), "{e}");
@@ -231,9 +275,7 @@ fn smooth_and_pose_priors_train_and_bad_input_is_rejected() {
             &small,
             None,
             &run,
-            Device::Cpu,
-            false,
-            false
+            &TrainOptions::quiet(Device::Cpu, Start::Fresh)
         )
         .is_err()
     );
@@ -243,9 +285,7 @@ fn smooth_and_pose_priors_train_and_bad_input_is_rejected() {
         &infill_data(4, 12),
         None,
         &run,
-        Device::Cpu,
-        true,
-        false,
+        &TrainOptions::quiet(Device::Cpu, Start::Resume),
     )
     .expect_err("kind");
     assert!(e.to_string().contains("pose"), "{e}");

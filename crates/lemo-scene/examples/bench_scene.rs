@@ -11,6 +11,8 @@
 //!    `--dump DIR` writes the loss inputs (`grid.npy`, `box.npy`, `verts.npy`, `ids.npy`) for the
 //!    PyTorch reference timing.
 #![allow(clippy::unwrap_used)]
+// A benchmark driver: one linear script of timed steps.
+#![allow(clippy::too_many_lines)]
 
 use std::time::Instant;
 

@@ -86,7 +86,7 @@ impl PenetrationConfig {
     }
 }
 
-/// `vertices` [T, V, 3] (or any [..., 3]) world positions.
+/// `vertices` `[T, V, 3]` (or any [..., 3]) world positions.
 pub fn penetration(sdf: &SdfTensor, vertices: &Tensor, cfg: &PenetrationConfig) -> Result<Tensor> {
     cfg.validate()?;
     Ok(sdf.penetration_sum(vertices)? * cfg.weight)
@@ -149,7 +149,7 @@ pub struct FrictionTerms {
     pub tangent: Tensor,
 }
 
-/// `vertices` [T, V, 3] world, `ids` [K] int64 (the friction vertex set). Velocity
+/// `vertices` `[T, V, 3]` world, `ids` `[K]` int64 (the friction vertex set). Velocity
 /// `v_t = V_{t+1} − V_t` (m/frame, t < T−1); contact set C = {(t,i): SDF(V_{t,i}) < threshold} at the
 /// earlier frame; normal n = +z; `a = v·n`, `v_tan = v − a·n`.
 pub fn friction(
@@ -310,7 +310,7 @@ impl HeuristicFootConfig {
 
 /// `λ · Σ_{k,t: z_k^t ≤ z_thres} d(v_k^t, a)` with `d(v, a) = v − a` if `v ≥ a` else 0,
 /// `v_k^t = fps·‖J_{t+1,k} − J_{t,k}‖` and `z_k^t = J_{t,k,z} − floor_z` (t < T−1).
-/// `joints` [T, J, 3] world.
+/// `joints` `[T, J, 3]` world.
 pub fn heuristic_foot(joints: &Tensor, cfg: &HeuristicFootConfig) -> Result<Tensor> {
     cfg.validate()?;
     let (t, j) = check_seq("foot joints", joints, 2)?;
@@ -420,7 +420,7 @@ impl ContactScene {
     }
 }
 
-/// Area-weighted vertex normals of a batch of meshes, `vertices` [T, V, 3], `faces` [F, 3] int64:
+/// Area-weighted vertex normals of a batch of meshes, `vertices` `[T, V, 3]`, `faces` `[F, 3]` int64:
 /// the sum of the (unnormalised) face normals `(b−a)×(c−a)` of the incident faces, normalised.
 pub fn vertex_normals(vertices: &Tensor, faces: &Tensor) -> Result<Tensor> {
     let (_, v) = check_seq("mesh vertices", vertices, 1)?;
@@ -450,7 +450,7 @@ pub fn vertex_normals(vertices: &Tensor, faces: &Tensor) -> Result<Tensor> {
 /// nearest scene vertex; valid = `‖n_body × n_scene‖ ≤ sin(angle)` (normals within `angle` of
 /// parallel or antiparallel, PROX's `asin` test) and `r < max_distance`. The nearest neighbour and
 /// the validity mask are computed without gradient; r is differentiable w.r.t. the vertices.
-/// `vertices` [T, V, 3] world, `faces` [F, 3] int64 (body mesh, for the normals), `ids` [K].
+/// `vertices` `[T, V, 3]` world, `faces` `[F, 3]` int64 (body mesh, for the normals), `ids` `[K]`.
 pub fn contact(
     vertices: &Tensor,
     faces: &Tensor,

@@ -423,26 +423,78 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
         path: path.to_path_buf(),
         source,
     })?;
-    // Header: ascii lines up to `end_header`.
-    let mut pos = 0usize;
-    let mut line_no = 0usize;
-    let next_line = |pos: &mut usize, line_no: &mut usize| -> Option<(usize, String)> {
-        if *pos >= bytes.len() {
+    let mut lines = HeaderLines {
+        bytes: &bytes,
+        pos: 0,
+        line_no: 0,
+    };
+    let header = read_ply_header(path, &mut lines)?;
+    let layout = PlyLayout::new(path, &header.elements)?;
+    let mut body = PlyBody {
+        path,
+        layout: &layout,
+        vertices: Vec::new(),
+        faces: Vec::new(),
+    };
+    match header.format {
+        PlyFormat::Ascii => body.read_ascii(&header, &bytes[lines.pos..])?,
+        PlyFormat::Binary { little } => body.read_binary(
+            &header,
+            BinaryCursor {
+                path,
+                data: &bytes,
+                off: lines.pos,
+                little,
+                end_line: header.end_line,
+            },
+        )?,
+    }
+    TriMesh::new(body.vertices, body.faces, &path.display().to_string())
+}
+
+/// A parsed PLY header.
+struct PlyHeader {
+    format: PlyFormat,
+    elements: Vec<Element>,
+    /// Line number of `end_header`.
+    end_line: usize,
+}
+
+/// The ascii header lines of a PLY file, read one at a time.
+struct HeaderLines<'a> {
+    bytes: &'a [u8],
+    /// Byte offset of the next line (after the header: of the body).
+    pos: usize,
+    /// Number of the last line read (1-based).
+    line_no: usize,
+}
+
+impl HeaderLines<'_> {
+    /// The next line (without its `\n` / `\r\n`) and its number.
+    fn next_line(&mut self) -> Option<(usize, String)> {
+        let bytes = self.bytes;
+        if self.pos >= bytes.len() {
             return None;
         }
-        let end = bytes[*pos..]
+        let end = bytes[self.pos..]
             .iter()
             .position(|&b| b == b'\n')
-            .map_or(bytes.len(), |e| *pos + e);
-        let s = String::from_utf8_lossy(&bytes[*pos..end])
+            .map_or(bytes.len(), |e| self.pos + e);
+        let s = String::from_utf8_lossy(&bytes[self.pos..end])
             .trim_end_matches('\r')
             .to_string();
-        *pos = (end + 1).min(bytes.len());
-        *line_no += 1;
-        Some((*line_no, s))
-    };
-    let (_, magic) =
-        next_line(&mut pos, &mut line_no).ok_or_else(|| parse_err(path, 1, "empty file"))?;
+        self.pos = (end + 1).min(bytes.len());
+        self.line_no += 1;
+        Some((self.line_no, s))
+    }
+}
+
+/// Reads the header up to `end_header`: the `ply` magic line, the format and the elements with
+/// their properties.
+fn read_ply_header(path: &Path, lines: &mut HeaderLines<'_>) -> Result<PlyHeader> {
+    let (_, magic) = lines
+        .next_line()
+        .ok_or_else(|| parse_err(path, 1, "empty file"))?;
     if magic.trim() != "ply" {
         return Err(parse_err(
             path,
@@ -452,294 +504,430 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
     }
     let mut format = None;
     let mut elements: Vec<Element> = Vec::new();
-    let header_end_line;
-    loop {
-        let (ln, line) = next_line(&mut pos, &mut line_no)
-            .ok_or_else(|| parse_err(path, line_no, "header has no `end_header`"))?;
-        let toks: Vec<&str> = line.split_whitespace().collect();
-        match toks.first().copied() {
-            Some("format") => {
-                format = Some(match toks.get(1).copied() {
-                    Some("ascii") => PlyFormat::Ascii,
-                    Some("binary_little_endian") => PlyFormat::Binary { little: true },
-                    Some("binary_big_endian") => PlyFormat::Binary { little: false },
-                    other => {
-                        return Err(parse_err(path, ln, format!("unknown PLY format {other:?}")));
+    let end_line = loop {
+        let (ln, line) = lines
+            .next_line()
+            .ok_or_else(|| parse_err(path, lines.line_no, "header has no `end_header`"))?;
+        if parse_header_line(path, ln, &line, &mut format, &mut elements)? {
+            break ln;
+        }
+    };
+    let format = format.ok_or_else(|| parse_err(path, end_line, "header has no `format` line"))?;
+    Ok(PlyHeader {
+        format,
+        elements,
+        end_line,
+    })
+}
+
+/// Applies header line `ln` to the format and elements read so far; `true` at `end_header`.
+fn parse_header_line(
+    path: &Path,
+    ln: usize,
+    line: &str,
+    format: &mut Option<PlyFormat>,
+    elements: &mut Vec<Element>,
+) -> Result<bool> {
+    let toks: Vec<&str> = line.split_whitespace().collect();
+    match toks.first().copied() {
+        Some("format") => *format = Some(parse_format(path, ln, &toks)?),
+        Some("element") => elements.push(parse_element(path, ln, line, &toks)?),
+        Some("property") => {
+            let el = elements
+                .last_mut()
+                .ok_or_else(|| parse_err(path, ln, "property before any element"))?;
+            el.props.push(parse_property(path, ln, line, &toks)?);
+        }
+        Some("end_header") => return Ok(true),
+        Some("comment") | Some("obj_info") | None => {}
+        Some(other) => {
+            return Err(parse_err(
+                path,
+                ln,
+                format!("unknown header keyword `{other}`"),
+            ));
+        }
+    }
+    Ok(false)
+}
+
+/// A `format <kind> <version>` line.
+fn parse_format(path: &Path, ln: usize, toks: &[&str]) -> Result<PlyFormat> {
+    Ok(match toks.get(1).copied() {
+        Some("ascii") => PlyFormat::Ascii,
+        Some("binary_little_endian") => PlyFormat::Binary { little: true },
+        Some("binary_big_endian") => PlyFormat::Binary { little: false },
+        other => {
+            return Err(parse_err(path, ln, format!("unknown PLY format {other:?}")));
+        }
+    })
+}
+
+/// An `element <name> <count>` line (its properties follow).
+fn parse_element(path: &Path, ln: usize, line: &str, toks: &[&str]) -> Result<Element> {
+    let (Some(name), Some(count)) = (
+        toks.get(1),
+        toks.get(2).and_then(|c| c.parse::<usize>().ok()),
+    ) else {
+        return Err(parse_err(path, ln, format!("bad element line `{line}`")));
+    };
+    Ok(Element {
+        name: name.to_string(),
+        count,
+        props: Vec::new(),
+    })
+}
+
+/// A `property <type> <name>` or `property list <count type> <item type> <name>` line.
+fn parse_property(path: &Path, ln: usize, line: &str, toks: &[&str]) -> Result<Prop> {
+    let bad = || parse_err(path, ln, format!("bad property line `{line}`"));
+    if toks.get(1) == Some(&"list") {
+        let count = toks.get(2).and_then(|s| Scalar::parse(s)).ok_or_else(bad)?;
+        let item = toks.get(3).and_then(|s| Scalar::parse(s)).ok_or_else(bad)?;
+        let name = toks.get(4).ok_or_else(bad)?.to_string();
+        Ok(Prop::List { name, count, item })
+    } else {
+        let ty = toks.get(1).and_then(|s| Scalar::parse(s)).ok_or_else(bad)?;
+        let name = toks.get(2).ok_or_else(bad)?.to_string();
+        Ok(Prop::One { name, ty })
+    }
+}
+
+/// Where the mesh data sits among the elements.
+struct PlyLayout {
+    /// Record count of the (first) `vertex` element.
+    num_vertices: usize,
+    /// Slots of the `x`, `y`, `z` properties in that element.
+    xyz: Vec<usize>,
+}
+
+impl PlyLayout {
+    /// Finds the `vertex` element and its `x`, `y`, `z` properties.
+    fn new(path: &Path, elements: &[Element]) -> Result<PlyLayout> {
+        let vert_el = elements
+            .iter()
+            .position(|e| e.name == "vertex")
+            .ok_or_else(|| SceneError::Missing {
+                path: path.to_path_buf(),
+                what: "PLY element `vertex`".into(),
+            })?;
+        let xyz: Vec<usize> = ["x", "y", "z"]
+            .iter()
+            .map(|n| {
+                elements[vert_el]
+                    .props
+                    .iter()
+                    .position(|p| matches!(p, Prop::One { name, .. } if name == n))
+                    .ok_or_else(|| SceneError::Missing {
+                        path: path.to_path_buf(),
+                        what: format!("PLY vertex property `{n}`"),
+                    })
+            })
+            .collect::<Result<_>>()?;
+        Ok(PlyLayout {
+            num_vertices: elements[vert_el].count,
+            xyz,
+        })
+    }
+
+    /// The axis (0, 1, 2) that vertex property slot `pi` holds, if any.
+    fn axis(&self, pi: usize) -> Option<usize> {
+        self.xyz.iter().position(|&x| x == pi)
+    }
+}
+
+/// The slot of the face index list (`vertex_indices` or `vertex_index`) of a `face` element;
+/// `None` for other elements.
+fn face_list_prop(el: &Element) -> Option<usize> {
+    if el.name != "face" {
+        return None;
+    }
+    el.props.iter().position(
+        |p| matches!(p, Prop::List { name, .. } if name == "vertex_indices" || name == "vertex_index"),
+    )
+}
+
+/// The mesh being read from a PLY body.
+struct PlyBody<'a> {
+    path: &'a Path,
+    layout: &'a PlyLayout,
+    vertices: Vec<DVec3>,
+    faces: Vec<[u32; 3]>,
+}
+
+impl PlyBody<'_> {
+    /// Reads an ascii body: one line per record (blank lines skipped), errors by line number.
+    fn read_ascii(&mut self, header: &PlyHeader, body: &[u8]) -> Result<()> {
+        let body = String::from_utf8_lossy(body).into_owned();
+        let mut lines = body
+            .lines()
+            .enumerate()
+            .map(|(i, l)| (i + header.end_line + 1, l))
+            .filter(|(_, l)| !l.trim().is_empty());
+        for el in &header.elements {
+            let fprop = face_list_prop(el);
+            for k in 0..el.count {
+                let (ln, line) = lines.next().ok_or_else(|| {
+                    parse_err(
+                        self.path,
+                        header.end_line,
+                        format!(
+                            "file ends inside element `{}` ({k} of {} read)",
+                            el.name, el.count
+                        ),
+                    )
+                })?;
+                self.ascii_record(el, fprop, ln, line)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// One ascii record of `el` on line `ln`; `fprop` is its face list slot.
+    fn ascii_record(
+        &mut self,
+        el: &Element,
+        fprop: Option<usize>,
+        ln: usize,
+        line: &str,
+    ) -> Result<()> {
+        let mut toks = AsciiTokens {
+            path: self.path,
+            ln,
+            toks: line.split_whitespace().collect(),
+            next: 0,
+        };
+        let mut vals = [0.0; 3];
+        for (pi, p) in el.props.iter().enumerate() {
+            match p {
+                Prop::One { .. } => {
+                    let v = toks.num()?;
+                    if el.name == "vertex"
+                        && let Some(a) = self.layout.axis(pi)
+                    {
+                        if !v.is_finite() {
+                            return Err(parse_err(self.path, ln, "non-finite vertex coordinate"));
+                        }
+                        vals[a] = v;
                     }
-                });
-            }
-            Some("element") => {
-                let (Some(name), Some(count)) = (
-                    toks.get(1),
-                    toks.get(2).and_then(|c| c.parse::<usize>().ok()),
-                ) else {
-                    return Err(parse_err(path, ln, format!("bad element line `{line}`")));
-                };
-                elements.push(Element {
-                    name: name.to_string(),
-                    count,
-                    props: Vec::new(),
-                });
-            }
-            Some("property") => {
-                let el = elements
-                    .last_mut()
-                    .ok_or_else(|| parse_err(path, ln, "property before any element"))?;
-                let bad = || parse_err(path, ln, format!("bad property line `{line}`"));
-                if toks.get(1) == Some(&"list") {
-                    let count = toks.get(2).and_then(|s| Scalar::parse(s)).ok_or_else(bad)?;
-                    let item = toks.get(3).and_then(|s| Scalar::parse(s)).ok_or_else(bad)?;
-                    let name = toks.get(4).ok_or_else(bad)?.to_string();
-                    el.props.push(Prop::List { name, count, item });
-                } else {
-                    let ty = toks.get(1).and_then(|s| Scalar::parse(s)).ok_or_else(bad)?;
-                    let name = toks.get(2).ok_or_else(bad)?.to_string();
-                    el.props.push(Prop::One { name, ty });
+                }
+                Prop::List { .. } => {
+                    let poly = toks.index_list()?;
+                    if fprop == Some(pi) {
+                        self.push_ascii_face(ln, &poly)?;
+                    }
                 }
             }
-            Some("end_header") => {
-                header_end_line = ln;
-                break;
+        }
+        if el.name == "vertex" {
+            self.vertices.push(DVec3::from_array(vals));
+        }
+        Ok(())
+    }
+
+    /// Checks the corners of an ascii face (line `ln`) and fan-triangulates it.
+    fn push_ascii_face(&mut self, ln: usize, poly: &[u32]) -> Result<()> {
+        if poly.len() < 3 {
+            return Err(parse_err(
+                self.path,
+                ln,
+                format!("face needs at least 3 corners, found {}", poly.len()),
+            ));
+        }
+        let nv = self.layout.num_vertices;
+        if let Some(&bad) = poly.iter().find(|&&i| i as usize >= nv) {
+            return Err(parse_err(
+                self.path,
+                ln,
+                format!("vertex index {bad} out of range ({nv} vertices)"),
+            ));
+        }
+        fan(poly, &mut self.faces);
+        Ok(())
+    }
+
+    /// Reads a binary body from `cur` (the byte after the header).
+    fn read_binary(&mut self, header: &PlyHeader, mut cur: BinaryCursor<'_>) -> Result<()> {
+        for el in &header.elements {
+            let fprop = face_list_prop(el);
+            for _ in 0..el.count {
+                self.binary_record(el, fprop, &mut cur)?;
             }
-            Some("comment") | Some("obj_info") | None => {}
-            Some(other) => {
-                return Err(parse_err(
-                    path,
-                    ln,
-                    format!("unknown header keyword `{other}`"),
+        }
+        Ok(())
+    }
+
+    /// One binary record of `el` at the cursor; `fprop` is its face list slot.
+    fn binary_record(
+        &mut self,
+        el: &Element,
+        fprop: Option<usize>,
+        cur: &mut BinaryCursor<'_>,
+    ) -> Result<()> {
+        let mut vals = [0.0; 3];
+        for (pi, p) in el.props.iter().enumerate() {
+            match p {
+                Prop::One { ty, .. } => {
+                    let v = cur.scalar(*ty, el)?;
+                    if el.name == "vertex"
+                        && let Some(a) = self.layout.axis(pi)
+                    {
+                        if !v.is_finite() {
+                            return Err(crate::invalid(
+                                self.path.display().to_string(),
+                                format!(
+                                    "non-finite vertex coordinate in vertex {}",
+                                    self.vertices.len()
+                                ),
+                            ));
+                        }
+                        vals[a] = v;
+                    }
+                }
+                Prop::List { count, item, .. } => {
+                    let n = cur.list_len(*count, *item, el)?;
+                    if fprop == Some(pi) {
+                        self.push_binary_face(cur, *item, n)?;
+                    }
+                    cur.off += n * item.size();
+                }
+            }
+        }
+        if el.name == "vertex" {
+            self.vertices.push(DVec3::from_array(vals));
+        }
+        Ok(())
+    }
+
+    /// Reads the `n` corners of a binary face at the cursor (without moving it), checks them and
+    /// fan-triangulates the face.
+    fn push_binary_face(&mut self, cur: &BinaryCursor<'_>, item: Scalar, n: usize) -> Result<()> {
+        let nv = self.layout.num_vertices;
+        let mut poly = Vec::with_capacity(n);
+        for k in 0..n {
+            let i = cur.item(item, k);
+            if i < 0.0 || i as usize >= nv {
+                return Err(crate::invalid(
+                    self.path.display().to_string(),
+                    format!(
+                        "face {} has vertex index {i} out of range ({nv} vertices)",
+                        self.faces.len(),
+                    ),
                 ));
             }
+            poly.push(i as u32);
         }
+        if poly.len() < 3 {
+            return Err(crate::invalid(
+                self.path.display().to_string(),
+                format!("a face has {} corners (need 3)", poly.len()),
+            ));
+        }
+        fan(&poly, &mut self.faces);
+        Ok(())
     }
-    let format =
-        format.ok_or_else(|| parse_err(path, header_end_line, "header has no `format` line"))?;
-    let vert_el = elements
-        .iter()
-        .position(|e| e.name == "vertex")
-        .ok_or_else(|| SceneError::Missing {
-            path: path.to_path_buf(),
-            what: "PLY element `vertex`".into(),
-        })?;
-    let xyz: Vec<usize> = ["x", "y", "z"]
-        .iter()
-        .map(|n| {
-            elements[vert_el]
-                .props
-                .iter()
-                .position(|p| matches!(p, Prop::One { name, .. } if name == n))
-                .ok_or_else(|| SceneError::Missing {
-                    path: path.to_path_buf(),
-                    what: format!("PLY vertex property `{n}`"),
-                })
-        })
-        .collect::<Result<_>>()?;
-    let face_prop = |e: &Element| {
-        e.props.iter().position(|p| matches!(p, Prop::List { name, .. } if name == "vertex_indices" || name == "vertex_index"))
-    };
+}
 
-    let mut vertices = Vec::new();
-    let mut faces = Vec::new();
-    match format {
-        PlyFormat::Ascii => {
-            let body = String::from_utf8_lossy(&bytes[pos..]).into_owned();
-            let mut lines = body
-                .lines()
-                .enumerate()
-                .map(|(i, l)| (i + header_end_line + 1, l))
-                .filter(|(_, l)| !l.trim().is_empty());
-            for el in &elements {
-                let fprop = if el.name == "face" {
-                    face_prop(el)
-                } else {
-                    None
-                };
-                for k in 0..el.count {
-                    let (ln, line) = lines.next().ok_or_else(|| {
-                        parse_err(
-                            path,
-                            line_no,
-                            format!(
-                                "file ends inside element `{}` ({k} of {} read)",
-                                el.name, el.count
-                            ),
-                        )
-                    })?;
-                    let toks: Vec<&str> = line.split_whitespace().collect();
-                    let mut t = 0usize;
-                    let num = |t: &mut usize| -> Result<f64> {
-                        let tok = toks
-                            .get(*t)
-                            .ok_or_else(|| parse_err(path, ln, "too few values on the line"))?;
-                        *t += 1;
-                        tok.parse::<f64>()
-                            .map_err(|_| parse_err(path, ln, format!("bad number `{tok}`")))
-                    };
-                    let mut vals = [0.0; 3];
-                    for (pi, p) in el.props.iter().enumerate() {
-                        match p {
-                            Prop::One { .. } => {
-                                let v = num(&mut t)?;
-                                if el.name == "vertex"
-                                    && let Some(a) = xyz.iter().position(|&x| x == pi)
-                                {
-                                    if !v.is_finite() {
-                                        return Err(parse_err(
-                                            path,
-                                            ln,
-                                            "non-finite vertex coordinate",
-                                        ));
-                                    }
-                                    vals[a] = v;
-                                }
-                            }
-                            Prop::List { .. } => {
-                                let n = num(&mut t)?;
-                                if n < 0.0 || n.fract() != 0.0 {
-                                    return Err(parse_err(
-                                        path,
-                                        ln,
-                                        format!("bad list length {n}"),
-                                    ));
-                                }
-                                let mut poly = Vec::with_capacity(n as usize);
-                                for _ in 0..n as usize {
-                                    let i = num(&mut t)?;
-                                    if i < 0.0 || i.fract() != 0.0 {
-                                        return Err(parse_err(
-                                            path,
-                                            ln,
-                                            format!("bad vertex index {i}"),
-                                        ));
-                                    }
-                                    poly.push(i as u32);
-                                }
-                                if fprop == Some(pi) {
-                                    if poly.len() < 3 {
-                                        return Err(parse_err(
-                                            path,
-                                            ln,
-                                            format!(
-                                                "face needs at least 3 corners, found {}",
-                                                poly.len()
-                                            ),
-                                        ));
-                                    }
-                                    if let Some(&bad) = poly
-                                        .iter()
-                                        .find(|&&i| i as usize >= elements[vert_el].count)
-                                    {
-                                        return Err(parse_err(
-                                            path,
-                                            ln,
-                                            format!(
-                                                "vertex index {bad} out of range ({} vertices)",
-                                                elements[vert_el].count
-                                            ),
-                                        ));
-                                    }
-                                    fan(&poly, &mut faces);
-                                }
-                            }
-                        }
-                    }
-                    if el.name == "vertex" {
-                        vertices.push(DVec3::from_array(vals));
-                    }
-                }
-            }
+/// The whitespace-separated numbers of one ascii record (line `ln`).
+struct AsciiTokens<'a> {
+    path: &'a Path,
+    ln: usize,
+    toks: Vec<&'a str>,
+    next: usize,
+}
+
+impl AsciiTokens<'_> {
+    /// The next number on the line.
+    fn num(&mut self) -> Result<f64> {
+        let tok = *self
+            .toks
+            .get(self.next)
+            .ok_or_else(|| parse_err(self.path, self.ln, "too few values on the line"))?;
+        self.next += 1;
+        tok.parse::<f64>()
+            .map_err(|_| parse_err(self.path, self.ln, format!("bad number `{tok}`")))
+    }
+
+    /// A list property: its length, then that many non-negative integer indices.
+    fn index_list(&mut self) -> Result<Vec<u32>> {
+        let n = self.num()?;
+        if n < 0.0 || n.fract() != 0.0 {
+            return Err(parse_err(
+                self.path,
+                self.ln,
+                format!("bad list length {n}"),
+            ));
         }
-        PlyFormat::Binary { little } => {
-            let mut off = pos;
-            let data = &bytes;
-            let eof = |what: &str| SceneError::Parse {
-                path: path.to_path_buf(),
-                line: header_end_line,
-                message: format!(
-                    "binary data ends early while reading {what} (header ends at line {header_end_line})"
-                ),
-            };
-            for el in &elements {
-                let fprop = if el.name == "face" {
-                    face_prop(el)
-                } else {
-                    None
-                };
-                for _ in 0..el.count {
-                    let mut vals = [0.0; 3];
-                    for (pi, p) in el.props.iter().enumerate() {
-                        match p {
-                            Prop::One { ty, .. } => {
-                                let s = ty.size();
-                                if off + s > data.len() {
-                                    return Err(eof(&format!("element `{}`", el.name)));
-                                }
-                                let v = ty.read(&data[off..], little);
-                                off += s;
-                                if el.name == "vertex"
-                                    && let Some(a) = xyz.iter().position(|&x| x == pi)
-                                {
-                                    if !v.is_finite() {
-                                        return Err(crate::invalid(
-                                            path.display().to_string(),
-                                            format!(
-                                                "non-finite vertex coordinate in vertex {}",
-                                                vertices.len()
-                                            ),
-                                        ));
-                                    }
-                                    vals[a] = v;
-                                }
-                            }
-                            Prop::List { count, item, .. } => {
-                                if off + count.size() > data.len() {
-                                    return Err(eof(&format!("element `{}`", el.name)));
-                                }
-                                let n = count.read(&data[off..], little);
-                                off += count.size();
-                                if n < 0.0 {
-                                    return Err(crate::invalid(
-                                        path.display().to_string(),
-                                        format!("negative list length {n} at byte {off}"),
-                                    ));
-                                }
-                                let n = n as usize;
-                                if off + n * item.size() > data.len() {
-                                    return Err(eof(&format!("element `{}`", el.name)));
-                                }
-                                if fprop == Some(pi) {
-                                    let mut poly = Vec::with_capacity(n);
-                                    for k in 0..n {
-                                        let i = item.read(&data[off + k * item.size()..], little);
-                                        if i < 0.0 || i as usize >= elements[vert_el].count {
-                                            return Err(crate::invalid(
-                                                path.display().to_string(),
-                                                format!(
-                                                    "face {} has vertex index {i} out of range ({} vertices)",
-                                                    faces.len(),
-                                                    elements[vert_el].count
-                                                ),
-                                            ));
-                                        }
-                                        poly.push(i as u32);
-                                    }
-                                    if poly.len() < 3 {
-                                        return Err(crate::invalid(
-                                            path.display().to_string(),
-                                            format!("a face has {} corners (need 3)", poly.len()),
-                                        ));
-                                    }
-                                    fan(&poly, &mut faces);
-                                }
-                                off += n * item.size();
-                            }
-                        }
-                    }
-                    if el.name == "vertex" {
-                        vertices.push(DVec3::from_array(vals));
-                    }
-                }
+        let mut poly = Vec::with_capacity(n as usize);
+        for _ in 0..n as usize {
+            let i = self.num()?;
+            if i < 0.0 || i.fract() != 0.0 {
+                return Err(parse_err(
+                    self.path,
+                    self.ln,
+                    format!("bad vertex index {i}"),
+                ));
             }
+            poly.push(i as u32);
+        }
+        Ok(poly)
+    }
+}
+
+/// A read position in the bytes of a binary PLY file.
+struct BinaryCursor<'a> {
+    path: &'a Path,
+    /// The whole file (offsets in errors count from its start).
+    data: &'a [u8],
+    off: usize,
+    little: bool,
+    /// Line number of `end_header`, for errors.
+    end_line: usize,
+}
+
+impl BinaryCursor<'_> {
+    /// The error for data that ends inside element `el`.
+    fn eof(&self, el: &Element) -> SceneError {
+        let what = format!("element `{}`", el.name);
+        SceneError::Parse {
+            path: self.path.to_path_buf(),
+            line: self.end_line,
+            message: format!(
+                "binary data ends early while reading {what} (header ends at line {})",
+                self.end_line
+            ),
         }
     }
-    TriMesh::new(vertices, faces, &path.display().to_string())
+
+    /// Reads one scalar of type `ty` (of element `el`) and moves past it.
+    fn scalar(&mut self, ty: Scalar, el: &Element) -> Result<f64> {
+        let s = ty.size();
+        if self.off + s > self.data.len() {
+            return Err(self.eof(el));
+        }
+        let v = ty.read(&self.data[self.off..], self.little);
+        self.off += s;
+        Ok(v)
+    }
+
+    /// Reads a list length (type `count`) and moves past it; checks that the `item` values follow.
+    fn list_len(&mut self, count: Scalar, item: Scalar, el: &Element) -> Result<usize> {
+        let n = self.scalar(count, el)?;
+        if n < 0.0 {
+            return Err(crate::invalid(
+                self.path.display().to_string(),
+                format!("negative list length {n} at byte {}", self.off),
+            ));
+        }
+        let n = n as usize;
+        if self.off + n * item.size() > self.data.len() {
+            return Err(self.eof(el));
+        }
+        Ok(n)
+    }
+
+    /// List item `k` (type `item`) after the cursor.
+    fn item(&self, item: Scalar, k: usize) -> f64 {
+        item.read(&self.data[self.off + k * item.size()..], self.little)
+    }
 }

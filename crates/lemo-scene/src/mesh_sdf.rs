@@ -62,175 +62,203 @@ pub fn mesh_sdf(
     let mut grid = SdfGrid::new(min, max, dims, vec![0.0; dims[0] * dims[1] * dims[2]])?;
     let threads = opts.threads.max(1);
     let bvh = Bvh::build(mesh);
-    let sp = grid.spacing();
-    let [nx, ny, nz] = dims;
-    let pos = |i: usize, j: usize, k: usize| {
-        DVec3::new(
-            min[0] + i as f64 * sp[0],
-            min[1] + j as f64 * sp[1],
-            min[2] + k as f64 * sp[2],
-        )
+    let lattice = Lattice {
+        min,
+        sp: grid.spacing(),
+        dims,
     };
 
     // 1. Unsigned distances, one x slab at a time.
-    {
-        let work = Mutex::new(grid.values.chunks_mut(ny * nz).enumerate());
-        std::thread::scope(|s| {
-            for _ in 0..threads {
-                s.spawn(|| {
-                    loop {
-                        let next = work.lock().map(|mut w| w.next()).unwrap_or(None);
-                        let Some((i, slab)) = next else { break };
-                        let mut hint = None;
-                        for j in 0..ny {
-                            for k in 0..nz {
-                                if let Some((c, h)) = bvh.closest(pos(i, j, k), hint) {
-                                    slab[j * nz + k] = c.dist_sq.sqrt() as f32;
-                                    hint = Some(h);
-                                }
-                            }
-                        }
-                    }
-                });
-            }
-        });
-    }
+    unsigned_distances(&bvh, &lattice, &mut grid.values, threads);
 
     // 2. Inside votes from rays along the three axes.
-    let (mlo, mhi) = mesh.bounds();
-    let lo = mlo.min(DVec3::from_array(min));
-    let hi = mhi.max(DVec3::from_array(max));
-    let diag = (hi - lo).length().max(1e-9);
-    let margin = 0.01 * diag + 1e-6;
-    // Irrational-ish fractions of the spacing keep rays off exact edges of grid-aligned geometry.
-    let jitter = [0.000_173_205_08, 0.000_141_421_36, 0.000_223_606_80];
-    let mut votes = vec![0u8; nx * ny * nz];
+    let rays = RaySetup::new(mesh, min, max);
+    let mut votes = vec![0u8; dims[0] * dims[1] * dims[2]];
+    vote_along_z_and_y(&bvh, &lattice, &rays, &mut votes, threads);
+    vote_along_x(&bvh, &lattice, &rays, &mut votes, threads);
+    apply_sign(&mut grid.values, &votes);
+    Ok(grid)
+}
 
-    // Winding along one line: writes inside flags for the samples at parameters `ts` (sorted).
-    let line = |o: DVec3,
-                d: DVec3,
-                ts: &mut dyn Iterator<Item = f64>,
-                out: &mut dyn FnMut(bool),
-                hits: &mut Vec<Hit>| {
-        bvh.ray_hits(o, d, hits);
-        hits.sort_by(|a, b| a.t.total_cmp(&b.t));
-        let mut w: i32 = 0;
-        let mut h = 0usize;
-        for t in ts {
-            while h < hits.len() && hits[h].t < t {
-                w += if hits[h].entering { 1 } else { -1 };
-                h += 1;
-            }
-            out(w >= 1);
-        }
-    };
+/// The sample lattice of the grid: sample `(i, j, k)` sits at `min + (i, j, k) · sp`.
+struct Lattice {
+    min: [f64; 3],
+    sp: [f64; 3],
+    dims: [usize; 3],
+}
 
-    // Rays along z and y: parallel over x slabs (contiguous in `votes`).
-    {
-        let work = Mutex::new(votes.chunks_mut(ny * nz).enumerate());
-        std::thread::scope(|s| {
-            for _ in 0..threads {
-                s.spawn(|| {
-                    let mut hits = Vec::new();
-                    loop {
-                        let next = work.lock().map(|mut w| w.next()).unwrap_or(None);
-                        let Some((i, slab)) = next else { break };
-                        let x = min[0] + i as f64 * sp[0];
-                        // along z
-                        for j in 0..ny {
-                            let y = min[1] + j as f64 * sp[1];
-                            let o = DVec3::new(
-                                x + jitter[0] * sp[0],
-                                y + jitter[1] * sp[1],
-                                lo.z - margin,
-                            );
-                            let mut ts = (0..nz).map(|k| min[2] + k as f64 * sp[2] - o.z);
-                            let mut k = 0usize;
-                            line(
-                                o,
-                                DVec3::Z,
-                                &mut ts,
-                                &mut |inside| {
-                                    slab[j * nz + k] += u8::from(inside);
-                                    k += 1;
-                                },
-                                &mut hits,
-                            );
-                        }
-                        // along y
-                        for k in 0..nz {
-                            let z = min[2] + k as f64 * sp[2];
-                            let o = DVec3::new(
-                                x + jitter[2] * sp[0],
-                                lo.y - margin,
-                                z + jitter[0] * sp[2],
-                            );
-                            let mut ts = (0..ny).map(|j| min[1] + j as f64 * sp[1] - o.y);
-                            let mut j = 0usize;
-                            line(
-                                o,
-                                DVec3::Y,
-                                &mut ts,
-                                &mut |inside| {
-                                    slab[j * nz + k] += u8::from(inside);
-                                    j += 1;
-                                },
-                                &mut hits,
-                            );
-                        }
-                    }
-                });
-            }
-        });
+impl Lattice {
+    /// Coordinate of sample index `i` along `axis`.
+    fn coord(&self, axis: usize, i: usize) -> f64 {
+        self.min[axis] + i as f64 * self.sp[axis]
     }
-    // Rays along x: parallel over y, into a [j][k][i] buffer, merged afterwards.
-    {
-        let mut xbuf = vec![0u8; nx * ny * nz];
-        let work = Mutex::new(xbuf.chunks_mut(nz * nx).enumerate());
-        std::thread::scope(|s| {
-            for _ in 0..threads {
-                s.spawn(|| {
-                    let mut hits = Vec::new();
-                    loop {
-                        let next = work.lock().map(|mut w| w.next()).unwrap_or(None);
-                        let Some((j, slab)) = next else { break };
-                        let y = min[1] + j as f64 * sp[1];
-                        for k in 0..nz {
-                            let z = min[2] + k as f64 * sp[2];
-                            let o = DVec3::new(
-                                lo.x - margin,
-                                y + jitter[1] * sp[1],
-                                z + jitter[2] * sp[2],
-                            );
-                            let mut ts = (0..nx).map(|i| min[0] + i as f64 * sp[0] - o.x);
-                            let mut i = 0usize;
-                            line(
-                                o,
-                                DVec3::X,
-                                &mut ts,
-                                &mut |inside| {
-                                    slab[k * nx + i] = u8::from(inside);
-                                    i += 1;
-                                },
-                                &mut hits,
-                            );
-                        }
-                    }
-                });
-            }
-        });
-        for i in 0..nx {
-            for j in 0..ny {
-                for k in 0..nz {
-                    votes[(i * ny + j) * nz + k] += xbuf[(j * nz + k) * nx + i];
+
+    /// World position of sample `(i, j, k)`.
+    fn pos(&self, i: usize, j: usize, k: usize) -> DVec3 {
+        DVec3::new(self.coord(0, i), self.coord(1, j), self.coord(2, k))
+    }
+}
+
+/// Where the sign rays start: outside both the mesh and the grid, by a margin.
+struct RaySetup {
+    /// Lower corner of the union of the mesh bounds and the grid box.
+    lo: DVec3,
+    /// Distance the ray origins keep below `lo`.
+    margin: f64,
+}
+
+/// Irrational-ish fractions of the spacing keep rays off exact edges of grid-aligned geometry.
+const JITTER: [f64; 3] = [0.000_173_205_08, 0.000_141_421_36, 0.000_223_606_80];
+
+impl RaySetup {
+    /// Ray start bounds for `mesh` and the grid box `[min, max]`.
+    fn new(mesh: &TriMesh, min: [f64; 3], max: [f64; 3]) -> RaySetup {
+        let (mlo, mhi) = mesh.bounds();
+        let lo = mlo.min(DVec3::from_array(min));
+        let hi = mhi.max(DVec3::from_array(max));
+        let diag = (hi - lo).length().max(1e-9);
+        let margin = 0.01 * diag + 1e-6;
+        RaySetup { lo, margin }
+    }
+}
+
+/// Runs `work(index, slab, hits)` over the `chunk`-sized slabs of `buf` on `threads` workers
+/// (slabs handed out dynamically; `hits` is a per-worker scratch buffer).
+fn for_each_slab<T: Send>(
+    buf: &mut [T],
+    chunk: usize,
+    threads: usize,
+    work: impl Fn(usize, &mut [T], &mut Vec<Hit>) + Sync,
+) {
+    let slabs = Mutex::new(buf.chunks_mut(chunk).enumerate());
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| {
+                let mut hits = Vec::new();
+                loop {
+                    let next = slabs.lock().map(|mut w| w.next()).unwrap_or(None);
+                    let Some((i, slab)) = next else { break };
+                    work(i, slab, &mut hits);
+                }
+            });
+        }
+    });
+}
+
+/// Step 1: the unsigned distance of every sample, sweeping z with the previous closest triangle
+/// as the hint.
+fn unsigned_distances(bvh: &Bvh, lattice: &Lattice, values: &mut [f32], threads: usize) {
+    let [_, ny, nz] = lattice.dims;
+    for_each_slab(values, ny * nz, threads, |i, slab, _| {
+        let mut hint = None;
+        for j in 0..ny {
+            for k in 0..nz {
+                if let Some((c, h)) = bvh.closest(lattice.pos(i, j, k), hint) {
+                    slab[j * nz + k] = c.dist_sq.sqrt() as f32;
+                    hint = Some(h);
                 }
             }
         }
+    });
+}
+
+/// Winding along one line: writes inside flags for the samples at parameters `ts` (sorted).
+fn winding_line(
+    bvh: &Bvh,
+    o: DVec3,
+    d: DVec3,
+    ts: &mut dyn Iterator<Item = f64>,
+    out: &mut dyn FnMut(bool),
+    hits: &mut Vec<Hit>,
+) {
+    bvh.ray_hits(o, d, hits);
+    hits.sort_by(|a, b| a.t.total_cmp(&b.t));
+    let mut w: i32 = 0;
+    let mut h = 0usize;
+    for t in ts {
+        while h < hits.len() && hits[h].t < t {
+            w += if hits[h].entering { 1 } else { -1 };
+            h += 1;
+        }
+        out(w >= 1);
     }
-    for (v, &n) in grid.values.iter_mut().zip(&votes) {
+}
+
+/// Step 2a: inside votes from rays along z and y, parallel over x slabs (contiguous in `votes`).
+fn vote_along_z_and_y(
+    bvh: &Bvh,
+    lattice: &Lattice,
+    rays: &RaySetup,
+    votes: &mut [u8],
+    threads: usize,
+) {
+    let [_, ny, nz] = lattice.dims;
+    let sp = lattice.sp;
+    let (lo, margin) = (rays.lo, rays.margin);
+    for_each_slab(votes, ny * nz, threads, |i, slab, hits| {
+        let x = lattice.coord(0, i);
+        // along z
+        for j in 0..ny {
+            let y = lattice.coord(1, j);
+            let o = DVec3::new(x + JITTER[0] * sp[0], y + JITTER[1] * sp[1], lo.z - margin);
+            let mut ts = (0..nz).map(|k| lattice.coord(2, k) - o.z);
+            let mut k = 0usize;
+            let mut out = |inside: bool| {
+                slab[j * nz + k] += u8::from(inside);
+                k += 1;
+            };
+            winding_line(bvh, o, DVec3::Z, &mut ts, &mut out, hits);
+        }
+        // along y
+        for k in 0..nz {
+            let z = lattice.coord(2, k);
+            let o = DVec3::new(x + JITTER[2] * sp[0], lo.y - margin, z + JITTER[0] * sp[2]);
+            let mut ts = (0..ny).map(|j| lattice.coord(1, j) - o.y);
+            let mut j = 0usize;
+            let mut out = |inside: bool| {
+                slab[j * nz + k] += u8::from(inside);
+                j += 1;
+            };
+            winding_line(bvh, o, DVec3::Y, &mut ts, &mut out, hits);
+        }
+    });
+}
+
+/// Step 2b: inside votes from rays along x, parallel over y into a `[j][k][i]` buffer, then
+/// added to `votes`.
+fn vote_along_x(bvh: &Bvh, lattice: &Lattice, rays: &RaySetup, votes: &mut [u8], threads: usize) {
+    let [nx, ny, nz] = lattice.dims;
+    let sp = lattice.sp;
+    let (lo, margin) = (rays.lo, rays.margin);
+    let mut xbuf = vec![0u8; nx * ny * nz];
+    for_each_slab(&mut xbuf, nz * nx, threads, |j, slab, hits| {
+        let y = lattice.coord(1, j);
+        for k in 0..nz {
+            let z = lattice.coord(2, k);
+            let o = DVec3::new(lo.x - margin, y + JITTER[1] * sp[1], z + JITTER[2] * sp[2]);
+            let mut ts = (0..nx).map(|i| lattice.coord(0, i) - o.x);
+            let mut i = 0usize;
+            let mut out = |inside: bool| {
+                slab[k * nx + i] = u8::from(inside);
+                i += 1;
+            };
+            winding_line(bvh, o, DVec3::X, &mut ts, &mut out, hits);
+        }
+    });
+    for i in 0..nx {
+        for j in 0..ny {
+            for k in 0..nz {
+                votes[(i * ny + j) * nz + k] += xbuf[(j * nz + k) * nx + i];
+            }
+        }
+    }
+}
+
+/// Step 3: a sample is inside (negative distance) when at least two of the three axes say so.
+fn apply_sign(values: &mut [f32], votes: &[u8]) {
+    for (v, &n) in values.iter_mut().zip(votes) {
         if n >= 2 {
             *v = -*v;
         }
     }
-    Ok(grid)
 }

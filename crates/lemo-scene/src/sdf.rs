@@ -1,7 +1,7 @@
 //! The PROX scene signed-distance grid and trilinear sampling.
 //!
 //! File format (PROX / LEMO, `scenes_sdf/`): `<scene>.json` = `{"min": [x,y,z], "max": [x,y,z],
-//! "dim": n}` (this crate also accepts `"dim": [nx, ny, nz]`) and `<scene>_sdf.npy` = float32 values,
+//! "dim": n}` (this crate also accepts `"dim": `[nx, ny, nz]``) and `<scene>_sdf.npy` = float32 values,
 //! flat `[nx·ny·nz]` or `[nx, ny, nz]`, indexed `[ix][iy][iz]` (x slowest), metres, **negative
 //! inside** geometry.
 //!
@@ -191,7 +191,7 @@ impl SdfGrid {
         })
     }
 
-    /// Writes `dir/<scene>.json` and `dir/<scene>_sdf.npy` (float32, shape [nx, ny, nz]).
+    /// Writes `dir/<scene>.json` and `dir/<scene>_sdf.npy` (float32, shape `[nx, ny, nz]`).
     pub fn save_prox(&self, dir: &Path, scene: &str) -> Result<()> {
         let (json, npy) = Self::prox_paths(dir, scene);
         let dim = if self.dims[0] == self.dims[1] && self.dims[1] == self.dims[2] {
@@ -390,7 +390,7 @@ impl SdfGrid {
 /// padding_mode="border")`.
 #[derive(Debug)]
 pub struct SdfTensor {
-    /// [1, 1, nx, ny, nz]
+    /// `[1, 1, nx, ny, nz]`
     pub grid: Tensor,
     min: Tensor,
     scale: Tensor,

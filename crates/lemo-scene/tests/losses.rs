@@ -1,5 +1,7 @@
 //! Every loss and its gradient against the PyTorch reference (tests/reference/losses_ref.py).
 #![allow(clippy::unwrap_used)]
+// The reference test checks every loss in one pass over one Python run; kept as one scenario.
+#![allow(clippy::too_many_lines)]
 
 use glam::DVec3;
 use lemo_io::{Array, read_npy, write_npy};

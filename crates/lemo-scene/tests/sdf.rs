@@ -1,6 +1,8 @@
 //! SDF grid: PROX files, trilinear sampling against torch grid_sample, mesh SDFs against analytic
 //! distances.
 #![allow(clippy::unwrap_used)]
+// The torch reference test compares every sampling case from one Python run; kept as one scenario.
+#![allow(clippy::too_many_lines)]
 
 use glam::DVec3;
 use lemo_io::{Array, read_npy, write_npy};

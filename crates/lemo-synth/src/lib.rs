@@ -14,25 +14,31 @@
 //!   out too (no file, or a file with no person);
 //! * `PROXD/<rec>/results/<stem>/000.npz`: noisy initial per-frame fits in the *camera* frame
 //!   (translation, orientation, body pose and betas perturbed; hands as full 45-d axis-angle);
-//! * `mask_markers/<rec>/mask_markers.npy` [T, M] (1 = visible) with the same occlusion test on
+//! * `mask_markers/<rec>/mask_markers.npy` `[T, M]` (1 = visible) with the same occlusion test on
 //!   the marker vertices (markers outside the image count as visible, as in PROX's script);
 //! * `ground_truth/<rec>/motion.npz`: the motion at the recording's frame rate (AMASS SMPL-X G,
-//!   world frame) plus `transl_cam`/`global_orient_cam`, `keypoints_gt` [T,118,3] (noise-free
+//!   world frame) plus `transl_cam`/`global_orient_cam`, `keypoints_gt` `[T,118,3]` (noise-free
 //!   pixels, visibility as confidence) and `source_frame`.
 //!
 //! The motion is read by `lemo_motion::amass` (any flavour it reads, z-up) and brought to `fps`
 //! by `lemo_motion::clips::to_fps` (sub-sampling, or slerp resampling for other rates).
 //!
-//! ```no_run
+//! ```
 //! use lemo_synth::{SceneSource, SynthOptions, synthesize};
-//! let opts = SynthOptions::new(
-//!     "fixtures/motion/cmu_131_02_walk.npz".into(),
-//!     "fixtures/anny/anny_smplx55_tpose.npz".into(),
+//! let fixtures = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures");
+//! let out = std::env::temp_dir().join(format!("lemo-synth-doc-{}", std::process::id()));
+//! let mut opts = SynthOptions::new(
+//!     format!("{fixtures}/motion/cmu_131_02_walk.npz").into(),
+//!     format!("{fixtures}/anny/anny_smplx55_tpose.npz").into(),
 //!     SceneSource::parse("counter")?,
-//!     "out/rec".into(),
+//!     out.clone(),
 //! );
+//! opts.max_frames = Some(4);
+//! opts.sdf_dim = 16;
 //! let rec = synthesize(&opts)?;
+//! assert_eq!(rec.frames.len(), 4);
 //! println!("{} frames in {}", rec.frames.len(), rec.layout.recording_dir().display());
+//! # std::fs::remove_dir_all(&out).ok();
 //! # Ok::<(), lemo_synth::SynthError>(())
 //! ```
 

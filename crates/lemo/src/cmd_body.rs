@@ -96,8 +96,8 @@ pub const PARAM_NAMES: [&str; 10] = [
 
 pub fn run(cmd: BodyCmd) -> anyhow::Result<()> {
     match cmd {
-        BodyCmd::Eval(a) => eval(a),
-        BodyCmd::Bench(a) => bench(a),
+        BodyCmd::Eval(a) => eval(&a),
+        BodyCmd::Bench(a) => bench(&a),
         BodyCmd::Info { model } => {
             let m = BodyModel::load(&model, &LoadOptions::default())?;
             let info = serde_json::json!({
@@ -115,7 +115,7 @@ pub fn run(cmd: BodyCmd) -> anyhow::Result<()> {
     }
 }
 
-fn eval(a: EvalArgs) -> anyhow::Result<()> {
+fn eval(a: &EvalArgs) -> anyhow::Result<()> {
     let kind = match a.precision {
         Precision::F32 => Kind::Float,
         Precision::F64 => Kind::Double,
@@ -189,7 +189,7 @@ fn eval(a: EvalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn bench(a: BenchArgs) -> anyhow::Result<()> {
+fn bench(a: &BenchArgs) -> anyhow::Result<()> {
     if let Some(t) = a.threads {
         tch::set_num_threads(t);
     }

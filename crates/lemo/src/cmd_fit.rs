@@ -193,7 +193,7 @@ impl FitObserver for CliObserver {
     }
 }
 
-pub fn run(a: FitArgs) -> anyhow::Result<()> {
+pub fn run(a: &FitArgs) -> anyhow::Result<()> {
     if a.rrd.is_some() && !cfg!(feature = "viz") {
         bail!(
             "--rrd: this lemo was built without the `viz` feature (cargo build --release -p lemo --features viz, or cargo xtask fit --viz)"
@@ -281,7 +281,7 @@ pub struct FitAmassArgs {
     pub out: PathBuf,
 }
 
-pub fn run_amass(a: FitAmassArgs) -> anyhow::Result<()> {
+pub fn run_amass(a: &FitAmassArgs) -> anyhow::Result<()> {
     use lemo_fit::problem::{BodyAssets, InfillPrior, PosePrior};
     let cfg = a.body.config()?;
     let paths = a

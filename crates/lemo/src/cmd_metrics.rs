@@ -223,7 +223,11 @@ fn run_eval(a: &EvalArgs) -> anyhow::Result<()> {
             gt.frames
         );
     }
-    let marker_mask = a.marker_mask.as_deref().map(|p| MarkerMask::load_for_frames(p, pred.frames)).transpose()?;
+    let marker_mask = a
+        .marker_mask
+        .as_deref()
+        .map(|p| MarkerMask::load_for_frames(p, pred.frames))
+        .transpose()?;
     if marker_mask.is_some() && (pred.markers.is_none() || gt.markers.is_none()) {
         bail!(
             "--marker-mask given, but the inputs have no markers (add `markers`, or vertices with --markers)"
@@ -249,8 +253,9 @@ fn run_eval(a: &EvalArgs) -> anyhow::Result<()> {
     if let Some(dir) = &a.recording {
         let rec = lemo_scene::prox::ProxRecording::open(dir)?;
         let ctx = || format!("{} in the recording {}", a.pred.display(), dir.display());
-        metrics.joint_error_2d =
-            Some(recording::joint_error_2d(&rec, &pred.joints, a.conf_threshold).with_context(ctx)?);
+        metrics.joint_error_2d = Some(
+            recording::joint_error_2d(&rec, &pred.joints, a.conf_threshold).with_context(ctx)?,
+        );
         let v = pred.vertices.as_ref().with_context(|| {
             format!(
                 "{}: --recording needs vertices (a `vertices` key, or parameters with --model)",

@@ -7,7 +7,7 @@ use clap::{Args, Subcommand};
 
 use crate::args::DeviceArg;
 use lemo_prior::energy::SmoothEnergy;
-use lemo_prior::train::{Dataset, MaskPool, PriorKind, RunDir, TrainConfig};
+use lemo_prior::train::{Dataset, Display, MaskPool, PriorKind, RunDir, Start, TrainConfig};
 use tch::{Kind, Tensor};
 
 #[derive(Subcommand, Debug)]
@@ -177,105 +177,116 @@ fn read_f64(path: &PathBuf) -> anyhow::Result<Tensor> {
 pub fn run(cmd: PriorCmd) -> anyhow::Result<()> {
     match cmd {
         PriorCmd::Dataset(a) => dataset(a),
-        PriorCmd::Evaluate(a) => evaluate(a),
-        PriorCmd::Export(a) => {
-            let nt = lemo_prior::checkpoint::NamedTensors::read_all(&a.weights)?;
-            let tensors: std::collections::BTreeMap<String, tch::Tensor> = nt
-                .tensors
-                .iter()
-                .map(|(k, t)| {
-                    (
-                        k.clone(),
-                        if a.half && t.is_floating_point() {
-                            t.to_kind(Kind::Half)
-                        } else {
-                            t.shallow_clone()
-                        },
-                    )
-                })
-                .collect();
-            let mut meta = nt.metadata.clone();
-            meta.insert(
-                "exported_from".into(),
-                a.weights
-                    .iter()
-                    .map(|p| p.display().to_string())
-                    .collect::<Vec<_>>()
-                    .join(";"),
-            );
-            lemo_prior::checkpoint::save_safetensors(&a.out, &tensors, &meta)?;
-            println!(
-                "{}",
-                serde_json::json!({"out": a.out.display().to_string(), "tensors": tensors.len(), "half": a.half})
-            );
-            Ok(())
-        }
-        PriorCmd::SmoothEnergy(a) => {
-            let device = a.device.device()?;
-            let energy = SmoothEnergy::load(&a.weights, &a.stats, device)?;
-            let markers = read_f64(&a.markers)?.to_device(device);
-            let joints = read_f64(&a.joints)?.to_device(device);
-            let e = tch::no_grad(|| energy.energy(&markers, &joints)).with_context(|| {
-                format!(
-                    "markers {} / joints {}",
-                    a.markers.display(),
-                    a.joints.display()
-                )
-            })?;
-            println!(
-                "{}",
-                serde_json::json!({ "e_smooth": e.to_kind(Kind::Double).double_value(&[]) })
-            );
-            Ok(())
-        }
-        PriorCmd::Train(a) => {
-            let kind = a.kind;
-            let mut cfg = TrainConfig::lemo(kind);
-            cfg.epochs = a.epochs;
-            cfg.max_steps = a.max_steps;
-            if let Some(b) = a.batch_size {
-                cfg.batch_size = b;
-            }
-            if let Some(lr) = a.lr {
-                cfg.lr = lr;
-            }
-            cfg.seed = a.seed;
-            cfg.checkpoint_every = a.checkpoint_every;
-            cfg.test_every = a.test_every;
-            cfg.random_mask_epochs = a.random_mask_epochs;
-            cfg.z_channels = a.z_channels;
-            cfg.validate()?;
-            let device = a.device.device()?;
-            let data = Dataset::load(&a.data, kind)?;
-            let masks = a.masks.as_deref().map(MaskPool::load).transpose()?;
-            let run = RunDir { dir: a.out.clone() };
-            let s = lemo_prior::train::train(
-                &cfg,
-                &data,
-                masks.as_ref(),
-                &run,
-                device,
-                a.resume,
-                !a.quiet,
-            )?;
-            let obj = |v: &[(&str, f64)]| {
-                serde_json::Value::Object(
-                    v.iter()
-                        .map(|(k, x)| (k.to_string(), serde_json::json!(x)))
-                        .collect(),
-                )
-            };
-            println!(
-                "{}",
-                serde_json::json!({
-                    "steps": s.steps, "steps_this_run": s.steps_this_run, "clips_per_s": s.clips_per_s,
-                    "train": obj(&s.last_train), "test": obj(&s.last_test),
-                    "weights": run.weights(), "checkpoint": run.checkpoint(),
-                })
-            );
-            Ok(())
-        }
+        PriorCmd::Evaluate(a) => evaluate(&a),
+        PriorCmd::Export(a) => export(&a),
+        PriorCmd::SmoothEnergy(a) => smooth_energy(&a),
+        PriorCmd::Train(a) => train(&a),
     }
+}
+
+fn export(a: &ExportArgs) -> anyhow::Result<()> {
+    let nt = lemo_prior::checkpoint::NamedTensors::read_all(&a.weights)?;
+    let tensors: std::collections::BTreeMap<String, tch::Tensor> = nt
+        .tensors
+        .iter()
+        .map(|(k, t)| {
+            (
+                k.clone(),
+                if a.half && t.is_floating_point() {
+                    t.to_kind(Kind::Half)
+                } else {
+                    t.shallow_clone()
+                },
+            )
+        })
+        .collect();
+    let mut meta = nt.metadata.clone();
+    meta.insert(
+        "exported_from".into(),
+        a.weights
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(";"),
+    );
+    lemo_prior::checkpoint::save_safetensors(&a.out, &tensors, &meta)?;
+    println!(
+        "{}",
+        serde_json::json!({"out": a.out.display().to_string(), "tensors": tensors.len(), "half": a.half})
+    );
+    Ok(())
+}
+
+fn smooth_energy(a: &SmoothEnergyArgs) -> anyhow::Result<()> {
+    let device = a.device.device()?;
+    let energy = SmoothEnergy::load(&a.weights, &a.stats, device)?;
+    let markers = read_f64(&a.markers)?.to_device(device);
+    let joints = read_f64(&a.joints)?.to_device(device);
+    let e = tch::no_grad(|| energy.energy(&markers, &joints)).with_context(|| {
+        format!(
+            "markers {} / joints {}",
+            a.markers.display(),
+            a.joints.display()
+        )
+    })?;
+    println!(
+        "{}",
+        serde_json::json!({ "e_smooth": e.to_kind(Kind::Double).double_value(&[]) })
+    );
+    Ok(())
+}
+
+fn train(a: &TrainArgs) -> anyhow::Result<()> {
+    let kind = a.kind;
+    let mut cfg = TrainConfig::lemo(kind);
+    cfg.epochs = a.epochs;
+    cfg.max_steps = a.max_steps;
+    if let Some(b) = a.batch_size {
+        cfg.batch_size = b;
+    }
+    if let Some(lr) = a.lr {
+        cfg.lr = lr;
+    }
+    cfg.seed = a.seed;
+    cfg.checkpoint_every = a.checkpoint_every;
+    cfg.test_every = a.test_every;
+    cfg.random_mask_epochs = a.random_mask_epochs;
+    cfg.z_channels = a.z_channels;
+    cfg.validate()?;
+    let device = a.device.device()?;
+    let data = Dataset::load(&a.data, kind)?;
+    let masks = a.masks.as_deref().map(MaskPool::load).transpose()?;
+    let run = RunDir { dir: a.out.clone() };
+    let opts = lemo_prior::train::TrainOptions {
+        device,
+        start: if a.resume {
+            Start::Resume
+        } else {
+            Start::Fresh
+        },
+        display: if a.quiet {
+            Display::Quiet
+        } else {
+            Display::ProgressBar
+        },
+    };
+    let s = lemo_prior::train::train(&cfg, &data, masks.as_ref(), &run, &opts)?;
+    let obj = |v: &[(&str, f64)]| {
+        serde_json::Value::Object(
+            v.iter()
+                .map(|(k, x)| (k.to_string(), serde_json::json!(x)))
+                .collect(),
+        )
+    };
+    println!(
+        "{}",
+        serde_json::json!({
+            "steps": s.steps, "steps_this_run": s.steps_this_run, "clips_per_s": s.clips_per_s,
+            "train": obj(&s.last_train), "test": obj(&s.last_test),
+            "weights": run.weights(), "checkpoint": run.checkpoint(),
+        })
+    );
+    Ok(())
 }
 
 fn dataset(a: DatasetArgs) -> anyhow::Result<()> {
@@ -296,7 +307,7 @@ fn dataset(a: DatasetArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn evaluate(a: EvaluateArgs) -> anyhow::Result<()> {
+fn evaluate(a: &EvaluateArgs) -> anyhow::Result<()> {
     use lemo_prior::train::{Dataset, MaskPool, PriorKind};
     let mut vs = tch::nn::VarStore::new(tch::Device::Cpu);
     let out = match a.kind {

@@ -59,8 +59,8 @@ fn main() -> ExitCode {
     let result = match cli.cmd {
         Cmd::Body(c) => cmd_body::run(c),
         Cmd::Motion(c) => cmd_motion::run(c),
-        Cmd::Fit(a) => cmd_fit::run(*a),
-        Cmd::FitAmass(a) => cmd_fit::run_amass(*a),
+        Cmd::Fit(a) => cmd_fit::run(&a),
+        Cmd::FitAmass(a) => cmd_fit::run_amass(&a),
         Cmd::Metrics(c) => cmd_metrics::run(c),
         Cmd::Prior(c) => cmd_prior::run(c),
         Cmd::Scene(c) => cmd_scene::run(c),

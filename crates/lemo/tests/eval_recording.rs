@@ -1,6 +1,8 @@
 //! `lemo eval --recording`: 2DJE against a PROX-layout recording's keypoints and non-collision in
 //! its scene, on a recording written by `lemo synth` with noise-free keypoints.
 #![allow(clippy::unwrap_used)]
+// Scenario tests and benchmark drivers read top to bottom; their length is not split up.
+#![allow(clippy::too_many_lines)]
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -18,7 +20,7 @@ fn lemo(args: &[&str]) -> std::process::Output {
         .expect("run lemo")
 }
 
-fn ok(o: std::process::Output) {
+fn ok(o: &std::process::Output) {
     assert!(
         o.status.success(),
         "lemo failed: {}",
@@ -28,7 +30,7 @@ fn ok(o: std::process::Output) {
 
 fn eval(pred: &Path, gt: &Path, rec: &Path, out: &Path) -> serde_json::Value {
     let model = root().join("fixtures/anny/anny_smplx55_tpose.npz");
-    ok(lemo(&[
+    ok(&lemo(&[
         "eval",
         "--pred",
         pred.to_str().unwrap(),
@@ -50,7 +52,7 @@ fn eval_against_a_synthetic_recording() {
     let out = dir.path().join("synth");
     let motion = root().join("fixtures/motion/cmu_131_01_walk.npz");
     let model = root().join("fixtures/anny/anny_smplx55_tpose.npz");
-    ok(lemo(&[
+    ok(&lemo(&[
         "synth",
         "--motion",
         motion.to_str().unwrap(),

@@ -122,7 +122,7 @@ fn fit_a_sharded_list_of_recordings() {
     ] {
         assert!(r.join(f).exists(), "missing {f}");
     }
-    let fit = lemo_io::Npz::open(&r.join("fit.npz")).unwrap();
+    let fit = lemo_io::Npz::open(r.join("fit.npz")).unwrap();
     assert_eq!(fit.get("poses").unwrap().shape, vec![14, 165]);
     assert_eq!(fit.string("surface_model_type").unwrap(), "smplx");
     let metrics: serde_json::Value =

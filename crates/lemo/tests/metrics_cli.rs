@@ -1,6 +1,8 @@
 #![allow(clippy::unwrap_used)]
 //! `lemo metrics pskl` and `lemo eval` end to end on small files: the printed/written numbers equal
 //! the library's, AMASS SMPL-X parameters go through the body model, and bad input is reported.
+// Scenario tests and benchmark drivers read top to bottom; their length is not split up.
+#![allow(clippy::too_many_lines)]
 
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
@@ -267,8 +269,14 @@ fn eval_joint_files_match_the_library() {
         );
     };
     // one schema (lemo_eval::Metrics): positions in mm
-    close(&v["joints"]["mpjpe_mm"], m::mpjpe(&pt, &gt_t).unwrap().mean_m * 1e3);
-    close(&v["joints"]["pa_mpjpe_mm"], m::pa_mpjpe(&pt, &gt_t).unwrap().mean_m * 1e3);
+    close(
+        &v["joints"]["mpjpe_mm"],
+        m::mpjpe(&pt, &gt_t).unwrap().mean_m * 1e3,
+    );
+    close(
+        &v["joints"]["pa_mpjpe_mm"],
+        m::pa_mpjpe(&pt, &gt_t).unwrap().mean_m * 1e3,
+    );
     close(
         &v["joints"]["accel_error_mps2"],
         m::acceleration_error(&pt, &gt_t, 30.0).unwrap().mean,

@@ -5,6 +5,15 @@ use crate::{build_lemo, cargo_example, repo_root, status};
 
 const AVAILABLE: &str = "body, metrics, scene, motion, prior, fit, render";
 
+/// The arguments after a benchmark's name, without the `--` that separates them.
+fn benchmark_args(after_name: &[String]) -> Vec<String> {
+    after_name
+        .iter()
+        .skip_while(|a| a.as_str() == "--")
+        .cloned()
+        .collect()
+}
+
 /// `bench NAME [-- ARGS]`: the arguments after the name (a leading `--` is dropped) go to the
 /// benchmark.
 pub fn bench(venv: &Venv, rest: &[String]) -> Result<(), String> {
@@ -13,11 +22,7 @@ pub fn bench(venv: &Venv, rest: &[String]) -> Result<(), String> {
             "usage: cargo xtask bench NAME [-- ARGS]; available: {AVAILABLE}"
         ));
     };
-    let args: Vec<String> = rest[1..]
-        .iter()
-        .skip_while(|a| a.as_str() == "--")
-        .cloned()
-        .collect();
+    let args = benchmark_args(&rest[1..]);
     match name.as_str() {
         "body" => {
             let bin = build_lemo(venv, &[])?;
@@ -49,5 +54,19 @@ pub fn bench(venv: &Venv, rest: &[String]) -> Result<(), String> {
         other => Err(format!(
             "unknown benchmark {other:?}; available: {AVAILABLE}"
         )),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::benchmark_args;
+
+    #[test]
+    fn the_documented_separator_does_not_reach_the_benchmark() {
+        let a = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        // docs/performance.md: `cargo xtask bench fit -- 10 3`
+        assert_eq!(benchmark_args(&a(&["--", "10", "3"])), a(&["10", "3"]));
+        assert_eq!(benchmark_args(&a(&["10", "3"])), a(&["10", "3"]));
+        assert!(benchmark_args(&[]).is_empty());
     }
 }

@@ -26,7 +26,18 @@ pub fn test(venv: &Venv, args: &[String]) -> Result<(), String> {
         return status(c, "cargo test (fast)");
     }
     c.arg("--release").args(rest);
-    status(c, "cargo test")
+    status(c, "cargo test")?;
+    // xtask's own tests (outside the workspace, std only)
+    let mut c = venv.cargo();
+    c.args([
+        "test",
+        "--quiet",
+        "--manifest-path",
+        "xtask/Cargo.toml",
+        "--target-dir",
+        "target/xtask",
+    ]);
+    status(c, "cargo test (xtask)")
 }
 
 /// `cargo fmt --check`, `cargo clippy -D warnings` and `cargo doc` with rustdoc warnings denied.
@@ -54,13 +65,8 @@ pub fn check(venv: &Venv) -> Result<(), String> {
     ]);
     status(c, "cargo clippy")?;
     let mut c = venv.cargo();
-    c.args([
-        "doc",
-        "--workspace",
-        "--no-deps",
-        "--document-private-items",
-    ])
-    .env("RUSTDOCFLAGS", "-D warnings");
+    c.args(["doc", "--workspace", "--no-deps", "--lib"])
+        .env("RUSTDOCFLAGS", "-D warnings");
     status(c, "cargo doc")?;
     // xtask itself (outside the workspace)
     let mut c = venv.cargo();

@@ -47,7 +47,7 @@ pub fn synth(opts: &SynthOptions) -> SynthRecording {
     synthesize(opts).unwrap()
 }
 
-/// Body joints 0..22 (flat [T, 22, 3]) and vertices (flat [T, V, 3]) of `m`.
+/// Body joints 0..22 (flat `[T, 22, 3]`) and vertices (flat `[T, V, 3]`) of `m`.
 pub fn pose(model: &BodyModel, m: &lemo_motion::SmplxMotion) -> (Vec<f64>, Vec<f64>) {
     let out = lemo_motion::posed::forward_motion(model, m).unwrap();
     let flat = |x: &Tensor| Vec::<f64>::try_from(&x.to_kind(Kind::Double).reshape([-1])).unwrap();

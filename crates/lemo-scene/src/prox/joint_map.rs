@@ -63,7 +63,12 @@ pub const PROX_HAND_WEIGHT_SLOTS: std::ops::Range<usize> = 25..76;
 /// Per-keypoint fitting weights `w_j` of PROX/LEMO (docs/method.md §2.2): 1 for body keypoints,
 /// 0 for those in `ignore_body` (LEMO: OpenPose 1, 9, 12); [`PROX_HAND_WEIGHT_SLOTS`] ←
 /// `hand_weight`, the rest ← `face_weight`; 0 wherever `valid` says the model has no such joint.
-pub fn keypoint_weights(hand_weight: f64, face_weight: f64, ignore_body: &[usize], valid: &[bool; NUM_KEYPOINTS]) -> Vec<f64> {
+pub fn keypoint_weights(
+    hand_weight: f64,
+    face_weight: f64,
+    ignore_body: &[usize],
+    valid: &[bool; NUM_KEYPOINTS],
+) -> Vec<f64> {
     (0..NUM_KEYPOINTS)
         .map(|k| {
             let w = if k < NUM_BODY {
@@ -102,7 +107,7 @@ impl JointMapper {
         std::array::from_fn(|k| (self.index[k] as usize) < num_joints)
     }
 
-    /// `joints` [B, J, 3] → [B, 118, 3]; invalid slots are zeros (differentiable).
+    /// `joints` `[B, J, 3]` → `[B, 118, 3]`; invalid slots are zeros (differentiable).
     pub fn map(&self, joints: &Tensor) -> Result<Tensor> {
         let s = joints.size();
         if s.len() != 3 || s[2] != 3 {
@@ -141,7 +146,7 @@ impl JointMapper {
 }
 
 /// Appends the 21 extra vertex joints to FK joints, for SMPL-X-topology models:
-/// `joints` [B, 55, 3], `vertices` [B, 10475, 3] → [B, 76, 3].
+/// `joints` `[B, 55, 3]`, `vertices` `[B, 10475, 3]` → `[B, 76, 3]`.
 pub fn append_smplx_extra_joints(joints: &Tensor, vertices: &Tensor) -> Result<Tensor> {
     let vs = vertices.size();
     if vs.len() != 3 || vs[2] != 3 || vs[1] <= 9929 {

@@ -4,7 +4,7 @@
 //! `keypoints/<rec>/<stem>_keypoints.json`, `calibration/Color.json`, `cam2world/<Scene>.json`,
 //! `scenes/<Scene>.ply`, `scenes_sdf/<Scene>.json` + `<Scene>_sdf.npy` (PROX's own `sdf/` is
 //! accepted too), `PROXD/<rec>/results/<stem>/000.npz` (PROX-D fits converted from `000.pkl`),
-//! `mask_markers/<rec>/mask_markers.npy` ([T, 67], 1 = visible). Synthetic recordings add
+//! `mask_markers/<rec>/mask_markers.npy` (`[T, 67]`, 1 = visible). Synthetic recordings add
 //! `ground_truth/<rec>/motion.npz`.
 //!
 //! Frames are the stems of `recordings/<rec>/Color/*.jpg` (or `.png`) in lexicographic order; when
