@@ -24,7 +24,7 @@ commands:
                                 --fast: the tests that need no Python, dev profile
   check                         cargo fmt --check, clippy -D warnings, rustdoc -D warnings
   lemo -- ARGS                  build (release) and run the `lemo` binary
-  bench body|metrics|scene|motion|prior|fit|render [-- ARGS]
+  bench body|metrics|scene|motion|prior|fit|stage1|render|scan [-- ARGS]
                                 benchmarks against the Python reference (docs/performance.md)
   train smooth|infill|pose [--data D.npz] [--out runs/NAME] [ARGS]
                                 train a prior (`lemo prior train --help`); without --data, on

@@ -24,6 +24,10 @@
 //! the hips and 12 cm above the knees with normals facing back or down (the sitting contact);
 //! `back` = spine-part vertices between 5 cm above the pelvis and 12 cm below the neck, |x| < 12 cm,
 //! with normals facing back (n·(−z) > 0.5).
+//!
+//! **Head set** (`body_segments/body_mask.json`, a plain list of vertex ids as LEMO ships it for
+//! SMPL-X's 5,023 FLAME vertices): the vertices of the head, jaw and eye parts. PROX-D's
+//! mesh-to-scan term leaves these out (hair and face are poorly captured by a depth sensor).
 
 use std::path::Path;
 
@@ -49,6 +53,7 @@ pub mod j {
     pub const L_ELBOW: usize = 18;
     pub const L_WRIST: usize = 20;
     pub const JAW: usize = 22;
+    pub const L_EYE: usize = 23;
     /// Left hand: index1 25, middle1 28, pinky1 31, ring1 34, thumb1 37 (each +1, +2 distal).
     pub const L_INDEX1: usize = 25;
     pub const L_MIDDLE1: usize = 28;
@@ -868,6 +873,17 @@ pub struct ContactAssets {
     pub right_toe: Vec<usize>,
     /// (file stem, segment): L_Leg, R_Leg, gluteus, thighs, back.
     pub segments: Vec<(&'static str, Segment)>,
+    /// Head, jaw and eye vertices (sorted).
+    pub head: Vec<usize>,
+}
+
+/// The head set of the module documentation: vertices whose dominant part is the head, the jaw
+/// or an eye.
+pub fn head_vertices(body: &MeshBody) -> Vec<usize> {
+    let parts = [j::HEAD, j::JAW, j::L_EYE, mirror_joint(j::L_EYE)];
+    (0..body.vertices.len())
+        .filter(|&k| parts.contains(&body.part[k]))
+        .collect()
 }
 
 /// Builds the foot sets and contact segments by the rules in the module documentation.
@@ -959,5 +975,6 @@ pub fn contact_assets(body: &MeshBody) -> ContactAssets {
         right_heel: sorted(right_heel),
         right_toe: sorted(right_toe),
         segments,
+        head: head_vertices(body),
     }
 }

@@ -218,6 +218,7 @@ pub struct BodyModel {
     hands_components: Option<(Tensor, Tensor)>, // [k,45] each
     pose_mean: Tensor,                          // [165]
     faces: Tensor,                              // [F,3] int64 file vertex ids
+    face_triples: Vec<[u32; 3]>,                // the same on the CPU, for rendering
     v_template: Tensor,                         // [V,3] file order
     extra_vertex_ids: Option<Tensor>,           // [21] file ids
     landmarks: Option<(Tensor, Tensor)>,        // face vertex ids [L,3] (file ids), bary [L,3]
@@ -347,6 +348,10 @@ impl BodyModel {
             hands_components,
             pose_mean: conv.float(&b.hands.pose_mean, &[165]),
             faces: conv.ids(faces, &[(faces.len() / 3) as i64, 3]),
+            face_triples: faces
+                .chunks_exact(3)
+                .map(|c| [c[0] as u32, c[1] as u32, c[2] as u32])
+                .collect(),
             v_template: basis.v_template,
             extra_vertex_ids: b
                 .extra
@@ -413,6 +418,10 @@ impl BodyModel {
     /// Triangles `[F, 3]` (int64 vertex ids).
     pub fn faces(&self) -> &Tensor {
         &self.faces
+    }
+    /// The same triangles as vertex-index triples on the CPU (for rendering).
+    pub fn face_triples(&self) -> &[[u32; 3]] {
+        &self.face_triples
     }
     /// Rest vertices `[V, 3]`.
     pub fn v_template(&self) -> &Tensor {

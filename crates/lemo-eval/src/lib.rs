@@ -33,6 +33,7 @@ pub mod recording;
 pub mod reference;
 pub mod report;
 pub mod table;
+pub mod views;
 
 pub use metrics::{EvalOptions, Metrics, PointMetrics, evaluate};
 pub use motion::{EvalMotion, LoadContext};

@@ -14,7 +14,7 @@ mod reference;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use lemo_fit::objective::energy;
+use lemo_fit::objective::{Targets, energy};
 use lemo_fit::optim::Adam;
 use lemo_fit::temporal::TemporalStage;
 use lemo_fit::{AssetPaths, Preset, Problem};
@@ -73,6 +73,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         &problem,
         &init,
         &[("stage2", &weights, None)],
+        reference::Extras::default(),
         &lemo.join("smooth_prior"),
         &assets.smooth_stats,
         &case,
@@ -88,7 +89,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 t0 = Instant::now();
             }
             Adam::zero_grad(&named);
-            let e = energy(&problem, &p, &problem.keypoints, &weights, None)?;
+            let e = energy(&problem, &p, &problem.keypoints, &weights, Targets::NONE)?;
             e.total.backward();
             for t in named.values() {
                 let g = t.grad();

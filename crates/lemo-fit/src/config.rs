@@ -141,6 +141,11 @@ pub struct Stage1Phase {
     pub face_keypoints: f64,
     pub penetration: f64,
     pub contact: f64,
+    /// PROX-D's scan-to-mesh and mesh-to-scan weights (frames with depth; 0 without).
+    #[serde(default)]
+    pub s2m: f64,
+    #[serde(default)]
+    pub m2s: f64,
     /// Whether the translation is free in this phase.
     pub optimize_translation: bool,
 }
@@ -155,24 +160,92 @@ pub enum Stage1Source {
     Import,
 }
 
+/// Where Stage 1 starts a frame's fit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stage1Start {
+    /// Every frame from scratch, as PROX-D: the mean pose at the frame's initial translation
+    /// (mean of its depth points, else the similar-triangles guess), the camera/orientation
+    /// initialisation, and the 180° retry on side views.
+    PerFrame,
+    /// Frame 0 as `per_frame`; every later frame from the previous frame's result (faster, and
+    /// the schedule may then be shorter).
+    PreviousFrame,
+}
+
 /// Stage 1: per-frame fitting.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Stage1Config {
     pub source: Stage1Source,
+    pub start: Stage1Start,
     pub optimizer: OptimizerConfig,
     /// GMoF robustness scale of the 2D term, pixels.
     pub rho_px: f64,
     /// Scene contact: robust scale (metres) and the normal-angle test (degrees).
     pub contact_rho_m: f64,
     pub contact_angle_deg: f64,
-    /// λ_depth of `λ²·(t_z − t0_z)²`: each frame's camera depth anchored to the recording's own
-    /// fit of that frame (PROX's `depth_loss_weight`, 1e2; the depth images' role, which PROX-D's
-    /// scan terms play). 0 turns it off; frames without a fit have no anchor.
-    pub depth_weight: f64,
+    /// GMoF scales of scan-to-mesh and mesh-to-scan, metres (PROX: 0.2, 0.5).
+    pub s2m_rho_m: f64,
+    pub m2s_rho_m: f64,
+    /// At most this many depth points per frame in the scan-to-mesh sum (an evenly strided
+    /// subsample, scaled to the full count; docs/fitting.md).
+    pub max_scan_points: usize,
+    /// The camera/orientation initialisation: λ_depth of `λ_depth²·(t_z − t0_z)²` (PROX's
+    /// `depth_loss_weight`, 1e2) and the shoulder distance below which a frame is a side view
+    /// and is fitted twice, the second time turned by 180° (PROX's `side_view_thsh`, 25 px).
+    pub init_depth_weight: f64,
+    pub side_view_threshold_px: f64,
+    /// λ of `λ²·(t_z − t_fit_z)²` pulling every phase's depth to the recording's own per-frame
+    /// fit (e.g. an imported PROX-D fit). Off (0) in the presets: a synthetic recording's fits
+    /// derive from its ground truth.
+    #[serde(default, alias = "depth_weight")]
+    pub fit_anchor_weight: f64,
     /// BODY_25 keypoints given weight 0 (the hand and face weights are per phase).
     pub ignore_body_keypoints: Vec<usize>,
+    /// The schedule for frames with depth (PROX-D: 7 phases with the depth terms).
     pub phases: Vec<Stage1Phase>,
+    /// With `start = "previous_frame"`, warm-started frames skip the phases before this index
+    /// (the early phases exist to bring a mean-pose start into shape). 0 runs them all.
+    #[serde(default)]
+    pub warm_start_phase: usize,
+    /// With `start = "previous_frame"`, the optimiser of warm-started frames (default:
+    /// `optimizer`); a warm start needs far fewer iterations than a start from the mean pose.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_optimizer: Option<OptimizerConfig>,
+    /// The schedule for frames without depth (PROX's RGB configuration); when empty, `phases`
+    /// without their depth terms.
+    #[serde(default)]
+    pub rgb_phases: Vec<Stage1Phase>,
+}
+
+impl Stage1Config {
+    /// The phases of a warm-started frame: the schedule from [`Stage1Config::warm_start_phase`].
+    pub fn warm_schedule(&self, depth: crate::scan::DepthAvailability) -> Vec<Stage1Phase> {
+        self.schedule(depth)
+            .into_iter()
+            .skip(self.warm_start_phase)
+            .collect()
+    }
+
+    /// The schedule of a frame with or without depth points.
+    pub fn schedule(&self, depth: crate::scan::DepthAvailability) -> Vec<Stage1Phase> {
+        match depth {
+            crate::scan::DepthAvailability::Present => self.phases.clone(),
+            crate::scan::DepthAvailability::Absent if !self.rgb_phases.is_empty() => {
+                self.rgb_phases.clone()
+            }
+            crate::scan::DepthAvailability::Absent => self
+                .phases
+                .iter()
+                .map(|p| Stage1Phase {
+                    s2m: 0.0,
+                    m2s: 0.0,
+                    ..p.clone()
+                })
+                .collect(),
+        }
+    }
 }
 
 /// Sliding windows of the temporal stages.
@@ -411,6 +484,8 @@ impl Stage1Phase {
             ("face_keypoints", p.face_keypoints),
             ("penetration", p.penetration),
             ("contact", p.contact),
+            ("s2m", p.s2m),
+            ("m2s", p.m2s),
             ("jaw[0]", p.jaw[0]),
             ("jaw[1]", p.jaw[1]),
             ("jaw[2]", p.jaw[2]),
@@ -424,6 +499,9 @@ impl Stage1Phase {
 impl Stage1Config {
     fn validate(&self) -> Result<()> {
         self.optimizer.validate("stage1.optimizer")?;
+        if let Some(o) = &self.warm_optimizer {
+            o.validate("stage1.warm_optimizer")?;
+        }
         positive("stage1.rho_px", self.rho_px)?;
         positive("stage1.contact_rho_m", self.contact_rho_m)?;
         in_range(
@@ -432,7 +510,12 @@ impl Stage1Config {
             0.0,
             180.0,
         )?;
-        non_negative("stage1.depth_weight", self.depth_weight)?;
+        positive("stage1.s2m_rho_m", self.s2m_rho_m)?;
+        positive("stage1.m2s_rho_m", self.m2s_rho_m)?;
+        at_least_one("stage1.max_scan_points", self.max_scan_points)?;
+        non_negative("stage1.init_depth_weight", self.init_depth_weight)?;
+        non_negative("stage1.side_view_threshold_px", self.side_view_threshold_px)?;
+        non_negative("stage1.fit_anchor_weight", self.fit_anchor_weight)?;
         if let Some(bad) = self.ignore_body_keypoints.iter().find(|&&k| k >= 25) {
             return Err(config_err(
                 "stage1.ignore_body_keypoints",
@@ -447,6 +530,23 @@ impl Stage1Config {
         }
         for (i, p) in self.phases.iter().enumerate() {
             p.validate(&format!("stage1.phases[{i}]"))?;
+        }
+        for (i, p) in self.rgb_phases.iter().enumerate() {
+            p.validate(&format!("stage1.rgb_phases[{i}]"))?;
+        }
+        let shortest = if self.rgb_phases.is_empty() {
+            self.phases.len()
+        } else {
+            self.phases.len().min(self.rgb_phases.len())
+        };
+        if self.source == Stage1Source::Fit && self.warm_start_phase >= shortest {
+            return Err(config_err(
+                "stage1.warm_start_phase",
+                &format!(
+                    "{} leaves no phase for warm-started frames (the schedules have {shortest})",
+                    self.warm_start_phase
+                ),
+            ));
         }
         Ok(())
     }

@@ -27,6 +27,9 @@ pub enum FitError {
     Io(#[from] lemo_io::IoError),
     #[error(transparent)]
     Eval(#[from] lemo_eval::EvalError),
+    /// The visibility z-buffer (a body with non-finite vertices, a bad camera).
+    #[error("rendering: {0}")]
+    Render(#[from] lemo_render::RenderError),
     /// A result file could not be serialised.
     #[error("{path}: {message}")]
     Json { path: PathBuf, message: String },

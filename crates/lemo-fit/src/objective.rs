@@ -6,14 +6,14 @@
 //! terms' weights are not squared. Bodies live in the camera frame; the scene and motion terms
 //! see them mapped to the (z-up) world with cam2world.
 
-use lemo_body::BodyParams;
 use lemo_scene::losses::{self, ContactConfig, FootContactConfig, FrictionConfig};
 use lemo_scene::prox::openpose::NUM_KEYPOINTS;
 use tch::{Kind, Tensor};
 
-use crate::error::Result;
+use crate::error::{FitError, Result};
 use crate::params::MotionParams;
 use crate::problem::Problem;
+use crate::scan::{DepthWeights, FrameScan, Visibility, mesh_to_scan, scan_to_mesh};
 
 /// Elbow (y) and knee (x) components of the 63-d body pose and their signs (PROX's bending prior).
 pub const BEND_INDEX: [i64; 4] = [52, 55, 9, 12];
@@ -44,6 +44,8 @@ pub struct Weights {
     pub penetration: f64,
     /// PROX's contact term (Stage 1).
     pub contact: Option<ContactConfig>,
+    /// PROX-D's scan-to-mesh and mesh-to-scan terms (Stage 1, frames with depth).
+    pub depth: Option<DepthWeights>,
     pub friction: Option<FrictionConfig>,
     pub smooth: f64,
     /// Stage 3: L1 pull of occluded markers and the contact-aware foot term.
@@ -64,6 +66,23 @@ pub struct InfillTargets {
     pub contacts: Tensor,
 }
 
+/// What some terms compare the body with besides the keypoints.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Targets<'a> {
+    /// Stage 3's infilled markers and contacts.
+    pub infill: Option<&'a InfillTargets>,
+    /// Stage 1: the frame's depth points and the body's visible vertices.
+    pub scan: Option<(&'a FrameScan, &'a Visibility)>,
+}
+
+impl Targets<'_> {
+    /// Nothing besides the keypoints.
+    pub const NONE: Targets<'static> = Targets {
+        infill: None,
+        scan: None,
+    };
+}
+
 /// A posed batch.
 #[derive(Debug)]
 pub struct Posed {
@@ -80,18 +99,10 @@ pub struct Posed {
 /// Poses the body for `p` (betas as given per frame).
 pub fn pose(problem: &Problem, p: &MotionParams) -> Result<Posed> {
     let body_pose = p.body_pose(problem.pose_prior.as_ref())?;
-    let out = problem.body.model.forward(&BodyParams {
-        betas: Some(p.betas.shallow_clone()),
-        expression: Some(p.expression.shallow_clone()),
-        global_orient: Some(p.global_orient.shallow_clone()),
-        body_pose: Some(body_pose.shallow_clone()),
-        jaw_pose: Some(p.jaw_pose.shallow_clone()),
-        leye_pose: Some(p.leye_pose.shallow_clone()),
-        reye_pose: Some(p.reye_pose.shallow_clone()),
-        left_hand_pose: Some(p.left_hand_pose.shallow_clone()),
-        right_hand_pose: Some(p.right_hand_pose.shallow_clone()),
-        transl: Some(p.transl.shallow_clone()),
-    })?;
+    let out = problem
+        .body
+        .model
+        .forward(&p.body_params(body_pose.shallow_clone()))?;
     let vertices_world = problem.cam2world.apply_tensor(&out.vertices)?;
     let joints_world = problem.cam2world.apply_tensor(&out.joints)?;
     Ok(Posed {
@@ -130,10 +141,10 @@ pub fn energy(
     p: &MotionParams,
     keypoints: &Tensor,
     w: &Weights,
-    infill: Option<&InfillTargets>,
+    targets: Targets<'_>,
 ) -> Result<Energy> {
     let posed = pose(problem, p)?;
-    energy_posed(problem, p, &posed, keypoints, w, infill)
+    energy_posed(problem, p, &posed, keypoints, w, targets)
 }
 
 /// The named terms of one evaluation, in the order they are summed.
@@ -309,15 +320,42 @@ fn infill_terms(
     Ok(())
 }
 
-/// [`energy`] for an already posed batch: the 2D term, the priors, the scene terms, `E_smooth`
-/// and Stage 3's infilling terms, summed in that order.
+/// PROX-D's depth terms of a single frame.
+fn depth_terms(
+    posed: &Posed,
+    w: &Weights,
+    scan: Option<(&FrameScan, &Visibility)>,
+    t_n: i64,
+    terms: &mut Terms,
+) -> Result<()> {
+    let (Some(dw), Some((scan, vis))) = (&w.depth, scan) else {
+        return Ok(());
+    };
+    if t_n != 1 {
+        return Err(FitError::Config {
+            field: "depth terms".into(),
+            message: format!("the depth terms fit one frame at a time, got {t_n}"),
+        });
+    }
+    let vertices = posed.vertices.select(0, 0);
+    if let Some(e) = scan_to_mesh(&vertices, scan, vis, dw)? {
+        terms.push(("scan_to_mesh", e));
+    }
+    if let Some(e) = mesh_to_scan(&vertices, scan, vis, dw)? {
+        terms.push(("mesh_to_scan", e));
+    }
+    Ok(())
+}
+
+/// [`energy`] for an already posed batch: the 2D term, the priors, the depth terms, the scene
+/// terms, `E_smooth` and Stage 3's infilling terms, summed in that order.
 pub fn energy_posed(
     problem: &Problem,
     p: &MotionParams,
     posed: &Posed,
     keypoints: &Tensor,
     w: &Weights,
-    infill: Option<&InfillTargets>,
+    targets: Targets<'_>,
 ) -> Result<Energy> {
     let dev = problem.device;
     let t_n = p.frames() as i64;
@@ -326,6 +364,7 @@ pub fn energy_posed(
         terms.push(("data_2d", e));
     }
     prior_terms(p, posed, w, dev, &mut terms);
+    depth_terms(posed, w, targets.scan, t_n, &mut terms)?;
     scene_terms(problem, posed, w, t_n, &mut terms)?;
     if w.smooth > 0.0 {
         let markers = posed
@@ -336,7 +375,7 @@ pub fn energy_posed(
             problem.smooth.energy(&markers, &posed.joints_world)? * w.smooth,
         ));
     }
-    if let Some(inf) = infill {
+    if let Some(inf) = targets.infill {
         infill_terms(problem, posed, w, inf, t_n, &mut terms)?;
     }
     let mut total = Tensor::zeros([0i64; 0], (Kind::Float, dev));

@@ -231,6 +231,23 @@ impl MotionParams {
         })
     }
 
+    /// The body model's inputs for these parameters with the axis-angle `body_pose` (per-frame
+    /// betas as stored).
+    pub fn body_params(&self, body_pose: Tensor) -> lemo_body::BodyParams {
+        lemo_body::BodyParams {
+            betas: Some(self.betas.shallow_clone()),
+            expression: Some(self.expression.shallow_clone()),
+            global_orient: Some(self.global_orient.shallow_clone()),
+            body_pose: Some(body_pose),
+            jaw_pose: Some(self.jaw_pose.shallow_clone()),
+            leye_pose: Some(self.leye_pose.shallow_clone()),
+            reye_pose: Some(self.reye_pose.shallow_clone()),
+            left_hand_pose: Some(self.left_hand_pose.shallow_clone()),
+            right_hand_pose: Some(self.right_hand_pose.shallow_clone()),
+            transl: Some(self.transl.shallow_clone()),
+        }
+    }
+
     /// The axis-angle body pose `[T, 63]` (decoded through the pose prior for a latent).
     pub fn body_pose(&self, prior: Option<&PosePrior>) -> Result<Tensor> {
         match (self.pose_param, prior) {
@@ -290,6 +307,42 @@ impl MotionParams {
             }),
         );
         Ok(())
+    }
+
+    /// Reads a `params.npz` that [`MotionParams::add_to`] wrote, taking the frame count and the
+    /// widths from the file (every array `[T, k]` with the same `T`).
+    pub fn load(path: &Path, device: Device) -> Result<MotionParams> {
+        let npz = Npz::open(path)?;
+        let mut widths = Vec::with_capacity(PARAM_NAMES.len());
+        let mut frames = None;
+        for name in PARAM_NAMES {
+            let shape = npz.check_shape(name, &[Dim::Any, Dim::Any])?.shape.clone();
+            let [t, k] = shape[..] else {
+                return Err(input_err(
+                    path,
+                    format!("`{name}` has shape {shape:?}, expected [T, k]"),
+                ));
+            };
+            if frames.is_some_and(|f| f != t) {
+                return Err(input_err(
+                    path,
+                    format!("`{name}` has {t} frames, `transl` {}", frames.unwrap_or(0)),
+                ));
+            }
+            frames = Some(t);
+            widths.push(k);
+        }
+        let frames = frames.unwrap_or(0);
+        let kind = if npz.string("pose_param")? == "latent" {
+            PoseParam::Latent
+        } else {
+            PoseParam::AxisAngle
+        };
+        let like = Self::from_tensors(
+            kind,
+            std::array::from_fn(|i| Tensor::zeros([1, widths[i] as i64], (Kind::Float, device))),
+        );
+        Self::read(&npz, path, &like, frames, device)
     }
 
     /// Reads what [`MotionParams::add_to`] wrote; `like` gives the expected widths.

@@ -145,13 +145,20 @@ fn temporal_stage(cfg: &FitConfig, stage: Stage) -> TemporalStage {
     }
 }
 
-/// What a stage's result depends on.
+/// What a stage's result depends on (Stage 3 also on the marker masks).
 fn signature(
     problem: &Problem,
     stage: Stage,
     stage_cfg: &str,
     start: &MotionParams,
 ) -> Result<String> {
+    let mask = match (stage, problem.marker_mask()) {
+        (Stage::Three, (Some(m), source)) => {
+            let bytes: Vec<u8> = m.visible.iter().map(|&v| u8::from(v)).collect();
+            serde_json::json!({"source": source, "fnv1a64": crate::output::fnv1a64(&bytes)})
+        }
+        _ => serde_json::Value::Null,
+    };
     Ok(serde_json::json!({
         "stage": stage.number(),
         "recording": problem.recording_dir.display().to_string(),
@@ -159,8 +166,36 @@ fn signature(
         "model": problem.body.model.path().display().to_string(),
         "config": stage_cfg,
         "start": params_checksum(start)?,
+        "mask": mask,
     })
     .to_string())
+}
+
+/// Before Stage 3 on a recording without marker masks: computes them from Stage 1 by LEMO's
+/// rule, writes them to `stage1/mask_markers.npy` and lets Stage 3 use them.
+fn ensure_masks(run: &Run<'_>) -> Result<()> {
+    let problem = run.problem;
+    if problem.marker_mask().0.is_some() {
+        return Ok(());
+    }
+    let s1 = run.previous(Stage::One)?;
+    let mask = crate::masks::marker_masks(
+        &problem.rec,
+        &problem.body,
+        problem.pose_prior.as_ref(),
+        &s1,
+    )?;
+    let path = stage_dir(&run.opts.out, Stage::One).join("mask_markers.npy");
+    mask.save(&path)?;
+    let frames = mask.occluded_frames().iter().filter(|o| **o).count();
+    tracing::info!(
+        "{}: no marker masks in the recording; computed them from Stage 1 ({frames} of {} frames with an occluded marker), written to {}",
+        problem.recording_dir.display(),
+        mask.frames,
+        path.display()
+    );
+    problem.set_computed_mask(mask);
+    Ok(())
 }
 
 fn stage_config_text(cfg: &FitConfig, stage: Stage) -> String {
@@ -308,6 +343,9 @@ pub fn run(
     for stage in stages {
         let dir = stage_dir(&opts.out, stage);
         let start = run.start(stage)?;
+        if stage == Stage::Three {
+            ensure_masks(&run)?;
+        }
         let sig = signature(problem, stage, &stage_config_text(cfg, stage), &start)?;
         if opts.resume
             && let Some(r) = reuse(problem, stage, &dir, &sig, &start)?

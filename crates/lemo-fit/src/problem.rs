@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use lemo_body::{BodyModel, LoadOptions, MarkerSet};
+use lemo_body::{BodyModel, LoadOptions, MarkerMask, MarkerSet};
 use lemo_motion::repr::LocalMarkerStats;
 use lemo_prior::checkpoint::NamedTensors;
 use lemo_prior::energy::SmoothEnergy;
@@ -18,6 +18,8 @@ use tch::nn::VarStore;
 use tch::{Device, Kind, Tensor};
 
 use crate::error::{Result, input_err};
+use crate::masks::MaskSource;
+use crate::scan::FrameScan;
 
 /// Where the body assets and the priors are.
 #[derive(Clone, Debug)]
@@ -38,6 +40,26 @@ pub struct AssetPaths {
     /// Infilling prior weights and statistics (Stage 3).
     pub infill_weights: Option<PathBuf>,
     pub infill_stats: Option<PathBuf>,
+}
+
+impl AssetPaths {
+    /// The paths a tool that only poses bodies needs (the model, its assets, the pose prior);
+    /// the motion priors are left empty, so [`Problem::load`] cannot use them.
+    pub fn body_only(
+        model: PathBuf,
+        body_assets: PathBuf,
+        pose_prior: Option<PathBuf>,
+    ) -> AssetPaths {
+        AssetPaths {
+            model,
+            body_assets,
+            smooth_weights: Vec::new(),
+            smooth_stats: PathBuf::new(),
+            pose_prior,
+            infill_weights: None,
+            infill_stats: None,
+        }
+    }
 }
 
 /// A frozen pose prior.
@@ -91,6 +113,37 @@ pub struct BodyAssets {
     pub foot_parts: Vec<Tensor>,
     /// Which of the 118 OpenPose slots the model can fill.
     pub keypoint_valid: [bool; NUM_KEYPOINTS],
+    /// The model's triangles (for the visibility z-buffer).
+    pub faces: Vec<[u32; 3]>,
+    /// Per vertex: in the head set (`body_segments/body_mask.json`), which mesh-to-scan leaves
+    /// out; all false when the assets have no such file.
+    pub head: Vec<bool>,
+}
+
+/// The model's faces as vertex-index triples.
+fn face_triples(model: &BodyModel) -> Result<Vec<[u32; 3]>> {
+    let flat = Vec::<i64>::try_from(&model.faces().to_device(Device::Cpu).reshape([-1]))?;
+    Ok(flat
+        .chunks_exact(3)
+        .map(|c| [c[0] as u32, c[1] as u32, c[2] as u32])
+        .collect())
+}
+
+/// The head set of the body assets, as a per-vertex mask.
+fn head_mask(body_assets: &Path, num_vertices: usize) -> Result<Vec<bool>> {
+    let path = body_assets.join("body_segments/body_mask.json");
+    let mut head = vec![false; num_vertices];
+    if !path.exists() {
+        tracing::warn!(
+            "{}: no head set; mesh-to-scan uses every visible vertex",
+            path.display()
+        );
+        return Ok(head);
+    }
+    for v in lemo_scene::segments::load_vertex_list(&path, num_vertices)? {
+        head[v as usize] = true;
+    }
+    Ok(head)
 }
 
 impl BodyAssets {
@@ -129,6 +182,8 @@ impl BodyAssets {
             nv,
         )?;
         Ok(BodyAssets {
+            faces: face_triples(&model)?,
+            head: head_mask(&paths.body_assets, nv)?,
             hand_dim: model.hand_pose_dim(),
             markers81: ids(&m81.vertex_ids, device),
             markers67: ids(&m67.vertex_ids, device),
@@ -177,6 +232,8 @@ pub struct Problem {
     pub mapper: JointMapper,
     pub device: Device,
     contact_scene: std::sync::OnceLock<ContactScene>,
+    /// Marker masks computed from Stage 1 when the recording has none (set once).
+    computed_mask: std::sync::OnceLock<MarkerMask>,
 }
 
 fn ids(v: &[i64], device: Device) -> Tensor {
@@ -289,6 +346,7 @@ impl Problem {
             mapper: JointMapper::default(),
             device,
             contact_scene: std::sync::OnceLock::new(),
+            computed_mask: std::sync::OnceLock::new(),
             rec,
         })
     }
@@ -303,10 +361,37 @@ impl Problem {
         Ok(self.contact_scene.get_or_init(|| s))
     }
 
+    /// Frame `t`'s person depth points (colour-camera frame) for the depth terms, at most
+    /// `max_points` of them in the scan-to-mesh sum; `None` when the frame has no depth image or
+    /// no person pixel.
+    pub fn frame_scan(&self, t: usize, max_points: usize) -> Result<Option<FrameScan>> {
+        let Some(scan) = self.rec.scan(t)? else {
+            return Ok(None);
+        };
+        Ok(FrameScan::new(&scan.points_cam, max_points, self.device))
+    }
+
+    /// The marker masks Stage 3 uses: the recording's, else those computed from Stage 1.
+    pub fn marker_mask(&self) -> (Option<&MarkerMask>, MaskSource) {
+        match (&self.rec.marker_mask, self.computed_mask.get()) {
+            (Some(m), _) => (Some(m), MaskSource::Recording),
+            (None, Some(m)) => (Some(m), MaskSource::Stage1),
+            (None, None) => (None, MaskSource::None),
+        }
+    }
+
+    /// Uses `mask` (computed from Stage 1) for a recording without masks; ignored when the
+    /// recording has its own or one was set already.
+    pub fn set_computed_mask(&self, mask: MarkerMask) {
+        if self.rec.marker_mask.is_none() {
+            let _ = self.computed_mask.set(mask);
+        }
+    }
+
     /// Marker visibility of frames `start..start + len` as `[len, 67]` (true = visible); all
-    /// visible when the recording has no mask.
+    /// visible when there is no mask ([`Problem::marker_mask`]).
     pub fn visibility(&self, start: usize, len: usize) -> Vec<bool> {
-        match &self.rec.marker_mask {
+        match self.marker_mask().0 {
             Some(m) => (start..start + len)
                 .flat_map(|t| (0..67).map(move |k| (t, k)))
                 .map(|(t, k)| m.is_visible(t, k))

@@ -141,10 +141,18 @@ fn finish(
         })?;
     }
     let seconds = started.elapsed().as_secs_f64();
-    report::write_metadata(&f.out, &f.recording, &f.config, &f.paths, &results, seconds)?;
+    let inputs = report::input_sources(&problem, &f.config);
+    report::write_metadata(
+        &f.out,
+        &f.recording,
+        &f.config,
+        &f.paths,
+        (&results, &inputs),
+        seconds,
+    )?;
     if let Some(g) = gt {
         report::write_metrics(&f.out, &f.recording, &rows)?;
-        report::write_report(&f.out, g, &rows, &results, contacts.as_deref())?;
+        report::write_report(&f.out, g, (&rows, &inputs), &results, contacts.as_deref())?;
     }
     Ok(FitOutcome {
         problem,

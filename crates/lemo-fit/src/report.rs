@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use lemo_eval::plot::{PlotSpec, Series, plot_lines};
-use lemo_eval::{GroundTruth, Metrics, pictures};
+use lemo_eval::{GroundTruth, Metrics, pictures, views};
 use serde::Serialize;
 use serde_json::json;
 
@@ -13,7 +13,78 @@ use crate::config::FitConfig;
 use crate::error::{FitError, Result};
 use crate::output::{file_checksum, write_csv};
 use crate::pipeline::{Stage, StageResult};
-use crate::problem::AssetPaths;
+use crate::problem::{AssetPaths, Problem};
+
+/// Where each input of a fit came from, as (input, source) lines: report.md's "Inputs" section
+/// and `inputs` in metadata.json. Ground truth is named as read by evaluation only.
+pub fn input_sources(problem: &Problem, cfg: &FitConfig) -> Vec<(String, String)> {
+    let rec = &problem.rec;
+    let l = &rec.layout;
+    let rel = |p: &Path| p.strip_prefix(&l.base).unwrap_or(p).display().to_string();
+    let observed = problem.observed.iter().filter(|o| **o).count();
+    let mut out = vec![(
+        "2D keypoints".to_string(),
+        format!(
+            "OpenPose JSON in `{}/`, a person in {observed} of {} frames",
+            rel(&l.keypoints_dir()),
+            problem.frames
+        ),
+    )];
+    out.push((
+        "camera and scene".into(),
+        format!(
+            "`{}`, `{}`, `{}`, `{}/`",
+            rel(&l.calibration()),
+            rel(&l.cam2world()),
+            rel(&l.scene_mesh()),
+            rel(&l.sdf_dir())
+        ),
+    ));
+    let depth = match &rec.depth {
+        Some(d) => format!(
+            "`{}/` and `{}/` with `{}`: person point clouds in {} of {} frames (Stage 1's scan-to-mesh, mesh-to-scan and initial translation)",
+            rel(&l.depth_dir()),
+            rel(&l.person_mask_dir()),
+            rel(&l.ir_calibration()),
+            d.available.iter().filter(|a| **a).count(),
+            problem.frames
+        ),
+        None => {
+            "none: Stage 1 ran PROX's RGB configuration (depth from the keypoints alone)".into()
+        }
+    };
+    out.push(("depth".into(), depth));
+    let fits = rec.fits.iter().filter(|f| f.is_some()).count();
+    let use_of_fits = match (fits, cfg.stage1.source) {
+        (0, _) => "none in the recording".to_string(),
+        (_, crate::config::Stage1Source::Import) => format!("{fits} frames, imported as Stage 1"),
+        (_, crate::config::Stage1Source::Fit) if cfg.stage1.fit_anchor_weight > 0.0 => format!(
+            "{fits} frames, used only as the depth pull of Stage 1 (fit_anchor_weight {})",
+            cfg.stage1.fit_anchor_weight
+        ),
+        _ => format!(
+            "{fits} frames in `{}/`, not used by the fit",
+            rel(&l.fits_dir())
+        ),
+    };
+    out.push(("initial per-frame fits".into(), use_of_fits));
+    let masks = match problem.marker_mask().1 {
+        crate::masks::MaskSource::Recording => format!("`{}`", rel(&l.mask_markers())),
+        crate::masks::MaskSource::Stage1 => {
+            "computed from the Stage 1 fit by LEMO's rule (`stage1/mask_markers.npy`)".into()
+        }
+        crate::masks::MaskSource::None => "none (every marker counted as visible)".into(),
+    };
+    out.push(("marker occlusion masks".into(), masks));
+    out.push((
+        "ground truth".into(),
+        format!(
+            "`{}`: read by the evaluation only, never by the fit",
+            rel(&l.ground_truth())
+        ),
+    ));
+    out
+}
 
 /// The metrics of one row of the fit's table (the initial fits or a stage).
 #[derive(Clone, Debug, Serialize)]
@@ -154,7 +225,7 @@ pub fn write_metadata(
     rec: &Path,
     cfg: &FitConfig,
     paths: &AssetPaths,
-    results: &[StageResult],
+    (results, inputs): (&[StageResult], &[(String, String)]),
     seconds: f64,
 ) -> Result<()> {
     let sum =
@@ -181,6 +252,7 @@ pub fn write_metadata(
         "weights": weights,
         "config": serde_json::to_value(cfg).map_err(|e| json_err(out, &e))?,
         "stages": stages,
+        "inputs": inputs.iter().map(|(k, v)| json!({"input": k, "source": v})).collect::<Vec<_>>(),
         "seconds": seconds,
     });
     write_json(&out.join("metadata.json"), &v)
@@ -223,7 +295,7 @@ pub fn metrics_markdown(rows: &[StageMetrics]) -> Result<String> {
 pub fn write_report(
     out: &Path,
     gt: &GroundTruth,
-    rows: &[StageMetrics],
+    (rows, inputs): (&[StageMetrics], &[(String, String)]),
     results: &[StageResult],
     contacts: Option<&[[bool; 4]]>,
 ) -> Result<()> {
@@ -236,7 +308,10 @@ pub fn write_report(
     );
     md.push_str("Metrics against the ground truth (MPJPE over the 22 body joints; \"occl.\" = frames with an occluded marker; PSKL of the body joints' accelerations against the ground truth's; 2DJE against the OpenPose keypoints; NonColl in the scene SDF):\n\n");
     md.push_str(&metrics_markdown(rows)?);
-    md.push('\n');
+    md.push_str("\n## Inputs\n\n| input | source |\n|---|---|\n");
+    for (k, v) in inputs {
+        md.push_str(&format!("| {k} | {v} |\n"));
+    }
     let images = write_pictures(out, gt, results, contacts)?;
     for (caption, file) in &images {
         md.push_str(&format!("\n## {caption}\n\n![{caption}]({file})\n"));
@@ -247,6 +322,112 @@ pub fn write_report(
     )?)
 }
 
+/// The rendered top view with the ground truth's and every stage's pelvis path.
+fn top_view_picture(
+    out: &Path,
+    gt: &GroundTruth,
+    stages: &[(String, lemo_eval::EvalMotion)],
+) -> Result<(String, String)> {
+    let mut tracks = vec![views::Track {
+        name: "ground truth",
+        joints_world: &gt.motion.joints,
+    }];
+    tracks.extend(stages.iter().map(|(name, m)| views::Track {
+        name,
+        joints_world: &m.joints,
+    }));
+    let drawn = views::top_view(&out.join("top_view.png"), &gt.recording, &tracks)?;
+    let legend = tracks.iter().map(|t| t.name).collect::<Vec<_>>().join(", ");
+    let caption = format!(
+        "Top view of the scene (grey by height, brighter is higher) and the pelvis paths, a dot at the first frame: {legend}{}",
+        if drawn.without_text {
+            " (no font: colours in this order)"
+        } else {
+            ""
+        }
+    );
+    Ok((caption, "top_view.png".into()))
+}
+
+/// Frames picked for the strip and the close-ups.
+const STRIP_FRAMES: usize = 5;
+const STRIP_CELL_WIDTH_PX: usize = 320;
+const CLOSE_UP_WIDTH_PX: usize = 720;
+
+/// The strip of frames per stage (ground truth on top) and, for three frames, the last stage's
+/// body beside the ground truth's, over the recording's image.
+fn body_pictures(
+    out: &Path,
+    gt: &GroundTruth,
+    stages: &[(String, lemo_eval::EvalMotion)],
+) -> Result<Vec<(String, String)>> {
+    let rec = &gt.recording;
+    let faces = gt.model.face_triples();
+    let mesh = |v, colour| views::BodyMesh {
+        vertices_world: v,
+        faces,
+        colour,
+    };
+    let Some(gt_vertices) = gt.motion.vertices.as_ref() else {
+        return Ok(Vec::new());
+    };
+    let mut rows = vec![(
+        "ground truth".to_string(),
+        mesh(gt_vertices, views::TRUTH_COLOUR),
+    )];
+    rows.extend(stages.iter().filter_map(|(name, m)| {
+        Some((name.clone(), mesh(m.vertices.as_ref()?, views::BODY_COLOUR)))
+    }));
+    let frames = views::spread_frames(rec.frames.len(), STRIP_FRAMES);
+    let mut backdrop = views::Backdrop::Plain;
+    let mut grid = Vec::new();
+    for (name, body) in &rows {
+        let mut row = Vec::new();
+        for &t in &frames {
+            let (image, b) = views::body_picture(rec, body, t, STRIP_CELL_WIDTH_PX)?;
+            backdrop = b;
+            row.push(views::Panel {
+                label: format!("{name}, frame {t}"),
+                image,
+            });
+        }
+        grid.push(row);
+    }
+    views::write_panels(&out.join("frames.png"), &grid)?;
+    let mut images = vec![(
+        format!(
+            "Frames {frames:?}, one row per stage (ground truth first), body {}",
+            backdrop.describe()
+        ),
+        "frames.png".to_string(),
+    )];
+    let (Some((last, fit)), Some((_, truth))) = (rows.last(), rows.first()) else {
+        return Ok(images);
+    };
+    if rows.len() < 2 {
+        return Ok(images);
+    }
+    for t in views::spread_frames(rec.frames.len(), 3) {
+        let mut row = Vec::new();
+        for (label, body) in [(last.as_str(), fit), ("ground truth", truth)] {
+            let (image, b) = views::body_picture(rec, body, t, CLOSE_UP_WIDTH_PX)?;
+            backdrop = b;
+            let label = format!("{label}, frame {t}");
+            row.push(views::Panel { label, image });
+        }
+        let file = format!("camera_frame{t:04}.png");
+        views::write_panels(&out.join(&file), &[row])?;
+        images.push((
+            format!(
+                "Frame {t}: {last} beside the ground truth, {}",
+                backdrop.describe()
+            ),
+            file,
+        ));
+    }
+    Ok(images)
+}
+
 /// The report's pictures: (caption, file relative to `out`).
 fn write_pictures(
     out: &Path,
@@ -254,9 +435,7 @@ fn write_pictures(
     results: &[StageResult],
     contacts: Option<&[[bool; 4]]>,
 ) -> Result<Vec<(String, String)>> {
-    let rec = &gt.recording;
-    let mut images = Vec::new();
-    let mut tracks = vec![("ground truth".to_string(), gt.motion.joints.clone())];
+    let mut stages = Vec::new();
     for r in results {
         let m = lemo_eval::EvalMotion::load(
             &r.dir.join("motion.npz"),
@@ -265,29 +444,10 @@ fn write_pictures(
                 ..Default::default()
             },
         )?;
-        tracks.push((r.stage.to_string(), m.joints));
+        stages.push((r.stage.to_string(), m));
     }
-    let named: Vec<(String, &lemo_eval::PointArray)> =
-        tracks.iter().map(|(n, j)| (n.clone(), j)).collect();
-    pictures::top_view(&out.join("top_view.png"), rec, &gt.motion.joints, &named)?;
-    images.push((
-        "Top view of the scene and the pelvis trajectories".into(),
-        "top_view.png".into(),
-    ));
-    if let (Some(last), Some((label, joints))) = (results.last(), tracks.last()) {
-        for f in pictures::sample_frames(rec.frames.len()) {
-            let file = format!("camera_frame{f:04}.png");
-            if pictures::camera_view(&out.join(&file), rec, joints, f, label)? {
-                images.push((
-                    format!(
-                        "Frame {f}: OpenPose keypoints and the {label} body joints, camera view",
-                        label = last.stage.to_string().replace(' ', "-")
-                    ),
-                    file,
-                ));
-            }
-        }
-    }
+    let mut images = vec![top_view_picture(out, gt, &stages)?];
+    images.extend(body_pictures(out, gt, &stages)?);
     if let Some(c) = contacts {
         pictures::contact_timeline(&out.join("contacts.png"), c)?;
         images.push((

@@ -60,6 +60,7 @@ impl TemporalStage {
             bend: w.bend,
             penetration: w.penetration,
             contact: None,
+            depth: None,
             friction: Some(SceneFriction {
                 normal_weight: w.friction_normal,
                 tangent_weight: w.friction_tangent,
@@ -321,7 +322,11 @@ fn fit_window(
     let mut terms: Vec<String> = Vec::new();
     let mut rows = Vec::with_capacity(*iterations);
     let mut eval = |_it: usize| -> Result<f64> {
-        let e = objective::energy(problem, &p, &kp, weights, targets.as_ref())?;
+        let t = objective::Targets {
+            infill: targets.as_ref(),
+            scan: None,
+        };
+        let e = objective::energy(problem, &p, &kp, weights, t)?;
         let total = e.total.double_value(&[]);
         if !total.is_finite() {
             return Ok(total);
@@ -418,6 +423,16 @@ pub fn run(
         };
         cur.assign(win.start, &params);
         logs.push(log);
+    }
+    let infilled = logs
+        .iter()
+        .any(|l| l.terms.iter().any(|t| t.starts_with("infill_")));
+    if stage.infill.is_some() && !infilled {
+        tracing::warn!(
+            "{}: no window has an occluded marker (mask: {:?}), so the infilling prior had nothing to do",
+            stage.name,
+            problem.marker_mask().1
+        );
     }
     Ok((cur, logs))
 }

@@ -9,6 +9,8 @@ pub struct KdTree {
     points: Vec<DVec3>,
     /// Original index of each point in tree order.
     ids: Vec<u32>,
+    /// Tree position of each original index.
+    positions: Vec<u32>,
 }
 
 impl KdTree {
@@ -27,9 +29,14 @@ impl KdTree {
             rec(&mut hi[1..], depth + 1);
         }
         rec(&mut items, 0);
+        let mut positions = vec![0u32; items.len()];
+        for (k, x) in items.iter().enumerate() {
+            positions[x.1 as usize] = k as u32;
+        }
         KdTree {
             points: items.iter().map(|x| x.0).collect(),
             ids: items.iter().map(|x| x.1).collect(),
+            positions,
         }
     }
 
@@ -47,6 +54,19 @@ impl KdTree {
             return None;
         }
         let mut best = (usize::MAX, f64::INFINITY);
+        self.search(q, 0, self.points.len(), 0, &mut best);
+        Some((self.ids[best.0] as usize, best.1))
+    }
+
+    /// [`KdTree::nearest`] started from a guess: the original index `hint` (e.g. the answer for
+    /// a nearby query) bounds the search, which then prunes far more. The result is exact; an
+    /// out-of-range hint is ignored.
+    pub fn nearest_with_hint(&self, q: DVec3, hint: usize) -> Option<(usize, f64)> {
+        let Some(&pos) = self.positions.get(hint) else {
+            return self.nearest(q);
+        };
+        let pos = pos as usize;
+        let mut best = (pos, (self.points[pos] - q).length_squared());
         self.search(q, 0, self.points.len(), 0, &mut best);
         Some((self.ids[best.0] as usize, best.1))
     }
@@ -75,5 +95,43 @@ impl KdTree {
         if diff * diff < best.1 {
             self.search(q, far.0, far.1, depth + 1, best);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A small deterministic point cloud (a linear congruential generator).
+    fn cloud(n: usize, seed: u64) -> Vec<DVec3> {
+        let mut s = seed;
+        let mut next = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        (0..n).map(|_| DVec3::new(next(), next(), next())).collect()
+    }
+
+    #[test]
+    fn nearest_and_hinted_nearest_equal_brute_force() {
+        let points = cloud(500, 1);
+        let tree = KdTree::build(&points);
+        for (k, q) in cloud(200, 2).into_iter().enumerate() {
+            let want = points
+                .iter()
+                .map(|p| (*p - q).length_squared())
+                .fold(f64::INFINITY, f64::min);
+            let (i, d) = tree.nearest(q).unwrap();
+            assert_eq!(d, want);
+            assert_eq!((points[i] - q).length_squared(), want);
+            for hint in [0, k, 499, 10_000] {
+                let (j, e) = tree.nearest_with_hint(q, hint).unwrap();
+                assert_eq!(e, want, "hint {hint}");
+                assert_eq!((points[j] - q).length_squared(), want);
+            }
+        }
+        assert!(KdTree::build(&[]).nearest(DVec3::ZERO).is_none());
     }
 }

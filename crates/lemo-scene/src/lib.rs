@@ -86,6 +86,10 @@ pub enum SceneError {
     },
     #[error("torch: {0}")]
     Torch(#[from] tch::TchError),
+    #[error(transparent)]
+    Render(#[from] lemo_render::RenderError),
+    #[error("{path}: {message}")]
+    Image { path: PathBuf, message: String },
 }
 
 pub type Result<T, E = SceneError> = std::result::Result<T, E>;

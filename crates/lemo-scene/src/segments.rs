@@ -80,6 +80,36 @@ pub fn load_segment(path: &Path, num_vertices: usize) -> Result<Vec<i64>> {
     Ok(ids)
 }
 
+/// Reads a vertex list (sorted, unique) checked against `num_vertices`: a plain JSON list of ids,
+/// as LEMO's `body_segments/body_mask.json` (the head), or a segment file with `verts_ind`.
+pub fn load_vertex_list(path: &Path, num_vertices: usize) -> Result<Vec<i64>> {
+    let json = crate::read_json(path)?;
+    if json.get("verts_ind").is_some() {
+        return load_segment(path, num_vertices);
+    }
+    let field = |m: String| SceneError::Field {
+        path: path.to_path_buf(),
+        field: "(vertex list)".into(),
+        message: m,
+    };
+    let arr = json.as_array().ok_or_else(|| {
+        field("expected a list of vertex ids or an object with `verts_ind`".into())
+    })?;
+    let mut ids = Vec::with_capacity(arr.len());
+    for v in arr {
+        let i = v
+            .as_i64()
+            .ok_or_else(|| field(format!("not an integer: {v}")))?;
+        if i < 0 || i as usize >= num_vertices {
+            return Err(field(format!("vertex id {i} outside 0..{num_vertices}")));
+        }
+        ids.push(i);
+    }
+    ids.sort_unstable();
+    ids.dedup();
+    Ok(ids)
+}
+
 fn union(dir: &Path, parts: &[&str], num_vertices: usize, require_all: bool) -> Result<Vec<i64>> {
     let mut all = Vec::new();
     for p in parts {

@@ -3,22 +3,33 @@
 //! truth that only evaluation reads.
 //!
 //! What [`synthesize`] writes under `<out>` (see `lemo_scene::prox::recording` for the layout):
-//! * `recordings/<rec>/` (no images), `calibration/Color.json` (PROX intrinsics),
-//!   `cam2world/<Scene>.json` (a camera looking at the motion from −y, 1.4 m above the floor);
+//! * `calibration/IR.json` and `Color.json` (the synthetic Kinect of [`kinect`]: colour camera
+//!   with the PROX intrinsics, IR camera 52 mm beside it), `cam2world/<Scene>.json` (the colour
+//!   camera looking at the motion from −y, 1.4 m above the floor);
+//! * per frame, `recordings/<rec>/Depth/<stem>.png` (body and scene rendered in the IR camera,
+//!   with the Kinect-like noise of [`depth_noise`] unless [`DepthNoise::Off`]),
+//!   `BodyIndexColor/<stem>.png` (0 where the body is the front-most surface in the colour
+//!   camera) and, with [`ColorImages::Shaded`], `Color/<stem>.png` (shaded scene and body); all
+//!   three mirrored as PROX stores them;
 //! * `scenes/<Scene>.ply` (binary) and `scenes_sdf/<Scene>.json` + `<Scene>_sdf.npy`;
 //! * `keypoints/<rec>/<stem>_keypoints.json`: the model joints mapped to OpenPose, projected, plus
 //!   Gaussian pixel noise. A keypoint gets confidence 0 (and position 0) when its joint is behind
-//!   the camera, projects outside the image, is hidden by the scene (the ray from the camera
-//!   centre hits the scene mesh more than `occlusion_margin_m` in front of it; PROX's rule on
-//!   rendered depth), when the model has no such joint, or by a random dropout. Whole frames drop
-//!   out too (no file, or a file with no person);
-//! * `PROXD/<rec>/results/<stem>/000.npz`: noisy initial per-frame fits in the *camera* frame
-//!   (translation, orientation, body pose and betas perturbed; hands as full 45-d axis-angle);
-//! * `mask_markers/<rec>/mask_markers.npy` `[T, M]` (1 = visible) with the same occlusion test on
-//!   the marker vertices (markers outside the image count as visible, as in PROX's script);
+//!   the camera, projects outside the image, is hidden by the scene (LEMO's rule,
+//!   `lemo_scene::prox::occlusion`: the scene rendered alone in the colour camera lies more than
+//!   `occlusion_margin_m` in front of the joint at its pixel), when the model has no such joint,
+//!   or by a random dropout. Whole frames drop out too (no file, or a file with no person);
+//! * with [`InitialFits::Noisy`], `PROXD/<rec>/results/<stem>/000.npz`: noisy initial per-frame
+//!   fits in the *camera* frame (translation, orientation, body pose and betas perturbed; hands
+//!   as full 45-d axis-angle);
+//! * `mask_markers/<rec>/mask_markers.npy` `[T, M]` (1 = visible) by LEMO's occlusion rule on the
+//!   rendered scene depth (`lemo_scene::prox::occlusion`; markers outside the image count as
+//!   visible, as in PROX's script);
 //! * `ground_truth/<rec>/motion.npz`: the motion at the recording's frame rate (AMASS SMPL-X G,
 //!   world frame) plus `transl_cam`/`global_orient_cam`, `keypoints_gt` `[T,118,3]` (noise-free
 //!   pixels, visibility as confidence) and `source_frame`.
+//!
+//! An output folder that already holds the recording is refused unless [`Overwrite::Replace`],
+//! which first removes that recording's files (so no stale frames of an earlier run remain).
 //!
 //! The motion is read by `lemo_motion::amass` (any flavour it reads, z-up) and brought to `fps`
 //! by `lemo_motion::clips::to_fps` (sub-sampling, or slerp resampling for other rates).
@@ -35,6 +46,8 @@
 //! );
 //! opts.max_frames = Some(4);
 //! opts.sdf_dim = 16;
+//! opts.initial_fits = lemo_synth::InitialFits::Noisy;
+//! opts.overwrite = lemo_synth::Overwrite::Replace;
 //! let rec = synthesize(&opts)?;
 //! assert_eq!(rec.frames.len(), 4);
 //! println!("{} frames in {}", rec.frames.len(), rec.layout.recording_dir().display());
@@ -47,16 +60,21 @@ use std::path::PathBuf;
 use lemo_body::MarkerMask;
 use lemo_scene::prox::camera::{CamToWorld, Intrinsics};
 use lemo_scene::prox::fits::ProxFit;
+use lemo_scene::prox::kinect::KinectCalibration;
 use lemo_scene::prox::openpose::KeypointFrame;
 use lemo_scene::prox::recording::ProxLayout;
 use lemo_scene::scenes::SCENE_NAMES;
 use lemo_scene::{SdfGrid, TriMesh};
 
+pub mod depth_noise;
 mod fits;
+pub mod kinect;
 mod observe;
 mod posed;
 mod stage;
 mod write;
+
+pub use depth_noise::DepthNoise;
 
 /// Errors of synthesis: those of the crates it uses, and bad options.
 #[derive(Debug, thiserror::Error)]
@@ -71,8 +89,15 @@ pub enum SynthError {
     Scene(#[from] lemo_scene::SceneError),
     #[error("torch: {0}")]
     Torch(#[from] tch::TchError),
+    #[error(transparent)]
+    Render(#[from] lemo_render::RenderError),
     #[error("{what}: {message}")]
     Invalid { what: String, message: String },
+    #[error(
+        "{path} already holds recording `{name}` (from an earlier run); pass --overwrite \
+         (Overwrite::Replace) to remove its files and write it anew"
+    )]
+    OutputExists { path: PathBuf, name: String },
 }
 
 pub type Result<T, E = SynthError> = std::result::Result<T, E>;
@@ -114,6 +139,35 @@ impl SceneSource {
     }
 }
 
+/// Whether [`synthesize`] writes noisy initial per-frame fits (`PROXD/.../000.npz`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum InitialFits {
+    /// None: a fitter starts from the keypoints (and depth).
+    #[default]
+    Off,
+    /// The ground truth perturbed by the `fit_noise_*` options, as PROX-D's would be.
+    Noisy,
+}
+
+/// Whether [`synthesize`] writes colour pictures (`Color/<stem>.png`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ColorImages {
+    #[default]
+    Off,
+    /// Scene and body shaded in the colour camera (`lemo_render::shade`).
+    Shaded,
+}
+
+/// What [`synthesize`] does when the output already holds the recording.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Overwrite {
+    /// Fail with [`SynthError::OutputExists`].
+    #[default]
+    Refuse,
+    /// Remove the recording's files first (shared files are rewritten).
+    Replace,
+}
+
 /// Options of [`synthesize`].
 #[derive(Clone, Debug)]
 pub struct SynthOptions {
@@ -136,7 +190,8 @@ pub struct SynthOptions {
     pub keypoint_dropout: f64,
     /// Probability that a whole frame has no detection.
     pub frame_dropout: f64,
-    /// Occluded when the scene is hit more than this in front of the point, metres (PROX: 0.1).
+    /// Occluded when the rendered scene lies more than this in front of the point at its pixel,
+    /// metres (PROX: 0.1).
     pub occlusion_margin_m: f64,
     /// Noise of the initial fits: translation (m), orientation and body pose (rad), betas.
     pub fit_noise_transl_m: f64,
@@ -145,6 +200,14 @@ pub struct SynthOptions {
     /// SDF grid samples per axis.
     pub sdf_dim: usize,
     pub threads: usize,
+    /// Noise of the depth images.
+    pub depth_noise: DepthNoise,
+    /// Whether to write initial per-frame fits.
+    pub initial_fits: InitialFits,
+    /// Whether to write colour pictures.
+    pub color_images: ColorImages,
+    /// What to do with an earlier run's files.
+    pub overwrite: Overwrite,
 }
 
 impl SynthOptions {
@@ -168,6 +231,10 @@ impl SynthOptions {
             fit_noise_betas: 0.1,
             sdf_dim: 128,
             threads: 2,
+            depth_noise: DepthNoise::Kinect,
+            initial_fits: InitialFits::Off,
+            color_images: ColorImages::Off,
+            overwrite: Overwrite::Refuse,
         }
     }
 
@@ -214,7 +281,10 @@ pub struct SynthRecording {
     pub frames: Vec<String>,
     pub intrinsics: Intrinsics,
     pub cam2world: CamToWorld,
+    /// `calibration/IR.json` and `Color.json`.
+    pub kinect: KinectCalibration,
     pub keypoints: Vec<KeypointFrame>,
+    /// The initial fits written (empty with [`InitialFits::Off`]).
     pub fits: Vec<ProxFit>,
     pub marker_mask: Option<MarkerMask>,
     pub scene_mesh: TriMesh,
@@ -223,6 +293,9 @@ pub struct SynthRecording {
     pub occluded_keypoint_fraction: f64,
     /// Fraction of frames with at least one occluded marker.
     pub frames_with_occluded_markers: f64,
+    /// Fraction of the body's depth pixels the noise model left missing (0 with
+    /// [`DepthNoise::Off`]).
+    pub body_depth_missing_fraction: f64,
 }
 
 /// Writes a synthetic recording; see the crate documentation.
@@ -231,32 +304,46 @@ pub fn synthesize(opts: &SynthOptions) -> Result<SynthRecording> {
     let model = posed::load_model(opts)?;
     let posed = posed::pose(opts, &model)?;
     let stage = stage::Stage::build(opts, &posed)?;
+    write::prepare_output(&stage.layout, opts.overwrite)?;
     let observed = observe::keypoints(opts, &posed, &stage)?;
     let mut rng = observed.rng;
-    let fits = fits::initial_fits(opts, &posed, &stage, &model, &mut rng);
+    let all_fits = fits::initial_fits(opts, &posed, &stage, &model, &mut rng);
     let marker_mask = observe::marker_mask(opts, &posed, &stage, &model)?;
     write::recording(
+        opts,
         &posed,
         &stage,
-        &fits,
+        &all_fits,
         &observed.keypoints,
         &observed.keypoints_gt,
         marker_mask.as_ref(),
     )?;
+    let mut kinect = kinect::KinectWriter::new(opts, &stage, model.face_triples())?;
+    for (stem, body) in stage.frames.iter().zip(&posed.vertices) {
+        kinect.write_frame(stem, body)?;
+    }
+    let body_depth_missing_fraction =
+        kinect.body_pixels_missing as f64 / kinect.body_pixels.max(1) as f64;
     let frames_with_occluded_markers = marker_mask.as_ref().map_or(0.0, |m| {
         m.occluded_frames().iter().filter(|o| **o).count() as f64 / m.frames as f64
     });
+    let fits = match opts.initial_fits {
+        InitialFits::Noisy => all_fits.fits,
+        InitialFits::Off => Vec::new(),
+    };
     Ok(SynthRecording {
         layout: stage.layout,
         frames: stage.frames,
         intrinsics: stage.intrinsics,
         cam2world: stage.cam2world,
+        kinect: stage.kinect,
         keypoints: observed.keypoints,
-        fits: fits.fits,
+        fits,
         marker_mask,
         scene_mesh: stage.mesh,
         sdf: stage.sdf,
         occluded_keypoint_fraction: observed.occluded_fraction,
         frames_with_occluded_markers,
+        body_depth_missing_fraction,
     })
 }

@@ -1,9 +1,10 @@
 //! Step 3: what the camera sees: OpenPose-style keypoints (noise, dropouts, scene occlusion) and
-//! the marker occlusion mask.
+//! the marker occlusion mask, both with LEMO's rule on the scene's rendered depth
+//! (`lemo_scene::prox::occlusion`).
 
-use glam::DVec3;
 use lemo_body::{BodyModel, MarkerMask, MarkerSet};
 use lemo_scene::prox::joint_map::JointMapper;
+use lemo_scene::prox::occlusion::{marker_mask as occlusion_mask, marker_visibility};
 use lemo_scene::prox::openpose::{KeypointFrame, Keypoints, NUM_KEYPOINTS};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -31,6 +32,9 @@ pub(crate) struct Observed {
     pub rng: ChaCha8Rng,
 }
 
+/// One frame's observed keypoints and their noise-free values (`[u, v, visible]` each).
+type FrameKeypoints = (Vec<[f64; 3]>, Vec<[f64; 3]>);
+
 /// One frame's observed and noise-free keypoints; counts (projected, hidden) into `counts`.
 fn frame_keypoints(
     opts: &SynthOptions,
@@ -38,18 +42,29 @@ fn frame_keypoints(
     mapped: &[Option<[f64; 3]>],
     rng: &mut ChaCha8Rng,
     counts: &mut (usize, usize),
-) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+) -> Result<FrameKeypoints> {
     let world2cam = stage.cam2world.inverse();
     let intr = &stage.intrinsics;
+    let cam: Vec<Option<[f64; 3]>> = mapped
+        .iter()
+        .map(|s| s.map(|p| world2cam.apply(p)))
+        .collect();
+    let flat: Vec<[f64; 3]> = cam.iter().map(|p| p.unwrap_or([0.0; 3])).collect();
+    let visible = marker_visibility(
+        &stage.scene_depth,
+        &stage.color_camera,
+        &flat,
+        opts.occlusion_margin_m,
+    )?;
     let mut pts = Vec::with_capacity(NUM_KEYPOINTS);
     let mut gts = Vec::with_capacity(NUM_KEYPOINTS);
-    for slot in mapped {
+    for (slot, &vis) in cam.iter().zip(&visible) {
         let (mut kp, mut gt) = ([0.0; 3], [0.0; 3]);
-        if let Some(pw) = slot
-            && let Some(uv) = intr.project(world2cam.apply(*pw))
+        if let Some(pc) = slot
+            && let Some(uv) = intr.project(*pc)
         {
             counts.0 += 1;
-            let occ = stage.hidden(DVec3::from_array(*pw), opts.occlusion_margin_m);
+            let occ = !vis;
             counts.1 += usize::from(occ);
             if intr.in_image(uv) && !occ {
                 gt = [uv[0], uv[1], 1.0];
@@ -67,7 +82,7 @@ fn frame_keypoints(
         pts.push(kp);
         gts.push(gt);
     }
-    (pts, gts)
+    Ok((pts, gts))
 }
 
 /// Keypoints of every frame, with whole-frame dropouts (half without a file, half with a file
@@ -84,7 +99,7 @@ pub(crate) fn keypoints(
     let mut counts = (0usize, 0usize);
     for joints in &posed.joints {
         let mapped = mapper.map_frame(joints);
-        let (pts, gts) = frame_keypoints(opts, stage, &mapped, &mut rng, &mut counts);
+        let (pts, gts) = frame_keypoints(opts, stage, &mapped, &mut rng, &mut counts)?;
         keypoints_gt.extend(gts.iter().flatten());
         if rng.random::<f64>() < opts.frame_dropout {
             let why = if rng.random::<bool>() {
@@ -110,9 +125,9 @@ pub(crate) fn keypoints(
     })
 }
 
-/// The marker occlusion mask (when `opts.markers` names a marker set): a marker is occluded when
-/// it projects into the image and the scene hides it (markers outside the image count as
-/// visible, as in PROX's script).
+/// The marker occlusion mask (when `opts.markers` names a marker set), by LEMO's rule
+/// (`lemo_scene::prox::occlusion::marker_mask`): markers outside the image count as visible, as
+/// in PROX's script.
 pub(crate) fn marker_mask(
     opts: &SynthOptions,
     posed: &PosedMotion,
@@ -124,20 +139,20 @@ pub(crate) fn marker_mask(
     };
     let set = MarkerSet::load(path, model.num_vertices())?;
     let world2cam = stage.cam2world.inverse();
-    let intr = &stage.intrinsics;
-    let mut visible = Vec::with_capacity(posed.frames() * set.len());
-    for f in &posed.vertices {
-        for &vid in &set.vertex_ids {
-            let pw = f[vid as usize];
-            let inside = intr
-                .project(world2cam.apply(pw))
-                .is_some_and(|uv| intr.in_image(uv));
-            visible.push(!(inside && stage.hidden(DVec3::from_array(pw), opts.occlusion_margin_m)));
-        }
-    }
-    Ok(Some(MarkerMask {
-        frames: posed.frames(),
-        markers: set.len(),
-        visible,
-    }))
+    let markers_cam: Vec<Vec<[f64; 3]>> = posed
+        .vertices
+        .iter()
+        .map(|f| {
+            set.vertex_ids
+                .iter()
+                .map(|&vid| world2cam.apply(f[vid as usize]))
+                .collect()
+        })
+        .collect();
+    Ok(Some(occlusion_mask(
+        &stage.scene_depth,
+        &stage.color_camera,
+        &markers_cam,
+        opts.occlusion_margin_m,
+    )?))
 }

@@ -1,12 +1,14 @@
-//! Step 2: the stage around the motion: the scene (mesh and SDF), the camera and the recording's
+//! Step 2: the stage around the motion: the scene (mesh and SDF), the Kinect (colour and IR
+//! cameras), the scene's depth in the colour camera (for the occlusion rule) and the recording's
 //! layout and frame names.
 
 use std::path::Path;
 
-use glam::DVec3;
-use lemo_scene::bvh::Bvh;
+use lemo_render::{DepthFrame, Pinhole};
 use lemo_scene::mesh_sdf::{MeshSdfOptions, mesh_sdf, padded_bounds};
 use lemo_scene::prox::camera::{CamToWorld, Intrinsics};
+use lemo_scene::prox::kinect::KinectCalibration;
+use lemo_scene::prox::occlusion::render_scene_depth;
 use lemo_scene::prox::recording::ProxLayout;
 use lemo_scene::scenes::{Layout, SyntheticScene};
 use lemo_scene::{SceneError, SdfGrid, TriMesh};
@@ -19,20 +21,23 @@ use crate::{Result, SceneSource, SynthOptions};
 pub(crate) struct Stage {
     pub layout: ProxLayout,
     pub frames: Vec<String>,
+    /// The colour (fitting) camera and its pose.
     pub intrinsics: Intrinsics,
     pub cam2world: CamToWorld,
+    /// The same camera for rendering.
+    pub color_camera: Pinhole,
+    /// `calibration/IR.json` and `Color.json`.
+    pub kinect: KinectCalibration,
+    /// The IR (depth) camera's pose: `x_world = R·x_ir + t`.
+    pub ir2world: CamToWorld,
     /// Exactly what the mesh file holds (float32 vertices).
     pub mesh: TriMesh,
-    pub bvh: Bvh,
     pub sdf: SdfGrid,
+    /// The scene alone rendered in the colour camera (the occlusion rule's depth).
+    pub scene_depth: DepthFrame,
 }
 
 impl Stage {
-    /// The camera centre in the world.
-    pub fn eye(&self) -> DVec3 {
-        DVec3::from_array(self.cam2world.camera_center())
-    }
-
     pub fn build(opts: &SynthOptions, posed: &PosedMotion) -> Result<Stage> {
         let area = activity_area(posed);
         let (label, mesh, sdf) = match &opts.scene {
@@ -61,29 +66,23 @@ impl Stage {
         let frames = (0..posed.frames())
             .map(|k| frame_stem(k, opts.fps))
             .collect();
+        let intrinsics = Intrinsics::default();
+        let color_camera = intrinsics.pinhole()?;
+        let kinect = crate::kinect::calibration();
+        let ir2world = crate::kinect::ir_to_world(&cam2world, &kinect)?;
+        let scene_depth = render_scene_depth(&mesh, &cam2world, &color_camera, opts.threads)?;
         Ok(Stage {
             layout,
             frames,
-            intrinsics: Intrinsics::default(),
+            intrinsics,
             cam2world,
-            bvh: Bvh::build(&mesh),
+            color_camera,
+            kinect,
+            ir2world,
             mesh,
             sdf,
+            scene_depth,
         })
-    }
-
-    /// Whether the scene hides world point `p` from the camera: the ray from the camera centre
-    /// hits the scene more than `margin_m` in front of `p`.
-    pub fn hidden(&self, p: DVec3, margin_m: f64) -> bool {
-        let eye = self.eye();
-        let d = p - eye;
-        let dist = d.length();
-        if dist <= margin_m {
-            return false;
-        }
-        self.bvh
-            .first_hit(eye, d / dist, 1e-6, dist - margin_m)
-            .is_some()
     }
 }
 

@@ -1,17 +1,56 @@
-//! Step 5: writing the recording in the PROX layout.
+//! Step 5: writing the recording in the PROX layout (the Kinect images: `crate::kinect`).
+
+use std::path::PathBuf;
 
 use lemo_body::MarkerMask;
 use lemo_io::Array;
 use lemo_scene::SceneError;
 use lemo_scene::prox::openpose::{KeypointFrame, NUM_KEYPOINTS, write_keypoints, write_no_person};
+use lemo_scene::prox::recording::ProxLayout;
 
-use crate::Result;
 use crate::fits::Fits;
 use crate::posed::PosedMotion;
 use crate::stage::Stage;
+use crate::{InitialFits, Overwrite, Result, SynthError, SynthOptions};
 
-/// Writes every file of the recording.
+/// The folders that belong to one recording alone (files shared with other recordings of the
+/// base, such as the calibration and the scene, are rewritten, not removed).
+fn recording_folders(layout: &ProxLayout) -> Vec<PathBuf> {
+    let own = |top: &str| layout.base.join(top).join(&layout.name);
+    vec![
+        layout.recording_dir(),
+        layout.keypoints_dir(),
+        own("PROXD"),
+        own("mask_markers"),
+        own("ground_truth"),
+    ]
+}
+
+/// Refuses an output that already holds this recording, or removes its folders first.
+pub(crate) fn prepare_output(layout: &ProxLayout, overwrite: Overwrite) -> Result<()> {
+    let existing: Vec<PathBuf> = recording_folders(layout)
+        .into_iter()
+        .filter(|p| p.exists())
+        .collect();
+    match (existing.first(), overwrite) {
+        (None, _) => Ok(()),
+        (Some(first), Overwrite::Refuse) => Err(SynthError::OutputExists {
+            path: first.clone(),
+            name: layout.name.clone(),
+        }),
+        (Some(_), Overwrite::Replace) => {
+            for dir in existing {
+                std::fs::remove_dir_all(&dir)
+                    .map_err(|source| SceneError::File { path: dir, source })?;
+            }
+            Ok(())
+        }
+    }
+}
+
+/// Writes every file of the recording but the Kinect images.
 pub(crate) fn recording(
+    opts: &SynthOptions,
     posed: &PosedMotion,
     stage: &Stage,
     fits: &Fits,
@@ -22,7 +61,7 @@ pub(crate) fn recording(
     let layout = &stage.layout;
     let dir = layout.recording_dir();
     std::fs::create_dir_all(&dir).map_err(|source| SceneError::File { path: dir, source })?;
-    stage.intrinsics.save(&layout.calibration())?;
+    stage.kinect.save(&layout.calibration_dir())?;
     stage.cam2world.save(&layout.cam2world())?;
     stage.mesh.write_ply(&layout.scene_mesh())?;
     stage
@@ -37,8 +76,10 @@ pub(crate) fn recording(
             KeypointFrame::Unobserved(_) => {}
         }
     }
-    for (stem, fit) in stage.frames.iter().zip(&fits.fits) {
-        fit.save(&layout.fit_file(stem))?;
+    if opts.initial_fits == InitialFits::Noisy {
+        for (stem, fit) in stage.frames.iter().zip(&fits.fits) {
+            fit.save(&layout.fit_file(stem))?;
+        }
     }
     if let Some(mask) = mask {
         mask.save(&layout.mask_markers())?;

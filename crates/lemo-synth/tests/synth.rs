@@ -1,68 +1,31 @@
 //! A synthetic recording reads back through the PROX reader into exactly what was written.
 #![allow(clippy::unwrap_used)]
 
-use std::path::{Path, PathBuf};
+mod common;
 
-use lemo_io::{Array, Npz, NpzWriter};
-use lemo_scene::prox::{KeypointFrame, ProxRecording};
-use lemo_synth::{SceneSource, SynthOptions, synthesize};
-
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-/// A short walk along +y (z-up world), 60 fps, for the Anny body (y-up rest pose).
-fn write_motion(path: &Path, frames: usize) {
-    let mut root_orient = Vec::new();
-    let mut pose_body = Vec::new();
-    let mut trans = Vec::new();
-    for t in 0..frames {
-        let ph = t as f64 / 60.0 * 2.0 * std::f64::consts::PI;
-        root_orient.extend_from_slice(&[std::f64::consts::FRAC_PI_2, 0.0, 0.0]);
-        let mut body = vec![0.0; 63];
-        body[0] = 0.4 * ph.sin(); // left hip flexion
-        body[3] = -0.4 * ph.sin(); // right hip
-        body[9] = 0.3 * (1.0 + ph.cos()); // left knee
-        body[12] = 0.3 * (1.0 - ph.cos()); // right knee
-        pose_body.extend(body);
-        trans.extend_from_slice(&[0.1, -1.0 + 2.0 * t as f64 / frames as f64, 0.9]);
-    }
-    let mut w = NpzWriter::new();
-    w.add("root_orient", Array::f64(&[frames, 3], root_orient))
-        .add("pose_body", Array::f64(&[frames, 63], pose_body))
-        .add("trans", Array::f64(&[frames, 3], trans))
-        .add("betas", Array::f64(&[16], vec![0.0; 16]))
-        .add("gender", Array::string("neutral"))
-        .add("mocap_frame_rate", Array::scalar(60.0));
-    w.write(path).unwrap();
-}
-
-fn options(dir: &Path, scene: &str) -> SynthOptions {
-    let motion = dir.join("walk.npz");
-    write_motion(&motion, 60);
-    let mut o = SynthOptions::new(
-        motion,
-        root().join("fixtures/anny/anny_smplx55_tpose.npz"),
-        SceneSource::parse(scene).unwrap(),
-        dir.join("out"),
-    );
-    o.markers = Some(root().join("fixtures/anny/SSM2.json"));
-    o.sdf_dim = 24;
-    o.seed = 3;
-    o.frame_dropout = 0.25;
-    o
-}
+use common::options;
+use lemo_io::Npz;
+use lemo_scene::prox::{KeypointFrame, KinectCalibration, ProxRecording};
+use lemo_synth::{InitialFits, Overwrite, SceneSource, synthesize};
 
 #[test]
 fn synthetic_recording_reads_back_exactly() {
     let dir = tempfile::tempdir().unwrap();
-    let opts = options(dir.path(), "counter");
+    let mut opts = options(dir.path(), "counter");
+    opts.initial_fits = InitialFits::Noisy;
     let rec = synthesize(&opts).unwrap();
     assert_eq!(rec.frames.len(), 30); // 1 s at 60 fps -> 30 fps (frames 0..=29.5 s·30)
     let back = ProxRecording::open(&rec.layout.recording_dir()).unwrap();
     assert_eq!(back.layout, rec.layout);
     assert_eq!(back.frames, rec.frames);
     assert_eq!(back.intrinsics, rec.intrinsics);
+    let depth = back.depth.as_ref().unwrap();
+    assert_eq!(depth.calibration(), &rec.kinect);
+    assert!(depth.available.iter().all(|a| *a));
+    assert_eq!(
+        KinectCalibration::load(&back.layout.calibration_dir()).unwrap(),
+        rec.kinect
+    );
     assert_eq!(back.cam2world, rec.cam2world);
     assert_eq!(back.keypoints, rec.keypoints);
     assert_eq!(
@@ -134,6 +97,7 @@ fn synthetic_recording_reads_back_exactly() {
     assert!(rec.fits.iter().all(|f| f.transl[2] > 1.5));
 
     // Same seed, same recording.
+    opts.overwrite = Overwrite::Replace;
     let again = synthesize(&opts).unwrap();
     assert_eq!(again.keypoints, rec.keypoints);
     assert_eq!(again.fits, rec.fits);
@@ -144,6 +108,7 @@ fn synth_from_a_scene_folder_and_bad_inputs() {
     let dir = tempfile::tempdir().unwrap();
     let mut opts = options(dir.path(), "floor");
     opts.max_frames = Some(4);
+    opts.overwrite = Overwrite::Replace;
     // A scene folder with one mesh (the SDF is computed from it).
     let sdir = dir.path().join("myscene");
     std::fs::create_dir_all(&sdir).unwrap();

@@ -4,12 +4,14 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use clap::{Args, Subcommand};
+use clap::{Args, Subcommand, ValueEnum};
 use lemo_scene::TriMesh;
 use lemo_scene::mesh_sdf::{MeshSdfOptions, mesh_sdf, padded_bounds};
 use lemo_scene::prox::ProxRecording;
 use lemo_scene::scenes::{Layout, SyntheticScene};
-use lemo_synth::{SceneSource, SynthOptions, synthesize};
+use lemo_synth::{
+    ColorImages, DepthNoise, InitialFits, Overwrite, SceneSource, SynthOptions, synthesize,
+};
 use serde_json::json;
 
 /// The top-level commands of this module (flattened into `lemo`'s command list).
@@ -64,6 +66,33 @@ pub struct SynthArgs {
     /// SDF samples per axis.
     #[arg(long, default_value_t = 128)]
     sdf_dim: usize,
+    /// Depth images: Kinect-like noise and missing pixels, or the clean rendered depth.
+    #[arg(long, value_enum, default_value_t = DepthNoiseArg::Kinect)]
+    depth_noise: DepthNoiseArg,
+    /// Initial per-frame fits (PROXD/<rec>/results/<stem>/000.npz): none, or the ground truth
+    /// with noise.
+    #[arg(long, value_enum, default_value_t = InitialFitsArg::Off)]
+    initial_fits: InitialFitsArg,
+    /// Also write shaded colour pictures of scene and body (recordings/<rec>/Color/<stem>.png).
+    #[arg(long)]
+    color_images: bool,
+    /// Replace the recording if the output already holds it (its earlier files are removed).
+    #[arg(long)]
+    overwrite: bool,
+}
+
+/// `--depth-noise`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum DepthNoiseArg {
+    Kinect,
+    Off,
+}
+
+/// `--initial-fits`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum InitialFitsArg {
+    Off,
+    Noisy,
 }
 
 #[derive(Subcommand, Debug)]
@@ -102,38 +131,57 @@ pub enum SceneCmd {
     Info { recording: PathBuf },
 }
 
+/// `lemo synth`: writes the recording and prints a JSON summary.
+fn synth(a: SynthArgs) -> anyhow::Result<()> {
+    let mut o = SynthOptions::new(a.motion, a.model, SceneSource::parse(&a.scene)?, a.out);
+    o.markers = a.markers;
+    o.keypoint_noise_px = a.keypoint_noise;
+    o.seed = a.seed;
+    o.name = a.name;
+    o.fps = a.fps;
+    o.max_frames = a.max_frames;
+    o.keypoint_dropout = a.keypoint_dropout;
+    o.frame_dropout = a.frame_dropout;
+    o.sdf_dim = a.sdf_dim;
+    o.depth_noise = match a.depth_noise {
+        DepthNoiseArg::Kinect => DepthNoise::Kinect,
+        DepthNoiseArg::Off => DepthNoise::Off,
+    };
+    o.initial_fits = match a.initial_fits {
+        InitialFitsArg::Off => InitialFits::Off,
+        InitialFitsArg::Noisy => InitialFits::Noisy,
+    };
+    if a.color_images {
+        o.color_images = ColorImages::Shaded;
+    }
+    if a.overwrite {
+        o.overwrite = Overwrite::Replace;
+    }
+    let rec = synthesize(&o).context("lemo synth")?;
+    let observed = rec
+        .keypoints
+        .iter()
+        .filter(|k| k.keypoints().is_some())
+        .count();
+    println!(
+        "{}",
+        json!({
+            "recording": rec.layout.recording_dir(),
+            "scene": rec.layout.scene,
+            "frames": rec.frames.len(),
+            "observed_frames": observed,
+            "initial_fits": rec.fits.len(),
+            "occluded_keypoint_fraction": rec.occluded_keypoint_fraction,
+            "frames_with_occluded_markers": rec.frames_with_occluded_markers,
+            "body_depth_missing_fraction": rec.body_depth_missing_fraction,
+        })
+    );
+    Ok(())
+}
+
 pub fn run(cmd: SceneCmds) -> anyhow::Result<()> {
     match cmd {
-        SceneCmds::Synth(a) => {
-            let mut o = SynthOptions::new(a.motion, a.model, SceneSource::parse(&a.scene)?, a.out);
-            o.markers = a.markers;
-            o.keypoint_noise_px = a.keypoint_noise;
-            o.seed = a.seed;
-            o.name = a.name;
-            o.fps = a.fps;
-            o.max_frames = a.max_frames;
-            o.keypoint_dropout = a.keypoint_dropout;
-            o.frame_dropout = a.frame_dropout;
-            o.sdf_dim = a.sdf_dim;
-            let rec = synthesize(&o).context("lemo synth")?;
-            let observed = rec
-                .keypoints
-                .iter()
-                .filter(|k| k.keypoints().is_some())
-                .count();
-            println!(
-                "{}",
-                json!({
-                    "recording": rec.layout.recording_dir(),
-                    "scene": rec.layout.scene,
-                    "frames": rec.frames.len(),
-                    "observed_frames": observed,
-                    "occluded_keypoint_fraction": rec.occluded_keypoint_fraction,
-                    "frames_with_occluded_markers": rec.frames_with_occluded_markers,
-                })
-            );
-            Ok(())
-        }
+        SceneCmds::Synth(a) => synth(a),
         SceneCmds::Scene(SceneCmd::Sdf {
             mesh,
             out,
@@ -187,6 +235,7 @@ pub fn run(cmd: SceneCmds) -> anyhow::Result<()> {
                     "frames": r.frames.len(),
                     "observed_frames": observed,
                     "fits": fits,
+                    "depth_frames": r.depth.as_ref().map(|d| d.available.iter().filter(|a| **a).count()),
                     "marker_mask": r.marker_mask.as_ref().map(|m| [m.frames, m.markers]),
                     "ground_truth": r.ground_truth(),
                     "warnings": r.warnings,

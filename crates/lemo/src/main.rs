@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 mod args;
 mod cmd_body;
 mod cmd_fit;
+mod cmd_masks;
 mod cmd_metrics;
 mod cmd_motion;
 mod cmd_prior;
@@ -38,6 +39,9 @@ enum Cmd {
     /// LEMO's AMASS mode: fit a motion's markers with the lower body occluded (infilling prior,
     /// per-frame then temporal fitting).
     FitAmass(Box<cmd_fit::FitAmassArgs>),
+    /// LEMO's marker occlusion masks of a recording from a stage's parameters (for recordings
+    /// without `mask_markers.npy`; `lemo fit` computes them from Stage 1 by itself).
+    Masks(Box<cmd_masks::MasksArgs>),
     #[command(flatten)]
     Metrics(cmd_metrics::MetricsCmds),
     /// Motion priors: E_smooth, training.
@@ -61,6 +65,7 @@ fn main() -> ExitCode {
         Cmd::Motion(c) => cmd_motion::run(c),
         Cmd::Fit(a) => cmd_fit::run(&a),
         Cmd::FitAmass(a) => cmd_fit::run_amass(&a),
+        Cmd::Masks(a) => cmd_masks::run(&a),
         Cmd::Metrics(c) => cmd_metrics::run(c),
         Cmd::Prior(c) => cmd_prior::run(c),
         Cmd::Scene(c) => cmd_scene::run(c),

@@ -251,10 +251,17 @@ impl Inputs {
 /// Extra arguments that keep a command small (the README's commands run on full clips).
 fn small(sub: &str) -> Vec<String> {
     match sub {
-        "synth" => ["--max-frames", "12", "--sdf-dim", "32"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect(),
+        "synth" => [
+            "--max-frames",
+            "12",
+            "--sdf-dim",
+            "32",
+            "--initial-fits",
+            "noisy",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
         "fit" => vec!["--quiet".into()],
         _ => Vec::new(),
     }

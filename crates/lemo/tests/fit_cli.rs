@@ -71,27 +71,15 @@ fn fit_a_sharded_list_of_recordings() {
             s(i.to_string()),
             s("--markers"),
             s(root().join("fixtures/anny/SSM2.json")),
+            s("--initial-fits"),
+            s("noisy"),
         ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         recs.push(dir.path().join("data/recordings").join(name));
     }
     let list = dir.path().join("list.txt");
     std::fs::write(&list, format!("# three recordings\ndata/recordings/SynthA_00001_01\n{}\n\ndata/recordings/SynthC_00001_01\n", recs[1].display())).unwrap();
-    // a quick configuration: the demo preset with few iterations and 10-frame windows
-    let cfg = lemo_fit::Preset::Demo
-        .toml()
-        .replacen("max_iter = 10\nsteps = 3", "max_iter = 5\nsteps = 1", 1)
-        .replace(
-            "frames = 100\nstride = 70\nfrozen = 15",
-            "frames = 10\nstride = 7\nfrozen = 1",
-        )
-        .replace("iterations = 60", "iterations = 5");
-    assert!(
-        cfg.contains("iterations = 5") && cfg.contains("frames = 10"),
-        "the demo preset changed: update this test"
-    );
-    let cfg_path = dir.path().join("quick.toml");
-    std::fs::write(&cfg_path, cfg).unwrap();
+    let cfg_path = quick_config(dir.path());
     let out = dir.path().join("fits");
     let mut args = base_args(&out);
     args.extend([
@@ -143,6 +131,138 @@ fn fit_a_sharded_list_of_recordings() {
         err.contains("| stage 1 |") && err.contains("| stage 2 |"),
         "{err}"
     );
+}
+
+/// A quick configuration: the demo preset with few iterations and 10-frame windows.
+fn quick_config(dir: &std::path::Path) -> PathBuf {
+    let cfg = lemo_fit::Preset::Demo
+        .toml()
+        .replacen("max_iter = 30\nsteps = 30", "max_iter = 5\nsteps = 1", 1)
+        .replacen("max_iter = 20\nsteps = 3", "max_iter = 5\nsteps = 1", 1)
+        .replace(
+            "frames = 100\nstride = 70\nfrozen = 15",
+            "frames = 10\nstride = 7\nfrozen = 1",
+        )
+        .replace("iterations = 60", "iterations = 5");
+    assert!(
+        cfg.matches("max_iter = 5\nsteps = 1").count() == 2
+            && cfg.contains("iterations = 5")
+            && cfg.contains("frames = 10"),
+        "the demo preset changed: update this test"
+    );
+    let cfg_path = dir.join("quick.toml");
+    std::fs::write(&cfg_path, cfg).unwrap();
+    cfg_path
+}
+
+/// `lemo synth` of a short recording in `scene`; returns its folder.
+fn synth_recording(base: &std::path::Path, name: &str, scene: &str, extra: &[&str]) -> PathBuf {
+    let mut args = vec![
+        s("synth"),
+        s("--motion"),
+        s(root().join("fixtures/motion/cmu_131_01_walk.npz")),
+        s("--model"),
+        s(root().join("fixtures/anny/anny_smplx55_tpose.npz")),
+        s("--scene"),
+        s(scene),
+        s("--out"),
+        s(base),
+        s("--name"),
+        s(name),
+        s("--max-frames"),
+        s("14"),
+        s("--sdf-dim"),
+        s("24"),
+        s("--markers"),
+        s(root().join("fixtures/anny/SSM2.json")),
+    ];
+    args.extend(extra.iter().map(s));
+    let o = lemo(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    base.join("recordings").join(name)
+}
+
+/// A recording without marker masks gets them from Stage 1, with a log line; `lemo masks`
+/// computes them from any stage's parameters and reports its agreement with the recording's.
+#[test]
+fn masks_are_computed_when_the_recording_has_none() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = dir.path().join("data");
+    let rec = synth_recording(&base, "SynthM_00001_01", "counter", &[]);
+    let shipped = base.join("mask_markers/SynthM_00001_01/mask_markers.npy");
+    assert!(shipped.exists(), "lemo synth writes the masks");
+    let kept = dir.path().join("synth_masks.npy");
+    std::fs::rename(&shipped, &kept).unwrap();
+    let out = dir.path().join("fit");
+    let mut args = base_args(&out);
+    args.extend([
+        s("--recording"),
+        s(&rec),
+        s("--config"),
+        s(quick_config(dir.path())),
+        s("--infill-weights"),
+        s(root().join("fixtures/priors/infill_prior.safetensors")),
+        s("--infill-stats"),
+        s(root().join("fixtures/priors/infill_prior_stats.npz")),
+    ]);
+    let o = lemo(&args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("no marker masks in the recording; computed them from Stage 1"),
+        "{err}"
+    );
+    let computed =
+        lemo_scene::prox::MarkerMask::load(&out.join("stage1/mask_markers.npy")).unwrap();
+    assert_eq!((computed.frames, computed.markers), (14, 67));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("computed from the Stage 1 fit"), "{report}");
+    for f in ["frames.png", "top_view.png", "stage3/losses.csv"] {
+        assert!(out.join(f).exists(), "missing {f}");
+    }
+
+    // `lemo masks` against the recording's own masks (put back)
+    std::fs::rename(&kept, &shipped).unwrap();
+    let mask_out = dir.path().join("m.npy");
+    let o = lemo(&[
+        s("masks"),
+        s("--recording"),
+        s(&rec),
+        s("--params"),
+        s(out.join("stage1/params.npz")),
+        s("--model"),
+        s(root().join("fixtures/anny/anny_smplx55_tpose.npz")),
+        s("--pose-prior"),
+        s(root().join("fixtures/priors/pose_prior.safetensors")),
+        s("--out"),
+        s(&mask_out),
+    ]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        stdout.contains("agreement with the recording's masks"),
+        "{stdout}"
+    );
+    assert_eq!(
+        lemo_scene::prox::MarkerMask::load(&mask_out).unwrap(),
+        computed
+    );
+    // an existing output is not replaced without --overwrite
+    let o = lemo(&[
+        s("masks"),
+        s("--recording"),
+        s(&rec),
+        s("--params"),
+        s(out.join("stage1/params.npz")),
+        s("--model"),
+        s(root().join("fixtures/anny/anny_smplx55_tpose.npz")),
+        s("--pose-prior"),
+        s(root().join("fixtures/priors/pose_prior.safetensors")),
+        s("--out"),
+        s(&mask_out),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--overwrite"));
 }
 
 #[test]

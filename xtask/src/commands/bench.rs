@@ -3,7 +3,7 @@
 use crate::venv::Venv;
 use crate::{build_lemo, cargo_example, repo_root, status};
 
-const AVAILABLE: &str = "body, metrics, scene, motion, prior, fit, render";
+const AVAILABLE: &str = "body, metrics, scene, motion, prior, fit, stage1, render, scan";
 
 /// The arguments after a benchmark's name, without the `--` that separates them.
 fn benchmark_args(after_name: &[String]) -> Vec<String> {
@@ -50,7 +50,9 @@ pub fn bench(venv: &Venv, rest: &[String]) -> Result<(), String> {
         "motion" => cargo_example(venv, "lemo-motion", "bench_repr", &args),
         "prior" => cargo_example(venv, "lemo-prior", "bench_prior", &args),
         "fit" => cargo_example(venv, "lemo-fit", "bench_stage2", &args),
+        "stage1" => cargo_example(venv, "lemo-fit", "bench_stage1", &args),
         "render" => cargo_example(venv, "lemo-render", "bench_render", &args),
+        "scan" => cargo_example(venv, "lemo-scene", "bench_scan", &args),
         other => Err(format!(
             "unknown benchmark {other:?}; available: {AVAILABLE}"
         )),

@@ -76,6 +76,7 @@ fn synthesize(bin: &Path, d: &DemoArgs, rec_base: &Path) -> Result<PathBuf, Stri
         d.frames.clone(),
         s("--keypoint-noise"),
         s("4"),
+        s("--color-images"),
         s("--out"),
         p(rec_base),
     ];

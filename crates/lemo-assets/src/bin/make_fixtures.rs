@@ -105,6 +105,12 @@ fn write_anny(model: &Path, fixtures: &Path, docs: &Path) -> anyhow::Result<()> 
             seg.faces_ind.len()
         );
     }
+    let head: Vec<String> = c.head.iter().map(ToString::to_string).collect();
+    write_atomic_bytes(
+        &dir.join("body_segments/body_mask.json"),
+        format!("[{}]", head.join(", ")).as_bytes(),
+    )?;
+    println!("head (body_mask): {} vertices", c.head.len());
     // foot sets: as segments and as LEMO-style boolean masks over the sorted leg segment
     let legs = [("left", &c.segments[0].1), ("right", &c.segments[1].1)];
     for (side, heel, toe) in [

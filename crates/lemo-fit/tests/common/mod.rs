@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use lemo_body::BodyModel;
 use lemo_fit::AssetPaths;
-use lemo_synth::{SceneSource, SynthOptions, SynthRecording, synthesize};
+use lemo_synth::{InitialFits, SceneSource, SynthOptions, SynthRecording, synthesize};
 use tch::{Kind, Tensor};
 
 pub fn repo() -> PathBuf {
@@ -33,14 +33,17 @@ pub fn assets() -> AssetPaths {
     }
 }
 
-/// Options for a synthetic recording of the shipped walk on Anny in `scene`, under `out`.
+/// Options for a synthetic recording of the shipped walk on Anny in `scene`, under `out`, with
+/// noisy initial per-frame fits.
 pub fn synth_options(scene: &str, out: &Path) -> SynthOptions {
-    SynthOptions::new(
+    let mut o = SynthOptions::new(
         repo().join("fixtures/motion/cmu_131_02_walk.npz"),
         repo().join("fixtures/anny/anny_smplx55_tpose.npz"),
         SceneSource::Named(scene.into()),
         out.to_path_buf(),
-    )
+    );
+    o.initial_fits = InitialFits::Noisy;
+    o
 }
 
 pub fn synth(opts: &SynthOptions) -> SynthRecording {

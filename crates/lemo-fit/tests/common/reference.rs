@@ -13,6 +13,8 @@ use tch::{Kind, Tensor};
 
 use lemo_fit::objective::{DataTerm, InfillTargets, Weights};
 use lemo_fit::params::{MotionParams, PARAM_NAMES, PoseParam};
+use lemo_fit::scan::{FrameScan, Visibility};
+use lemo_fit::stage1::InitWeights;
 use lemo_fit::{FitError, Problem, Result};
 
 fn arr(t: &Tensor) -> Result<Array> {
@@ -31,23 +33,50 @@ fn weights_json(w: &Weights, used: &[usize]) -> serde_json::Value {
         "data": w.data,
         "data_term": match w.data_term { DataTerm::Gmof { .. } => "gmof", DataTerm::L1Mean => "l1" },
         "rho": match w.data_term { DataTerm::Gmof { rho_px } => rho_px, DataTerm::L1Mean => 0.0 },
-        "kp_weights": used.iter().map(|&k| w.keypoint_weights[k]).collect::<Vec<_>>(),
+        "kp_weights": used.iter().map(|&k| w.keypoint_weights.get(k).copied().unwrap_or(0.0)).collect::<Vec<_>>(),
         "pose": w.pose, "shape": w.shape, "hand": w.hand, "expression": w.expression, "jaw": w.jaw, "bend": w.bend,
         "penetration": w.penetration,
         "friction": w.friction.map(|f| json!({"normal": f.normal_weight, "tangent": f.tangent_weight, "threshold": f.contact_threshold_m, "min_speed": f.tangent_min_speed_m_per_frame})),
         "smooth": w.smooth,
         "infill_rec": w.infill_rec,
         "infill_contact": w.infill_contact.map(|f| json!({"weight": f.weight, "threshold": f.speed_threshold_mps, "fps": f.fps})),
+        "depth": w.depth.map(|d| json!({"s2m": d.s2m, "s2m_rho": d.s2m_rho_m, "m2s": d.m2s, "m2s_rho": d.m2s_rho_m})),
     })
 }
 
+/// Stage 1's extra inputs of a case: one frame's depth points with the body's visible vertices,
+/// and the camera initialisation's weights with its `t0_z`.
+#[derive(Clone, Copy, Default)]
+pub struct Extras<'a> {
+    pub scan: Option<(&'a FrameScan, &'a Visibility)>,
+    pub init: Option<(InitWeights, f64)>,
+}
+
+fn points(p: &[glam::DVec3]) -> Array {
+    Array::f64(&[p.len(), 3], p.iter().flat_map(|q| q.to_array()).collect())
+}
+
+fn add_extras(w: &mut NpzWriter, extras: Extras<'_>) {
+    if let Some((scan, vis)) = extras.scan {
+        let (sample, scale) = scan.scan_to_mesh_points();
+        let ids = |v: &[i64]| Array::i64(&[v.len()], v.to_vec());
+        w.add("scan_sample", points(sample))
+            .add("scan_scale", Array::f64(&[], vec![scale]))
+            .add("scan_all", points(scan.points()))
+            .add("visible", ids(&vis.visible))
+            .add("visible_body", ids(&vis.visible_body));
+    }
+}
+
 /// Writes `path` (an `.npz`) for the cases `(name, weights, infilling targets)`, all evaluated at
-/// `p` (axis-angle body pose; the PROX contact term is not exported). Every case must weight the
-/// same keypoint slots; at most one set of infilling targets is exported.
+/// `p` (axis-angle body pose; the PROX contact term is not exported). The keypoint slots any case
+/// weights are exported (with a case's own weight, 0 where it has none); at
+/// most one set of infilling targets is exported.
 pub fn write_case(
     problem: &Problem,
     p: &MotionParams,
     cases: &[(&str, &Weights, Option<&InfillTargets>)],
+    extras: Extras<'_>,
     smooth_dir: &Path,
     smooth_stats: &Path,
     path: &Path,
@@ -59,27 +88,18 @@ pub fn write_case(
     if p.pose_param != PoseParam::AxisAngle {
         return Err(bad("the reference takes axis-angle body poses"));
     }
-    let Some((_, w0, _)) = cases.first() else {
+    if cases.is_empty() {
         return Err(bad("no case"));
-    };
-    let used: Vec<usize> = w0
-        .keypoint_weights
-        .iter()
-        .enumerate()
-        .filter(|(_, w)| **w > 0.0)
-        .map(|(k, _)| k)
+    }
+    // the keypoint slots any case weights (a case's weight is 0 on the others)
+    let used: Vec<usize> = (0..cases[0].1.keypoint_weights.len())
+        .filter(|&k| {
+            cases
+                .iter()
+                .any(|(_, w, _)| w.keypoint_weights.get(k).is_some_and(|&x| x > 0.0))
+        })
         .collect();
     for (n, w, _) in cases {
-        let u: Vec<usize> = w
-            .keypoint_weights
-            .iter()
-            .enumerate()
-            .filter(|(_, w)| **w > 0.0)
-            .map(|(k, _)| k)
-            .collect();
-        if u != used {
-            return Err(bad(&format!("case {n} weights other keypoint slots")));
-        }
         if w.contact.is_some() {
             return Err(bad(&format!(
                 "case {n}: the PROX contact term is not exported"
@@ -104,6 +124,7 @@ pub fn write_case(
         "kp_joints",
         Array::i64(&[used.len()], used.iter().map(|&k| index[k]).collect()),
     )
+    .add("op_joints", Array::i64(&[index.len()], index.to_vec()))
     .add(
         "c2w_r",
         Array::f64(
@@ -129,6 +150,7 @@ pub fn write_case(
             .add("infill_occluded", arr(&t.occluded.to_kind(Kind::Double))?)
             .add("infill_contacts", arr(&t.contacts)?);
     }
+    add_extras(&mut w, extras);
     for (k, f) in problem.body.foot_parts.iter().enumerate() {
         w.add(&format!("foot{k}"), arr(f)?);
     }
@@ -140,6 +162,7 @@ pub fn write_case(
         "smooth_stats": smooth_stats.display().to_string(),
         "fx": problem.intrinsics.fx, "fy": problem.intrinsics.fy, "cx": problem.intrinsics.cx, "cy": problem.intrinsics.cy,
         "cases": cases.iter().map(|(n, w, _)| json!({"name": n, "weights": weights_json(w, &used)})).collect::<Vec<_>>(),
+        "init": extras.init.map(|(iw, t0_z)| json!({"data": iw.data, "depth": iw.depth, "t0_z": t0_z})),
     });
     w.add("config", Array::string(&config.to_string()));
     w.write(path)?;

@@ -1,15 +1,18 @@
-"""PyTorch reference of lemo-fit's objective (docs/method.md §5.2, §6.3 and §6.4), written from
-the spec: the real `smplx` body model, a pinhole camera, PROX's priors, the SDF penetration sum,
-LEMO's friction term, E_smooth through the smoothness-prior encoder (nets_ref.py), and Stage 3's
-infilling terms against given targets.
+"""PyTorch reference of lemo-fit's objective (docs/method.md §5.2, §5.3, §6.3 and §6.4), written
+from the spec: the real `smplx` body model, a pinhole camera, PROX's priors, PROX-D's scan-to-mesh
+and mesh-to-scan terms (brute-force nearest neighbours over the given visible vertices), the SDF
+penetration sum, LEMO's friction term, E_smooth through the smoothness-prior encoder (nets_ref.py),
+Stage 3's infilling terms against given targets, and PROX's camera initialisation E_init.
 
 usage: objective_ref.py CASE.npz OUT.npz [--bench N]
 
-With --bench N, the first case is instead optimised for N Adam steps (lr 0.005, after 2 warm-up
-steps) and OUT.npz gets `seconds_per_iteration` and `losses`.
+With --bench N, every case is instead optimised from the start for N Adam steps (lr 0.005; two
+untimed warm-up steps first) and OUT.npz gets `seconds_per_iteration` (the first case's),
+`seconds_all_cases` and `losses`.
 
 CASE.npz (written by tests/objective_reference.rs) holds the parameters, the inputs and a JSON
-`config`; OUT.npz gets, per case `<c>`: `<c>.total`, `<c>.term.<name>` and `<c>.grad.<param>`.
+`config`; OUT.npz gets, per case `<c>`: `<c>.total`, `<c>.term.<name>` and `<c>.grad.<param>`,
+and with an `init` entry in the config `init.total` and `init.grad.<param>`.
 """
 import json
 import os
@@ -29,6 +32,22 @@ torch.set_num_threads(2)
 PARAMS = ["transl", "global_orient", "pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "leye_pose", "reye_pose", "expression", "betas"]
 BEND_INDEX = [52, 55, 9, 12]
 BEND_SIGN = torch.tensor([1.0, -1.0, -1.0, -1.0])
+# OpenPose right/left hip, right/left shoulder (E_init)
+INIT_KEYPOINTS = [9, 12, 2, 5]
+
+
+def nearest_sq(a, b, chunk=2048):
+    """Squared distance of every row of a to its nearest row of b: the nearest row by brute force
+    without gradients (what PROX's chamfer kernel returns), then the distance to it with gradients
+    (the same value and gradient as a differentiable minimum)."""
+    with torch.no_grad():
+        idx = torch.cat([torch.cdist(a[i:i + chunk].double(), b.double()).argmin(1)
+                         for i in range(0, a.shape[0], chunk)])
+    return ((a - b[idx]) ** 2).sum(-1)
+
+
+def gmof_sum(d2, rho):
+    return (rho ** 2 * d2 / (d2 + rho ** 2)).sum()
 
 
 def main(case_path, out_path, bench=0):
@@ -91,6 +110,16 @@ def main(case_path, out_path, bench=0):
             terms["jaw_prior"] = ((params["jaw_pose"] * torch.tensor(w["jaw"]).float()) ** 2).sum()
         if w["bend"] > 0:
             terms["bend_prior"] = torch.exp(params["pose"][:, BEND_INDEX] * BEND_SIGN).sum() * w["bend"] ** 2
+        if w.get("depth"):
+            dw = w["depth"]
+            assert T == 1, "the depth terms fit one frame"
+            v = verts[0]
+            if dw["s2m"] > 0:
+                d2 = nearest_sq(t("scan_sample").float(), v[t("visible").long()])
+                terms["scan_to_mesh"] = gmof_sum(d2, dw["s2m_rho"]) * dw["s2m"] * float(c["scan_scale"])
+            if dw["m2s"] > 0:
+                d2 = nearest_sq(v[t("visible_body").long()], t("scan_all").float())
+                terms["mesh_to_scan"] = gmof_sum(d2, dw["m2s_rho"]) * dw["m2s"]
         if w["penetration"] > 0:
             s = sdf(vw)
             terms["penetration"] = (-s.clamp(max=0.0)).sum() * w["penetration"]
@@ -125,22 +154,49 @@ def main(case_path, out_path, bench=0):
             terms["infill_contact"] = e * fc["weight"]
         return sum(terms.values()), terms
 
+    def init_energy(params, iw):
+        o = model(betas=params["betas"], expression=params["expression"], global_orient=params["global_orient"],
+                  body_pose=params["pose"], jaw_pose=params["jaw_pose"], leye_pose=params["leye_pose"],
+                  reye_pose=params["reye_pose"], left_hand_pose=params["left_hand_pose"],
+                  right_hand_pose=params["right_hand_pose"], transl=params["transl"])
+        kp = t("keypoints").float()[0]
+        used = [k for k in INIT_KEYPOINTS if kp[k, 2] > 0]
+        jm = o.joints[0, t("op_joints").long()[used]]
+        proj = torch.stack([jm[:, 0] / jm[:, 2] * cfg["fx"] + cfg["cx"], jm[:, 1] / jm[:, 2] * cfg["fy"] + cfg["cy"]], -1)
+        e = ((proj - kp[used, :2]) ** 2).sum() * iw["data"] ** 2
+        return e + ((params["transl"][:, 2] - iw["t0_z"]) ** 2).sum() * iw["depth"] ** 2
+
     out = {}
+    if cfg.get("init"):
+        params = {k: t(k).float().clone().requires_grad_(True) for k in PARAMS}
+        e = init_energy(params, cfg["init"])
+        e.backward()
+        out["init.total"] = e.detach().numpy()
+        for k, p in params.items():
+            out[f"init.grad.{k}"] = p.grad.numpy()
     if bench:
         import time
-        w = cfg["cases"][0]["weights"]
-        params = {k: t(k).float().clone().requires_grad_(k != "betas") for k in PARAMS}
-        opt = torch.optim.Adam([p for k, p in params.items() if k != "betas"], lr=0.005)
-        losses = []
-        for it in range(bench + 2):
-            if it == 2:
-                t0 = time.perf_counter()
-            opt.zero_grad()
-            total, _ = objective(params, w)
-            total.backward()
-            opt.step()
-            losses.append(total.item())
-        out["seconds_per_iteration"] = np.array((time.perf_counter() - t0) / bench)
+
+        def adam_steps(w, n):
+            params = {k: t(k).float().clone().requires_grad_(k != "betas") for k in PARAMS}
+            opt = torch.optim.Adam([p for k, p in params.items() if k != "betas"], lr=0.005)
+            losses = []
+            for _ in range(n):
+                opt.zero_grad()
+                total, _ = objective(params, w)
+                total.backward()
+                opt.step()
+                losses.append(total.item())
+            return losses
+
+        adam_steps(cfg["cases"][0]["weights"], 2)  # warm-up, untimed
+        seconds, losses = [], []
+        for case in cfg["cases"]:
+            t0 = time.perf_counter()
+            losses += adam_steps(case["weights"], bench)
+            seconds.append(time.perf_counter() - t0)
+        out["seconds_per_iteration"] = np.array(seconds[0] / bench)
+        out["seconds_all_cases"] = np.array(sum(seconds))
         out["losses"] = np.array(losses)
         np.savez(out_path, **out)
         return

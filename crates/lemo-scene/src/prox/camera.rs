@@ -43,7 +43,7 @@ impl Default for Intrinsics {
     }
 }
 
-fn num_array(path: &Path, v: &serde_json::Value, field: &str) -> Result<Vec<f64>> {
+pub(crate) fn num_array(path: &Path, v: &serde_json::Value, field: &str) -> Result<Vec<f64>> {
     let bad = |m: String| SceneError::Field {
         path: path.to_path_buf(),
         field: field.into(),
@@ -145,6 +145,18 @@ impl Intrinsics {
             "height": self.height,
         });
         crate::write_json(path, &v)
+    }
+
+    /// The same camera for rendering (`lemo_render`'s pinhole: no distortion).
+    pub fn pinhole(&self) -> Result<lemo_render::Pinhole> {
+        Ok(lemo_render::Pinhole::new(
+            self.fx,
+            self.fy,
+            self.cx,
+            self.cy,
+            self.width,
+            self.height,
+        )?)
     }
 
     /// Projects a camera-frame point; `None` when it is not in front of the camera (z ≤ 1e-6).

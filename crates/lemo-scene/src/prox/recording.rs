@@ -1,15 +1,18 @@
 //! A PROX recording folder (docs/method.md §2.1).
 //!
 //! `<BASE>/recordings/<Scene>_<Subject>_<Seq>/` plus, relative to `<BASE>`:
-//! `keypoints/<rec>/<stem>_keypoints.json`, `calibration/Color.json`, `cam2world/<Scene>.json`,
+//! `keypoints/<rec>/<stem>_keypoints.json`, `calibration/Color.json` (and `IR.json`),
+//! `cam2world/<Scene>.json`,
 //! `scenes/<Scene>.ply`, `scenes_sdf/<Scene>.json` + `<Scene>_sdf.npy` (PROX's own `sdf/` is
 //! accepted too), `PROXD/<rec>/results/<stem>/000.npz` (PROX-D fits converted from `000.pkl`),
-//! `mask_markers/<rec>/mask_markers.npy` (`[T, 67]`, 1 = visible). Synthetic recordings add
+//! `mask_markers/<rec>/mask_markers.npy` (`[T, 67]`, 1 = visible). Kinect images:
+//! `recordings/<rec>/Depth/<stem>.png` (16-bit depth) and `BodyIndexColor/<stem>.png` (person
+//! mask on the colour image), see [`crate::prox::images`]. Synthetic recordings add
 //! `ground_truth/<rec>/motion.npz`.
 //!
 //! Frames are the stems of `recordings/<rec>/Color/*.jpg` (or `.png`) in lexicographic order; when
-//! there are no images (synthetic recordings), the PROX-D result folders, then the keypoint files,
-//! give the frame list.
+//! there are no colour images (synthetic recordings), the depth images, then the PROX-D result
+//! folders, then the keypoint files, give the frame list.
 
 use std::path::{Path, PathBuf};
 
@@ -18,7 +21,10 @@ use lemo_body::MarkerMask;
 use crate::mesh::{MeshReport, TriMesh};
 use crate::prox::camera::{CamToWorld, Intrinsics};
 use crate::prox::fits::ProxFit;
+use crate::prox::images::{DepthImage, PersonMask};
+use crate::prox::kinect::{KinectCalibration, Sensor};
 use crate::prox::openpose::{KeypointFrame, read_keypoints};
+use crate::prox::scan::{PersonScan, PersonScanner};
 use crate::sdf::SdfGrid;
 use crate::{Result, SceneError};
 
@@ -78,14 +84,40 @@ impl ProxLayout {
     pub fn color_dir(&self) -> PathBuf {
         self.recording_dir().join("Color")
     }
+    /// `Color/<stem>.png` (the name `lemo synth` writes; PROX's own frames are `.jpg`).
+    pub fn color_png(&self, stem: &str) -> PathBuf {
+        self.color_dir().join(format!("{stem}.png"))
+    }
+    pub fn depth_dir(&self) -> PathBuf {
+        self.recording_dir().join("Depth")
+    }
+    pub fn depth_file(&self, stem: &str) -> PathBuf {
+        self.depth_dir().join(format!("{stem}.png"))
+    }
+    /// `BodyIndexColor/`: person masks on the colour image.
+    pub fn person_mask_dir(&self) -> PathBuf {
+        self.recording_dir().join("BodyIndexColor")
+    }
+    pub fn person_mask_file(&self, stem: &str) -> PathBuf {
+        self.person_mask_dir().join(format!("{stem}.png"))
+    }
     pub fn keypoints_dir(&self) -> PathBuf {
         self.base.join("keypoints").join(&self.name)
     }
     pub fn keypoint_file(&self, stem: &str) -> PathBuf {
         self.keypoints_dir().join(format!("{stem}_keypoints.json"))
     }
+    /// `calibration/`.
+    pub fn calibration_dir(&self) -> PathBuf {
+        self.base.join("calibration")
+    }
+    /// `calibration/Color.json`.
     pub fn calibration(&self) -> PathBuf {
-        self.base.join("calibration").join("Color.json")
+        self.calibration_dir().join(Sensor::Color.file_name())
+    }
+    /// `calibration/IR.json`.
+    pub fn ir_calibration(&self) -> PathBuf {
+        self.calibration_dir().join(Sensor::Ir.file_name())
     }
     pub fn cam2world(&self) -> PathBuf {
         self.base
@@ -139,7 +171,74 @@ pub struct ProxRecording {
     /// One entry per frame; `None` where the frame has no PROX-D result.
     pub fits: Vec<Option<ProxFit>>,
     pub marker_mask: Option<MarkerMask>,
+    /// The Kinect depth images, when the recording has a `Depth/` folder.
+    pub depth: Option<KinectDepth>,
     pub warnings: Vec<String>,
+}
+
+/// What a recording with a `Depth/` folder holds for building person point clouds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct KinectDepth {
+    /// `calibration/IR.json` and `Color.json`, with the IR rays computed once.
+    pub scanner: PersonScanner,
+    /// Per frame: whether both `Depth/<stem>.png` and `BodyIndexColor/<stem>.png` exist.
+    pub available: Vec<bool>,
+}
+
+impl KinectDepth {
+    pub fn calibration(&self) -> &KinectCalibration {
+        &self.scanner.calibration
+    }
+}
+
+/// `mask_markers/<rec>/mask_markers.npy` when present: one row per frame, 67 markers.
+fn marker_mask(layout: &ProxLayout, frames: usize) -> Result<Option<MarkerMask>> {
+    let mask_path = layout.mask_markers();
+    if !mask_path.exists() {
+        return Ok(None);
+    }
+    let m = MarkerMask::load(&mask_path)?;
+    if m.frames != frames || m.markers != NUM_MASK_MARKERS {
+        return Err(SceneError::Field {
+            path: mask_path,
+            field: "shape".into(),
+            message: format!(
+                "expected [{frames}, {NUM_MASK_MARKERS}] (one row per frame), got [{}, {}]",
+                m.frames, m.markers
+            ),
+        });
+    }
+    Ok(Some(m))
+}
+
+/// Reads the Kinect calibration and notes which frames have a depth image and a mask, when the
+/// recording has a `Depth/` folder; one warning counts the frames without.
+fn kinect_depth(
+    layout: &ProxLayout,
+    frames: &[String],
+    warnings: &mut Vec<String>,
+) -> Result<Option<KinectDepth>> {
+    if !layout.depth_dir().is_dir() {
+        return Ok(None);
+    }
+    let calibration = KinectCalibration::load(&layout.calibration_dir())?;
+    let available: Vec<bool> = frames
+        .iter()
+        .map(|s| layout.depth_file(s).is_file() && layout.person_mask_file(s).is_file())
+        .collect();
+    let missing = available.iter().filter(|a| !**a).count();
+    if missing > 0 {
+        warnings.push(format!(
+            "{missing} of {} frames have no depth image or person mask ({}/<stem>.png, {}/<stem>.png): no point cloud for them",
+            frames.len(),
+            layout.depth_dir().display(),
+            layout.person_mask_dir().display()
+        ));
+    }
+    Ok(Some(KinectDepth {
+        scanner: PersonScanner::new(&calibration),
+        available,
+    }))
 }
 
 fn sorted_stems(dir: &Path, keep: impl Fn(&Path) -> Option<String>) -> Result<Vec<String>> {
@@ -164,6 +263,44 @@ fn sorted_stems(dir: &Path, keep: impl Fn(&Path) -> Option<String>) -> Result<Ve
     Ok(out)
 }
 
+/// The frame stems: of `Color/*.jpg|png`, else `Depth/*.png`, else the PROX-D result folders,
+/// else the keypoint files; lexicographically sorted.
+fn frame_stems(layout: &ProxLayout) -> Result<Vec<String>> {
+    let image = |exts: &'static [&'static str]| {
+        move |p: &Path| {
+            let ext = p.extension()?.to_str()?.to_ascii_lowercase();
+            exts.contains(&ext.as_str())
+                .then(|| p.file_stem()?.to_str().map(str::to_string))?
+        }
+    };
+    let mut frames = sorted_stems(&layout.color_dir(), image(&["jpg", "png"]))?;
+    if frames.is_empty() {
+        frames = sorted_stems(&layout.depth_dir(), image(&["png"]))?;
+    }
+    if frames.is_empty() {
+        frames = sorted_stems(&layout.fits_dir(), |p| {
+            p.is_dir()
+                .then(|| p.file_name()?.to_str().map(str::to_string))?
+        })?;
+    }
+    if frames.is_empty() {
+        frames = sorted_stems(&layout.keypoints_dir(), |p| {
+            p.file_name()?
+                .to_str()?
+                .strip_suffix("_keypoints.json")
+                .map(str::to_string)
+        })?;
+    }
+    if frames.is_empty() {
+        return Err(SceneError::Missing {
+            path: layout.recording_dir(),
+            what: "frames (no Color/*.jpg images, Depth/*.png images, PROXD results or keypoint files)"
+                .into(),
+        });
+    }
+    Ok(frames)
+}
+
 impl ProxRecording {
     /// Opens `<BASE>/recordings/<rec>`.
     pub fn open(recording_dir: &Path) -> Result<ProxRecording> {
@@ -179,30 +316,7 @@ impl ProxRecording {
                 what: "recording folder".into(),
             });
         }
-        let mut frames = sorted_stems(&layout.color_dir(), |p| {
-            let ext = p.extension()?.to_str()?.to_ascii_lowercase();
-            (ext == "jpg" || ext == "png").then(|| p.file_stem()?.to_str().map(str::to_string))?
-        })?;
-        if frames.is_empty() {
-            frames = sorted_stems(&layout.fits_dir(), |p| {
-                p.is_dir()
-                    .then(|| p.file_name()?.to_str().map(str::to_string))?
-            })?;
-        }
-        if frames.is_empty() {
-            frames = sorted_stems(&layout.keypoints_dir(), |p| {
-                p.file_name()?
-                    .to_str()?
-                    .strip_suffix("_keypoints.json")
-                    .map(str::to_string)
-            })?;
-        }
-        if frames.is_empty() {
-            return Err(SceneError::Missing {
-                path: rec_dir,
-                what: "frames (no Color/*.jpg images, PROXD results or keypoint files)".into(),
-            });
-        }
+        let frames = frame_stems(&layout)?;
         let calib = layout.calibration();
         if !calib.exists() {
             return Err(SceneError::Missing {
@@ -257,25 +371,8 @@ impl ProxRecording {
                 frames.len()
             ));
         }
-        let mask_path = layout.mask_markers();
-        let marker_mask = if mask_path.exists() {
-            let m = MarkerMask::load(&mask_path)?;
-            if m.frames != frames.len() || m.markers != NUM_MASK_MARKERS {
-                return Err(SceneError::Field {
-                    path: mask_path,
-                    field: "shape".into(),
-                    message: format!(
-                        "expected [{}, {NUM_MASK_MARKERS}] (one row per frame), got [{}, {}]",
-                        frames.len(),
-                        m.frames,
-                        m.markers
-                    ),
-                });
-            }
-            Some(m)
-        } else {
-            None
-        };
+        let depth = kinect_depth(&layout, &frames, &mut warnings)?;
+        let marker_mask = marker_mask(&layout, frames.len())?;
         // one log line per kind of problem (a recording may have hundreds of undetected frames)
         let unobserved = warnings
             .iter()
@@ -295,8 +392,44 @@ impl ProxRecording {
             keypoints,
             fits,
             marker_mask,
+            depth,
             warnings,
         })
+    }
+
+    /// Whether the recording has Kinect depth images (a `Depth/` folder).
+    pub fn has_depth(&self) -> bool {
+        self.depth.is_some()
+    }
+
+    /// The person point cloud of frame `frame_index` ([`crate::prox::scan`]), read from its depth
+    /// image and person mask; `None` when the recording has no depth images or this frame has
+    /// no depth image or mask (counted in the warnings when the recording was opened). Errors
+    /// name the file: wrong image size or format; an index out of range is an error too.
+    pub fn scan(&self, frame_index: usize) -> Result<Option<PersonScan>> {
+        let stem = self.frames.get(frame_index).ok_or_else(|| {
+            crate::invalid(
+                format!("recording {}", self.layout.name),
+                format!(
+                    "frame index {frame_index} out of range ({} frames)",
+                    self.frames.len()
+                ),
+            )
+        })?;
+        let Some(depth) = &self.depth else {
+            return Ok(None);
+        };
+        if !depth.available.get(frame_index).copied().unwrap_or(false) {
+            return Ok(None);
+        }
+        let (ir, color) = (&depth.calibration().ir, &depth.calibration().color);
+        let image = DepthImage::read(&self.layout.depth_file(stem), ir.width, ir.height)?;
+        let mask = PersonMask::read(
+            &self.layout.person_mask_file(stem),
+            color.width,
+            color.height,
+        )?;
+        depth.scanner.scan(&image, &mask).map(Some)
     }
 
     pub fn scene_mesh(&self) -> Result<(TriMesh, MeshReport)> {
