@@ -23,6 +23,10 @@ commands:
                                 every test, PyTorch/smplx reference checks included (release);
                                 --fast: the tests that need no Python, dev profile
   check                         cargo fmt --check, clippy -D warnings, rustdoc -D warnings
+  fuzz [--seconds N] [--cli M]  the fuzz targets of every parser for N seconds in all (default
+                                300; `test` runs them with a fixed number of cases), then the
+                                totals: tried, accepted, clear error, panic, crash, hang, ...;
+                                --cli M: also M hostile cases per command against `lemo`
   lemo -- ARGS                  build (release) and run the `lemo` binary
   bench body|metrics|scene|motion|prior|fit|render [-- ARGS]
                                 benchmarks against the Python reference (docs/performance.md)
@@ -70,6 +74,7 @@ fn run(args: &[String]) -> Result<(), String> {
         }
         "test" => commands::test::test(&venv::setup()?, rest),
         "check" => commands::test::check(&venv::setup()?),
+        "fuzz" => commands::fuzz::fuzz(&venv::setup()?, rest),
         "lemo" => {
             let rest: Vec<&String> = rest.iter().skip_while(|a| a.as_str() == "--").collect();
             run_lemo(&venv::setup()?, &rest)

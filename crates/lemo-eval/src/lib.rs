@@ -24,6 +24,7 @@
 
 use std::path::PathBuf;
 
+pub mod finite;
 pub mod metrics;
 pub mod motion;
 pub mod pictures;

@@ -76,6 +76,9 @@ pub struct EvalOptions {
     pub marker_mask: Option<MarkerMask>,
     /// OpenPose confidence threshold for 2DJE (keypoints count when confidence > it).
     pub conf_threshold: f64,
+    /// The skating definition, and its ankle height threshold when not the definition's own.
+    pub skating: m::SkatingDefinition,
+    pub skating_ankle_height_m: Option<f64>,
 }
 
 impl Default for EvalOptions {
@@ -88,6 +91,24 @@ impl Default for EvalOptions {
             joint_mask: None,
             marker_mask: None,
             conf_threshold: 0.0,
+            skating: m::SkatingDefinition::AnyFoot,
+            skating_ankle_height_m: None,
+        }
+    }
+}
+
+impl Metrics {
+    /// Errors on the first metric that is not finite, naming it (JSON would write it as `null`,
+    /// passing a broken metric as an absent one): inputs far outside metres, or degenerate.
+    pub fn check_finite(&self) -> Result<()> {
+        match crate::finite::first_non_finite(self) {
+            Some((path, v)) => Err(invalid(
+                "metrics",
+                format!(
+                    "`{path}` is not finite ({v}): the inputs are too large or degenerate for it (positions must be in metres)"
+                ),
+            )),
+            None => Ok(()),
         }
     }
 }
@@ -222,7 +243,7 @@ pub fn evaluate(pred: &EvalMotion, gt: &EvalMotion, opts: &EvalOptions) -> Resul
         occluded.as_deref(),
         opts.joint_mask.as_deref(),
     )?;
-    Ok(Metrics {
+    let metrics = Metrics {
         frames: pred.frames,
         fps,
         joints,
@@ -232,7 +253,9 @@ pub fn evaluate(pred: &EvalMotion, gt: &EvalMotion, opts: &EvalOptions) -> Resul
         contact: contact(pred, gt)?,
         joint_error_2d: joint_error_2d(pred, gt, opts)?,
         non_collision: non_collision(pred)?,
-    })
+    };
+    metrics.check_finite()?;
+    Ok(metrics)
 }
 
 fn marker_metrics(
@@ -274,11 +297,13 @@ fn skating(
     if pred.joints.points < 12 || gt.joints.points < 12 || pred.frames < 2 {
         return Ok(None);
     }
+    let base = m::SkatingConfig::for_definition(opts.skating);
     let cfg = m::SkatingConfig {
         fps,
         up: opts.up,
         floor_height_m: opts.floor_height_m,
-        ..Default::default()
+        ankle_height_m: opts.skating_ankle_height_m.unwrap_or(base.ankle_height_m),
+        ..base
     };
     Ok(Some(m::foot_skating_vs_gt(
         &pred.joints.track("prediction joints")?,

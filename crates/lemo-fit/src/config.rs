@@ -10,6 +10,20 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{FitError, Result};
 
+/// The fewest frames a temporal window may have: the smoothness prior's `E_smooth` and the
+/// infilling prior's clip representation pad 8 frames by reflection (shorter windows would pass
+/// here and fail after Stage 1).
+pub const MIN_WINDOW_FRAMES: usize = lemo_prior::energy::MIN_FRAMES;
+/// The most frames a window may have (LEMO: 100; memory grows with it).
+pub const MAX_WINDOW_FRAMES: usize = 1000;
+/// The most iterations of an Adam run, and of L-BFGS `max_iter` × `steps` (LEMO: 900 Adam
+/// steps per window): a bound on the work one configuration value can ask for.
+pub const MAX_ITERATIONS: usize = 1_000_000;
+/// The longest L-BFGS memory (torch's default: 100).
+pub const MAX_HISTORY: usize = 1000;
+/// The most Stage 1 phases (PROX-D runs 7).
+pub const MAX_PHASES: usize = 100;
+
 /// The optimiser of a stage.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
@@ -81,7 +95,12 @@ impl OptimizerConfig {
                 lr_steps,
             } => {
                 positive(&format!("{field}.lr"), *lr)?;
-                at_least_one(&format!("{field}.iterations"), *iterations)?;
+                count_in(
+                    &format!("{field}.iterations"),
+                    *iterations,
+                    1,
+                    MAX_ITERATIONS,
+                )?;
                 for (i, s) in lr_steps.iter().enumerate() {
                     positive(&format!("{field}.lr_steps[{i}].lr"), s.lr)?;
                     if i > 0 && s.after <= lr_steps[i - 1].after {
@@ -101,11 +120,24 @@ impl OptimizerConfig {
                 history_size,
             } => {
                 positive(&format!("{field}.lr"), *lr)?;
-                at_least_one(&format!("{field}.max_iter"), *max_iter)?;
-                at_least_one(&format!("{field}.steps"), *steps)?;
+                count_in(&format!("{field}.max_iter"), *max_iter, 1, MAX_ITERATIONS)?;
+                count_in(&format!("{field}.steps"), *steps, 1, MAX_ITERATIONS)?;
+                if max_iter.saturating_mul(*steps) > MAX_ITERATIONS {
+                    return Err(config_err(
+                        &format!("{field}.steps"),
+                        &format!(
+                            "max_iter {max_iter} × steps {steps} exceeds {MAX_ITERATIONS} iterations"
+                        ),
+                    ));
+                }
                 non_negative(&format!("{field}.tolerance_grad"), *tolerance_grad)?;
                 non_negative(&format!("{field}.tolerance_change"), *tolerance_change)?;
-                at_least_one(&format!("{field}.history_size"), *history_size)?;
+                count_in(
+                    &format!("{field}.history_size"),
+                    *history_size,
+                    1,
+                    MAX_HISTORY,
+                )?;
             }
         }
         Ok(())
@@ -439,6 +471,12 @@ impl Stage1Config {
                 &format!("{bad} is not a BODY_25 keypoint (0..=24)"),
             ));
         }
+        if self.phases.len() > MAX_PHASES {
+            return Err(config_err(
+                "stage1.phases",
+                &format!("{} phases: at most {MAX_PHASES}", self.phases.len()),
+            ));
+        }
         if self.phases.is_empty() && self.source == Stage1Source::Fit {
             return Err(config_err(
                 "stage1.phases",
@@ -466,6 +504,12 @@ impl Stage3Config {
         non_negative("stage3.infill.rec_weight", i.rec_weight)?;
         non_negative("stage3.infill.contact_weight", i.contact_weight)?;
         positive("stage3.infill.finetune_lr", i.finetune_lr)?;
+        count_in(
+            "stage3.infill.finetune_steps",
+            i.finetune_steps,
+            0,
+            MAX_ITERATIONS,
+        )?;
         non_negative(
             "stage3.infill.foot_speed_threshold_m_per_s",
             i.foot_speed_threshold_m_per_s,
@@ -537,10 +581,13 @@ fn validate_temporal(
     f: &FrictionConfig,
     k: &KeypointConfig,
 ) -> Result<()> {
-    if w.frames < 3 {
+    if !(MIN_WINDOW_FRAMES..=MAX_WINDOW_FRAMES).contains(&w.frames) {
         return Err(config_err(
             &format!("{stage}.window.frames"),
-            "must be at least 3 (temporal terms need frame differences)",
+            &format!(
+                "{}: must be in {MIN_WINDOW_FRAMES}..={MAX_WINDOW_FRAMES} (the priors pad 8 frames by reflection)",
+                w.frames
+            ),
         ));
     }
     at_least_one(&format!("{stage}.window.stride"), w.stride)?;
@@ -619,6 +666,14 @@ fn in_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<()> {
         Ok(())
     } else {
         Err(config_err(field, &format!("{v}: must be in [{lo}, {hi}]")))
+    }
+}
+
+fn count_in(field: &str, v: usize, lo: usize, hi: usize) -> Result<()> {
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(config_err(field, &format!("{v}: must be in {lo}..={hi}")))
     }
 }
 

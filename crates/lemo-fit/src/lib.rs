@@ -21,6 +21,7 @@ mod error;
 pub mod infill;
 pub mod objective;
 pub mod optim;
+pub mod outdir;
 pub mod output;
 pub mod params;
 pub mod pipeline;

@@ -87,6 +87,84 @@ pub fn adam_with_rollback(
     Ok(out)
 }
 
+/// What [`lbfgs_with_rollback`] did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LbfgsOutcome {
+    /// L-BFGS steps taken (retries not counted).
+    pub steps: usize,
+    /// Roll-backs after a non-finite objective.
+    pub retries: usize,
+    /// The factor the learning rate ended at (halved at every roll-back).
+    pub lr_scale: f64,
+    /// The objective's last finite value.
+    pub loss: f64,
+}
+
+/// Runs up to `steps` [`Lbfgs::step`]s on `params`, stopping when the loss changes by at most
+/// `1e-9` (relative) from one step to the next. When the objective is not finite during a step
+/// (the closure, or the optimiser's own check, returns [`FitError::NonFinite`]), the parameters
+/// are rolled back to before that step, the optimiser's memory is cleared, its learning rate is
+/// halved, and the step is retried — at most [`MAX_NAN_RETRIES`] times, after which the error
+/// names `what`.
+pub fn lbfgs_with_rollback(
+    params: &[Tensor],
+    cfg: &LbfgsConfig,
+    steps: usize,
+    closure: &mut dyn FnMut() -> Result<f64>,
+    what: &str,
+) -> Result<LbfgsOutcome> {
+    let mut out = LbfgsOutcome {
+        steps: 0,
+        retries: 0,
+        lr_scale: 1.0,
+        loss: f64::NAN,
+    };
+    let mut opt = Lbfgs::new(cfg.clone());
+    let mut last = f64::NAN;
+    let mut prev_loss = f64::INFINITY;
+    while out.steps < steps {
+        let before = flat_params(params);
+        let result = opt.step(params, &mut || {
+            let v = closure()?;
+            if v.is_finite() {
+                last = v;
+            }
+            Ok(v)
+        });
+        match result {
+            Ok(_) => {}
+            Err(FitError::NonFinite { value, .. }) if out.retries < MAX_NAN_RETRIES => {
+                set_flat(params, &before);
+                out.retries += 1;
+                out.lr_scale *= 0.5;
+                opt = Lbfgs::new(LbfgsConfig {
+                    lr: cfg.lr * out.lr_scale,
+                    ..cfg.clone()
+                });
+                tracing::warn!(
+                    "{what}: non-finite objective {value}; rolled back, learning rate × {}",
+                    out.lr_scale
+                );
+                continue;
+            }
+            Err(FitError::NonFinite { value, .. }) => {
+                return Err(FitError::NonFinite {
+                    what: format!("{what} (after {} roll-backs)", out.retries),
+                    value,
+                });
+            }
+            Err(e) => return Err(e),
+        }
+        out.steps += 1;
+        out.loss = last;
+        if (prev_loss - last).abs() <= 1e-9 * prev_loss.abs().max(1.0) {
+            break;
+        }
+        prev_loss = last;
+    }
+    Ok(out)
+}
+
 /// Settings of [`Lbfgs`]; the defaults are torch's (PROX-D's presets set `tolerance_grad` to 1e-5
 /// explicitly).
 #[derive(Clone, Debug)]

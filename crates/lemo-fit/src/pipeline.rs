@@ -154,16 +154,17 @@ fn signature(
 ) -> Result<String> {
     Ok(serde_json::json!({
         "stage": stage.number(),
-        "recording": problem.recording_dir.display().to_string(),
+        "recording": crate::outdir::path_key(&problem.recording_dir),
         "frames": problem.frames,
-        "model": problem.body.model.path().display().to_string(),
+        "model": crate::outdir::path_key(problem.body.model.path()),
         "config": stage_cfg,
         "start": params_checksum(start)?,
     })
     .to_string())
 }
 
-fn stage_config_text(cfg: &FitConfig, stage: Stage) -> String {
+/// A stage's configuration as its signature records it.
+pub(crate) fn stage_config_text(cfg: &FitConfig, stage: Stage) -> String {
     match stage {
         Stage::One => serde_json::to_string(&cfg.stage1),
         Stage::Two => serde_json::to_string(&cfg.stage2),
@@ -289,14 +290,35 @@ fn compute(
     Ok((p, Vec::new(), logs))
 }
 
-/// Runs the requested stages.
+/// Every check of a run that needs no computation, before anything is written: the
+/// configuration, the stages, the recording's length for the temporal stages and the output
+/// folder ([`crate::outdir::check`]).
+pub fn preflight(problem: &Problem, cfg: &FitConfig, opts: &PipelineOptions) -> Result<()> {
+    cfg.validate()?;
+    let stages = plan(opts)?;
+    let min = crate::config::MIN_WINDOW_FRAMES;
+    if stages.iter().any(|s| *s != Stage::One) && problem.frames < min {
+        return Err(FitError::Input {
+            path: problem.recording_dir.clone(),
+            message: format!(
+                "{} frames: the temporal stages need at least {min} (fit it with --stages 1)",
+                problem.frames
+            ),
+        });
+    }
+    crate::outdir::check(&opts.out, problem, cfg, &stages, opts.resume)
+}
+
+/// Runs the requested stages (after [`preflight`]). Before a stage is computed, the results
+/// derived from its old result are removed ([`crate::outdir::invalidate_after`]); a stage is
+/// finished — its `signature.json` written — once its parameters, motion and losses are.
 pub fn run(
     problem: &Problem,
     cfg: &FitConfig,
     opts: &PipelineOptions,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<Vec<StageResult>> {
-    cfg.validate()?;
+    preflight(problem, cfg, opts)?;
     let stages = plan(opts)?;
     let mut run = Run {
         problem,
@@ -319,8 +341,7 @@ pub fn run(
             });
             continue;
         }
-        let sig_path = dir.join("signature.json");
-        let _ = std::fs::remove_file(&sig_path);
+        crate::outdir::invalidate_after(&opts.out, stage)?;
         tracing::info!(
             stage = stage.number(),
             frames = problem.frames,
@@ -328,15 +349,17 @@ pub fn run(
         );
         let (params, frame_losses, windows) = compute(&run, stage, &dir, &sig, &start, progress)?;
         output::write_stage(&dir, problem, &params)?;
-        lemo_io::write_atomic_bytes(&sig_path, sig.as_bytes())?;
-        run.results.push(StageResult {
+        let result = StageResult {
             stage,
             dir,
             params,
             frame_losses,
             windows,
             reused: false,
-        });
+        };
+        crate::report::write_losses(&result)?;
+        lemo_io::write_atomic_bytes(&result.dir.join("signature.json"), sig.as_bytes())?;
+        run.results.push(result);
         progress(Progress::StageDone {
             stage,
             reused: false,

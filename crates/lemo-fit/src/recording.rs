@@ -55,16 +55,38 @@ pub trait FitObserver {
     fn metrics(&mut self, row: &StageMetrics, reused: bool);
 }
 
-/// The recording's initial per-frame fits (when every frame has one) as a reference row.
+/// The name of the reference row of the recording's own per-frame fits.
+pub const INPUT_ROW: &str = "input fits";
+
+/// The recording's initial per-frame fits as a reference row (none when the recording has no
+/// fits). Frames without a fit are held at the previous frame's fit, as Stage 1 starts from
+/// them; the row's name and a warning say how many.
 fn input_row(problem: &Problem, gt: &GroundTruth, out: &Path) -> Result<Option<StageMetrics>> {
-    if !problem.rec.fits.iter().all(Option::is_some) {
+    let fits = &problem.rec.fits;
+    let missing = fits.iter().filter(|f| f.is_none()).count();
+    if missing == fits.len() {
         return Ok(None);
     }
+    let name = if missing == 0 {
+        INPUT_ROW.to_string()
+    } else {
+        let first = fits.iter().position(Option::is_none).unwrap_or(0);
+        tracing::warn!(
+            "{missing} of {} frames have no initial fit (the first: {}); the `{INPUT_ROW}` row holds the previous frame's fit there",
+            fits.len(),
+            problem
+                .rec
+                .layout
+                .fit_file(&problem.rec.frames[first])
+                .display()
+        );
+        format!("{INPUT_ROW} ({missing} of {} frames held)", fits.len())
+    };
     let init = crate::stage1::initial_params(problem)?;
     let dir = out.join("input");
     crate::output::write_stage(&dir, problem, &init)?;
     Ok(Some(StageMetrics {
-        name: "input fits".into(),
+        name,
         metrics: gt.evaluate_file(&dir.join("motion.npz"))?,
     }))
 }
@@ -73,14 +95,24 @@ fn input_row(problem: &Problem, gt: &GroundTruth, out: &Path) -> Result<Option<S
 pub fn fit_recording(f: &RecordingFit, observer: &mut dyn FitObserver) -> Result<FitOutcome> {
     let started = Instant::now();
     let problem = Problem::load(&f.recording, &f.paths, f.device)?;
-    std::fs::create_dir_all(&f.out).map_err(|e| lemo_io::IoError::Io {
-        path: f.out.clone(),
-        source: e,
-    })?;
+    let opts = PipelineOptions {
+        out: f.out.clone(),
+        stages: f.stages.clone(),
+        resume: f.resume,
+    };
+    // every check before the first write (the output folder's included)
+    pipeline::preflight(&problem, &f.config, &opts)?;
     let gt = match f.evaluation {
         Evaluation::WithGroundTruth => GroundTruth::for_recording(&problem.rec, &f.paths.model)?,
         Evaluation::Skip => None,
     };
+    std::fs::create_dir_all(&f.out).map_err(|e| lemo_io::IoError::Io {
+        path: f.out.clone(),
+        source: e,
+    })?;
+    for p in lemo_io::remove_stale_temp_files(&f.out, 3)? {
+        tracing::info!("removed {}, left by an interrupted writer", p.display());
+    }
     let mut rows = Vec::new();
     if let Some(g) = &gt
         && let Some(row) = input_row(&problem, g, &f.out)?
@@ -88,11 +120,6 @@ pub fn fit_recording(f: &RecordingFit, observer: &mut dyn FitObserver) -> Result
         observer.metrics(&row, false);
         rows.push(row);
     }
-    let opts = PipelineOptions {
-        out: f.out.clone(),
-        stages: f.stages.clone(),
-        resume: f.resume,
-    };
     let mut eval_error: Option<FitError> = None;
     let results = pipeline::run(&problem, &f.config, &opts, &mut |p| {
         if let (Progress::StageDone { stage, reused }, Some(g)) = (p, &gt) {
@@ -126,19 +153,12 @@ fn finish(
     gt: Option<&GroundTruth>,
     started: Instant,
 ) -> Result<FitOutcome> {
-    for r in &results {
-        report::write_losses(r)?;
-    }
     let contacts = results
         .iter()
         .find(|r| r.stage == Stage::Three)
         .map(|r| report::stitched_contacts(r, problem.frames));
     if let Some(last) = results.last() {
-        let fit = f.out.join("fit.npz");
-        std::fs::copy(last.dir.join("motion.npz"), &fit).map_err(|e| lemo_io::IoError::Io {
-            path: fit,
-            source: e,
-        })?;
+        lemo_io::copy_atomic(&last.dir.join("motion.npz"), &f.out.join("fit.npz"))?;
     }
     let seconds = started.elapsed().as_secs_f64();
     report::write_metadata(&f.out, &f.recording, &f.config, &f.paths, &results, seconds)?;

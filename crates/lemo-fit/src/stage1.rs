@@ -9,7 +9,7 @@ use tch::Tensor;
 use crate::config::{OptimizerConfig, Stage1Config, Stage1Phase, Stage1Source};
 use crate::error::{FitError, Result, input_err};
 use crate::objective::{DataTerm, Weights, energy, keypoint_weights};
-use crate::optim::{Lbfgs, LbfgsConfig};
+use crate::optim::{LbfgsConfig, lbfgs_with_rollback};
 use crate::params::MotionParams;
 use crate::problem::Problem;
 
@@ -259,9 +259,7 @@ fn fit_phase(
         params.push(x.transl.shallow_clone());
     }
     // hand and face parameters without any signal stay put (their gradient is exactly 0 then)
-    let mut opt = Lbfgs::new(lcfg.clone());
-    let last = std::cell::Cell::new(f64::NAN);
-    {
+    let outcome = {
         let xr = &*x;
         let ps = &params;
         let mut closure = || -> Result<f64> {
@@ -288,19 +286,10 @@ fn fit_phase(
                 });
             }
             total.backward();
-            last.set(v);
             Ok(v)
         };
-        let mut prev_loss = f64::INFINITY;
-        for _ in 0..steps {
-            opt.step(ps, &mut closure)?;
-            let l = last.get();
-            if (prev_loss - l).abs() <= 1e-9 * prev_loss.abs().max(1.0) {
-                break;
-            }
-            prev_loss = l;
-        }
-    }
+        lbfgs_with_rollback(ps, lcfg, steps, &mut closure, "L-BFGS objective")?
+    };
     *x = x.copy();
-    Ok(last.get())
+    Ok(outcome.loss)
 }

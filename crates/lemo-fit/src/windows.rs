@@ -25,10 +25,11 @@ impl Window {
 
 /// The windows covering `num_frames` frames.
 pub fn plan_windows(num_frames: usize, cfg: &WindowConfig) -> Result<Vec<Window>> {
-    if num_frames < 3 {
+    let min = crate::config::MIN_WINDOW_FRAMES;
+    if num_frames < min {
         return Err(FitError::Config {
             field: "recording".into(),
-            message: format!("{num_frames} frames: the temporal stages need at least 3"),
+            message: format!("{num_frames} frames: the temporal stages need at least {min}"),
         });
     }
     if num_frames <= cfg.frames {
@@ -87,7 +88,7 @@ mod tests {
 
     #[test]
     fn every_frame_is_covered_once_freely() {
-        for n in [3, 99, 100, 101, 170, 171, 240, 996, 1303] {
+        for n in [10, 99, 100, 101, 170, 171, 240, 996, 1303] {
             let w = plan_windows(n, &lemo()).unwrap();
             assert_eq!(w[0].start, 0);
             assert_eq!(w.last().unwrap().end(), n, "n = {n}");
@@ -132,6 +133,6 @@ mod tests {
             }
         );
         assert_eq!(w.len(), 14);
-        assert!(plan_windows(2, &lemo()).is_err());
+        assert!(plan_windows(9, &lemo()).is_err());
     }
 }

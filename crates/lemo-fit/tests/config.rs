@@ -204,3 +204,46 @@ fn bad_configurations_name_the_file_and_field() {
             .contains("expected a .toml or .json")
     );
 }
+
+/// Sizes and counts are bounded in the configuration itself: a window the priors cannot take is
+/// refused at load (not after Stage 1), and counts that would run for days are refused.
+#[test]
+fn sizes_and_counts_are_bounded_at_load() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = Preset::Lemo.toml();
+    let write = |name: &str, text: String| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    for frames in [8, 9] {
+        let text = base
+            .replacen("frames = 100", &format!("frames = {frames}"), 1)
+            .replacen("stride = 70", "stride = 4", 1)
+            .replacen("frozen = 15", "frozen = 2", 1);
+        let p = write("short.toml", text);
+        let e = FitConfig::load(&p).unwrap_err().to_string();
+        assert!(
+            e.contains("short.toml") && e.contains("stage2.window.frames"),
+            "{frames}: {e}"
+        );
+    }
+    let p = write(
+        "long.toml",
+        base.replacen("iterations = 900", "iterations = 1000000000000", 1),
+    );
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("long.toml") && e.contains("iterations"), "{e}");
+    let p = write(
+        "hist.toml",
+        base.replacen("history_size = 100", "history_size = 1000000000", 1),
+    );
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("stage1.optimizer.history_size"), "{e}");
+    let p = write(
+        "steps.toml",
+        base.replacen("steps = 30", "steps = 100000", 1),
+    );
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("stage1.optimizer.steps"), "{e}");
+}

@@ -158,3 +158,45 @@ fn adam_rolls_back_and_halves_the_step_after_a_non_finite_loss() {
     assert!(e.contains("window 7, iteration 1"), "{e}");
     assert_eq!(calls, 2 + MAX_NAN_RETRIES);
 }
+
+/// A non-finite objective during an L-BFGS step (Stage 1) is rolled back with a halved learning
+/// rate instead of ending the fit: f(x) = (x − 1)² is NaN for x ≥ 2; from x = 0 the first trial
+/// step reaches x = lr, so lr 4 and 2 land in the NaN region and lr 1 lands on the minimum.
+#[test]
+fn lbfgs_rolls_back_a_non_finite_step() {
+    let x = Tensor::from_slice(&[0.0f64]).set_requires_grad(true);
+    let params = vec![x.shallow_clone()];
+    let mut closure = || -> lemo_fit::Result<f64> {
+        let mut g = x.grad();
+        if g.defined() {
+            let _ = g.zero_();
+        }
+        let v = x.double_value(&[0]);
+        let loss = (&x - 1.0).square().sum(Kind::Double);
+        loss.backward();
+        Ok(if v >= 2.0 {
+            f64::NAN
+        } else {
+            loss.double_value(&[])
+        })
+    };
+    let cfg = LbfgsConfig {
+        lr: 4.0,
+        max_iter: 5,
+        ..LbfgsConfig::default()
+    };
+    let out = lemo_fit::optim::lbfgs_with_rollback(&params, &cfg, 5, &mut closure, "test").unwrap();
+    assert_eq!(out.retries, 2, "{out:?}");
+    assert_eq!(out.lr_scale, 0.25);
+    assert!(
+        (x.double_value(&[0]) - 1.0).abs() < 1e-6,
+        "{}",
+        x.double_value(&[0])
+    );
+    // always NaN: the error names the objective after the bounded retries
+    let mut nan = || -> lemo_fit::Result<f64> { Ok(f64::NAN) };
+    let e = lemo_fit::optim::lbfgs_with_rollback(&params, &cfg, 5, &mut nan, "frame 3")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("frame 3") && e.contains("roll-backs"), "{e}");
+}

@@ -2,8 +2,11 @@
 //! expected, plus atomic file writes.
 //!
 //! Arrays are read eagerly into [`Array`]: a shape and typed data in C order (Fortran-ordered
-//! arrays are transposed on read). Object arrays (pickles, e.g. SMPL-X's `joint2num`) are skipped
-//! and listed in [`Npz::skipped`].//!
+//! arrays are transposed on read). Object arrays (pickles, e.g. SMPL-X's `joint2num`) are not read:
+//! they are listed in [`Npz::skipped`], and asking for one is an error, never a silent absence.
+//! Every size a file states is checked before anything is allocated ([`read`]): a hostile header
+//! gives an error naming the file and the entry, not a crash.
+//!
 //! ```
 //! use lemo_io::{Array, Dim, Npz, NpzWriter};
 //! let dir = std::env::temp_dir().join(format!("lemo-io-doc-{}", std::process::id()));
@@ -27,11 +30,14 @@ use std::fs;
 use std::io::{self, Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
-use npyz::{DType, TypeChar, WriterBuilder};
+use npyz::{DType, WriterBuilder};
 
 mod atomic;
 pub mod axes;
-pub use atomic::{write_atomic, write_atomic_bytes};
+pub mod read;
+pub use atomic::{
+    ABORT_AT_WRITE_ENV, copy_atomic, remove_stale_temp_files, write_atomic, write_atomic_bytes,
+};
 pub use axes::UpAxis;
 
 /// Errors of this crate. Every variant names the file and, where there is one, the key.
@@ -284,14 +290,17 @@ impl Npz {
         let mut arrays = BTreeMap::new();
         let mut skipped = Vec::new();
         for i in 0..archive.len() {
-            let entry = archive
+            let mut entry = archive
                 .by_index(i)
                 .map_err(|e| fmt(format!("zip entry {i}: {e}")))?;
             let Some(name) = entry.name().strip_suffix(".npy").map(str::to_string) else {
                 continue;
             };
-            let npy = npyz::NpyFile::new(entry).map_err(|e| fmt(format!("entry `{name}`: {e}")))?;
-            match read_npy_file(npy, path, &name)? {
+            if arrays.contains_key(&name) || skipped.contains(&name) {
+                return Err(fmt(format!("entry `{name}` appears twice")));
+            }
+            let declared = entry.size();
+            match read::read_array(&mut entry, Some(declared), path, &name)? {
                 Some(a) => {
                     arrays.insert(name, a);
                 }
@@ -309,8 +318,10 @@ impl Npz {
         self.arrays.keys().map(String::as_str)
     }
 
+    /// Whether the file has `key`, object (pickled) arrays included: an optional key that is
+    /// present but unreadable is an error at [`Npz::get`], not silently absent.
     pub fn contains(&self, key: &str) -> bool {
-        self.arrays.contains_key(key)
+        self.arrays.contains_key(key) || self.skipped.iter().any(|k| k == key)
     }
 
     fn keys_list(&self) -> String {
@@ -323,8 +334,17 @@ impl Npz {
         }
     }
 
-    /// The array under `key`, or an error listing the keys present.
+    /// The array under `key`, or an error listing the keys present (or saying that it is an
+    /// object array, which is never read).
     pub fn get(&self, key: &str) -> Result<&Array> {
+        if self.skipped.iter().any(|k| k == key) {
+            return Err(IoError::DType {
+                path: self.path.clone(),
+                key: key.to_string(),
+                expected: "a numeric, bool or string array".to_string(),
+                found: "an object (pickled) array".to_string(),
+            });
+        }
         self.arrays.get(key).ok_or_else(|| IoError::MissingKey {
             path: self.path.clone(),
             key: key.to_string(),
@@ -420,115 +440,22 @@ pub fn check_finite(path: &Path, key: &str, values: &[f64]) -> Result<()> {
     }
 }
 
-/// Reads one `.npy` file.
+/// Reads one `.npy` file (sizes checked before allocating, see [`read`]).
 pub fn read_npy(path: impl AsRef<Path>) -> Result<Array> {
     let path = path.as_ref();
-    let file = fs::File::open(path).map_err(|source| IoError::Io {
+    let io = |source: io::Error| IoError::Io {
         path: path.to_path_buf(),
         source,
-    })?;
-    let npy = npyz::NpyFile::new(io::BufReader::new(file)).map_err(|e| IoError::Format {
-        path: path.to_path_buf(),
-        message: e.to_string(),
-    })?;
-    read_npy_file(npy, path, "array")?.ok_or_else(|| IoError::DType {
+    };
+    let file = fs::File::open(path).map_err(io)?;
+    let len = file.metadata().map_err(io)?.len();
+    let mut r = io::BufReader::new(file);
+    read::read_array(&mut r, Some(len), path, "array")?.ok_or_else(|| IoError::DType {
         path: path.to_path_buf(),
         key: "array".to_string(),
         expected: "a numeric, bool or string dtype".to_string(),
         found: "object (pickled)".to_string(),
     })
-}
-
-fn read_npy_file<R: Read>(npy: npyz::NpyFile<R>, path: &Path, key: &str) -> Result<Option<Array>> {
-    if npy.uses_pickled_array() {
-        return Ok(None);
-    }
-    let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
-    let fortran = npy.order() == npyz::Order::Fortran;
-    let dtype = npy.dtype();
-    let bad = |message: String| IoError::Format {
-        path: path.to_path_buf(),
-        message: format!("entry `{key}`: {message}"),
-    };
-    let unsupported = || IoError::DType {
-        path: path.to_path_buf(),
-        key: key.to_string(),
-        expected: "bool, int, uint, float32/64 or string".to_string(),
-        found: dtype.descr(),
-    };
-    let DType::Plain(ts) = &dtype else {
-        return Err(unsupported());
-    };
-    let size = ts.size_field();
-    let data = match (ts.type_char(), size) {
-        (TypeChar::Float, 8) => Data::F64(npy.into_vec::<f64>().map_err(|e| bad(e.to_string()))?),
-        (TypeChar::Float, 4) => Data::F32(npy.into_vec::<f32>().map_err(|e| bad(e.to_string()))?),
-        (TypeChar::Float, 2) => return Err(unsupported()),
-        (TypeChar::Int, 8) => Data::I64(npy.into_vec::<i64>().map_err(|e| bad(e.to_string()))?),
-        (TypeChar::Int, 4) => Data::I64(to_i64(
-            npy.into_vec::<i32>().map_err(|e| bad(e.to_string()))?,
-        )),
-        (TypeChar::Int, 2) => Data::I64(to_i64(
-            npy.into_vec::<i16>().map_err(|e| bad(e.to_string()))?,
-        )),
-        (TypeChar::Int, 1) => Data::I64(to_i64(
-            npy.into_vec::<i8>().map_err(|e| bad(e.to_string()))?,
-        )),
-        (TypeChar::Uint, 8) => Data::U64(npy.into_vec::<u64>().map_err(|e| bad(e.to_string()))?),
-        (TypeChar::Uint, 4) => Data::I64(to_i64(
-            npy.into_vec::<u32>().map_err(|e| bad(e.to_string()))?,
-        )),
-        (TypeChar::Uint, 2) => Data::I64(to_i64(
-            npy.into_vec::<u16>().map_err(|e| bad(e.to_string()))?,
-        )),
-        (TypeChar::Uint, 1) => Data::I64(to_i64(
-            npy.into_vec::<u8>().map_err(|e| bad(e.to_string()))?,
-        )),
-        (TypeChar::Bool, 1) => Data::Bool(npy.into_vec::<bool>().map_err(|e| bad(e.to_string()))?),
-        (TypeChar::UnicodeStr, _) => {
-            let v: Vec<Vec<char>> = npy.into_vec().map_err(|e| bad(e.to_string()))?;
-            Data::Str(
-                v.into_iter()
-                    .map(|c| {
-                        c.into_iter()
-                            .collect::<String>()
-                            .trim_end_matches('\0')
-                            .to_string()
-                    })
-                    .collect(),
-            )
-        }
-        (TypeChar::ByteStr, _) => {
-            let v: Vec<Vec<u8>> = npy.into_vec().map_err(|e| bad(e.to_string()))?;
-            Data::Str(
-                v.into_iter()
-                    .map(|b| {
-                        String::from_utf8_lossy(&b)
-                            .trim_end_matches('\0')
-                            .to_string()
-                    })
-                    .collect(),
-            )
-        }
-        _ => return Err(unsupported()),
-    };
-    let expected: usize = shape.iter().product();
-    if data.len() != expected {
-        return Err(bad(format!(
-            "holds {} values for shape {shape:?}",
-            data.len()
-        )));
-    }
-    let data = if fortran && shape.len() > 1 {
-        data.permute(&fortran_to_c(&shape))
-    } else {
-        data
-    };
-    Ok(Some(Array { shape, data }))
-}
-
-fn to_i64<T: Copy + Into<i64>>(v: Vec<T>) -> Vec<i64> {
-    v.into_iter().map(Into::into).collect()
 }
 
 /// For each C-order flat index, the Fortran-order flat index of the same element.
@@ -600,6 +527,70 @@ impl NpzWriter {
         })?;
         write_atomic_bytes(path, &bytes)
     }
+}
+
+/// What [`write_npz_f32_streamed`] hands its `fill`: pushes the next values of an array.
+pub type PushValues<'a> = dyn FnMut(&[f32]) -> io::Result<()> + 'a;
+
+/// Writes an `.npz` of float32 arrays whose values are produced piece by piece, atomically:
+/// memory stays bounded by the pieces whatever the size of the arrays. `arrays` names each array
+/// and its shape; `fill(i, push)` must push exactly the values of array `i` in C order (a count
+/// that differs is an error). An error returned by `fill` stops the write and leaves `path`
+/// untouched.
+pub fn write_npz_f32_streamed(
+    path: &Path,
+    arrays: &[(String, Vec<usize>)],
+    fill: &mut dyn FnMut(usize, &mut PushValues<'_>) -> io::Result<()>,
+) -> Result<()> {
+    write_atomic(path, |f| {
+        let mut zip = zip::ZipWriter::new(f);
+        let opts = zip::write::FileOptions::default()
+            .compression_method(zip::CompressionMethod::Stored)
+            .last_modified_time(zip::DateTime::default())
+            .large_file(true);
+        for (i, (name, shape)) in arrays.iter().enumerate() {
+            zip.start_file(format!("{name}.npy"), opts)
+                .map_err(io::Error::other)?;
+            zip.write_all(&npy_header_f32(shape))?;
+            let expected: usize = shape.iter().product();
+            let mut pushed = 0usize;
+            let mut push = |vals: &[f32]| -> io::Result<()> {
+                pushed += vals.len();
+                if pushed > expected {
+                    return Err(io::Error::other(format!(
+                        "array `{name}` {shape:?}: more than {expected} values"
+                    )));
+                }
+                let bytes: Vec<u8> = vals.iter().flat_map(|v| v.to_le_bytes()).collect();
+                zip.write_all(&bytes)
+            };
+            fill(i, &mut push)?;
+            if pushed != expected {
+                return Err(io::Error::other(format!(
+                    "array `{name}` {shape:?}: {pushed} of {expected} values"
+                )));
+            }
+        }
+        zip.finish().map_err(io::Error::other)?;
+        Ok(())
+    })
+}
+
+/// A version-1 `.npy` header of a little-endian float32 array of `shape`, padded to 64 bytes.
+fn npy_header_f32(shape: &[usize]) -> Vec<u8> {
+    let dims: Vec<String> = shape.iter().map(usize::to_string).collect();
+    let tuple = match dims.len() {
+        1 => format!("({},)", dims[0]),
+        _ => format!("({})", dims.join(", ")),
+    };
+    let mut text = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': {tuple}, }}");
+    let unpadded = 10 + text.len() + 1;
+    text.push_str(&" ".repeat((64 - unpadded % 64) % 64));
+    text.push('\n');
+    let mut out = b"\x93NUMPY\x01\x00".to_vec();
+    out.extend((text.len() as u16).to_le_bytes());
+    out.extend(text.as_bytes());
+    out
 }
 
 /// Writes one array as `.npy`, atomically.

@@ -1,5 +1,5 @@
-//! Ground-related metrics: foot skating (RoHM's definition), ground penetration, and contact
-//! precision/recall.
+//! Ground-related metrics: foot skating (RoHM's definition, and this project's earlier one),
+//! ground penetration, and contact precision/recall.
 
 use serde::{Deserialize, Serialize};
 
@@ -19,10 +19,39 @@ fn check_3d(track: &Track<'_>) -> Result<()> {
     Ok(())
 }
 
-/// Foot-skating settings. Defaults: SMPL-X joints L ankle 7, L foot (toe) 10, R ankle 8, R foot 11;
-/// 0.10 m height and 0.10 m/s horizontal speed thresholds; 30 fps; z up, floor at 0.
+/// Which definition of foot skating the headline ratio follows. Both share the per-foot test (a
+/// foot skates over a step when its ankle and its toe are both near the floor at the step's
+/// first frame and both move horizontally faster than the speed threshold); they differ in how
+/// the feet combine and in the ankle threshold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum SkatingDefinition {
+    /// RoHM's evaluation code (`eval_prox_egobody.py`, `eval_amass_full.py`; Zhang et al., CVPR
+    /// 2024): a step skates when **both** feet skate; ankle below 0.15 m, toe below 0.10 m,
+    /// speeds above 0.10 m/s.
+    Rohm,
+    /// This project's earlier definition (its first reading of RoHM): a step skates when **at
+    /// least one** foot skates; ankle and toe below 0.10 m, speeds above 0.10 m/s.
+    AnyFoot,
+}
+
+impl SkatingDefinition {
+    /// The ankle height threshold the definition uses (m).
+    pub fn ankle_height_m(self) -> f64 {
+        match self {
+            SkatingDefinition::Rohm => 0.15,
+            SkatingDefinition::AnyFoot => 0.10,
+        }
+    }
+}
+
+/// Foot-skating settings. Defaults: the any-foot definition, SMPL-X joints L ankle 7, L foot (toe)
+/// 10, R ankle 8, R foot 11; 0.10 m height and 0.10 m/s horizontal speed thresholds; 30 fps; z up,
+/// floor at 0. [`SkatingConfig::rohm`] gives RoHM's.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SkatingConfig {
+    pub definition: SkatingDefinition,
     pub fps: f64,
     pub up: UpAxis,
     pub floor_height_m: f64,
@@ -40,20 +69,31 @@ pub struct SkatingConfig {
 
 impl Default for SkatingConfig {
     fn default() -> Self {
+        SkatingConfig::for_definition(SkatingDefinition::AnyFoot)
+    }
+}
+
+impl SkatingConfig {
+    /// The settings of `definition` (its ankle threshold), SMPL-X feet, 30 fps, z up, floor 0.
+    pub fn for_definition(definition: SkatingDefinition) -> Self {
         SkatingConfig {
+            definition,
             fps: 30.0,
             up: UpAxis::Z,
             floor_height_m: 0.0,
             left_foot: [7, 10],
             right_foot: [8, 11],
-            ankle_height_m: 0.10,
+            ankle_height_m: definition.ankle_height_m(),
             toe_height_m: 0.10,
             speed_mps: 0.10,
         }
     }
-}
 
-impl SkatingConfig {
+    /// RoHM's definition (both feet, ankle 0.15 m).
+    pub fn rohm() -> Self {
+        SkatingConfig::for_definition(SkatingDefinition::Rohm)
+    }
+
     pub fn validate(&self) -> Result<()> {
         check_positive("fps", self.fps)?;
         check_finite_param("floor_height_m", self.floor_height_m)?;
@@ -73,10 +113,16 @@ impl SkatingConfig {
 /// Foot-skating ratios over the T − 1 frame steps.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Skating {
-    /// Fraction of steps in which at least one foot skates (the headline number).
+    /// The definition of `ratio` and the ankle threshold used (m).
+    pub definition: SkatingDefinition,
+    pub ankle_height_m: f64,
+    /// The headline number: the fraction of steps that skate by `definition` (both feet for
+    /// RoHM's, at least one for the any-foot one).
     pub ratio: f64,
     pub left_ratio: f64,
     pub right_ratio: f64,
+    /// Fraction of steps in which at least one foot skates.
+    pub any_ratio: f64,
     /// Fraction of steps in which both feet skate.
     pub both_ratio: f64,
     pub steps: usize,
@@ -84,7 +130,8 @@ pub struct Skating {
 
 /// Foot skating. For the step from frame t to t+1, a foot skates when both its ankle and its toe are
 /// near the floor at frame t (height above the floor below `ankle_height_m` / `toe_height_m`) and both
-/// move horizontally faster than `speed_mps` (`‖Δp_horizontal‖ · fps`). Needs T ≥ 2.
+/// move horizontally faster than `speed_mps` (`‖Δp_horizontal‖ · fps`); the step skates when both
+/// feet do (RoHM) or one does (any-foot). Needs T ≥ 2.
 pub fn foot_skating(joints: &Track<'_>, cfg: &SkatingConfig) -> Result<Skating> {
     cfg.validate()?;
     check_3d(joints)?;
@@ -121,11 +168,18 @@ pub fn foot_skating(joints: &Track<'_>, cfg: &SkatingConfig) -> Result<Skating> 
         both += (l && r) as usize;
     }
     let n = steps as f64;
+    let (any_ratio, both_ratio) = (any as f64 / n, both as f64 / n);
     Ok(Skating {
-        ratio: any as f64 / n,
+        definition: cfg.definition,
+        ankle_height_m: cfg.ankle_height_m,
+        ratio: match cfg.definition {
+            SkatingDefinition::Rohm => both_ratio,
+            SkatingDefinition::AnyFoot => any_ratio,
+        },
         left_ratio: left as f64 / n,
         right_ratio: right as f64 / n,
-        both_ratio: both as f64 / n,
+        any_ratio,
+        both_ratio,
         steps,
     })
 }

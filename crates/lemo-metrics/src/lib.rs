@@ -30,8 +30,8 @@ pub use collision::{NonCollision, NonCollisionAccumulator, non_collision, non_co
 pub use dynamics::{SeriesStat, acceleration, acceleration_error, jitter, mean_acceleration};
 pub use error::{MetricsError, Result};
 pub use ground::{
-    ContactScores, GroundPenetration, Skating, SkatingComparison, SkatingConfig, UpAxis,
-    contact_labels_from_motion, contact_scores, foot_skating, foot_skating_vs_gt,
+    ContactScores, GroundPenetration, Skating, SkatingComparison, SkatingConfig, SkatingDefinition,
+    UpAxis, contact_labels_from_motion, contact_scores, foot_skating, foot_skating_vs_gt,
     ground_penetration,
 };
 pub use keypoints2d::{

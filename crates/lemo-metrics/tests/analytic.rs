@@ -400,3 +400,45 @@ fn bad_input_gives_named_errors() {
         Err(MetricsError::Empty { .. })
     ));
 }
+
+/// RoHM's definition counts the steps where both feet skate, with a 0.15 m ankle threshold; the
+/// any-foot definition counts the steps where one does, with 0.10 m.
+#[test]
+fn skating_definitions_differ_as_documented() {
+    // the left foot (joints 7, 10) slides at 1 m/s with the ankle 0.12 m up; the right stands
+    let mut v = Vec::new();
+    for t in 0..10 {
+        for j in 0..22 {
+            let x = if j == 7 || j == 10 {
+                t as f64 / 30.0
+            } else {
+                0.0
+            };
+            let z = if j == 7 { 0.12 } else { 0.02 };
+            v.extend_from_slice(&[x, 0.0, z]);
+        }
+    }
+    let one = Track::new("one foot", &v, &[10, 22, 3], 3).unwrap();
+    let rohm = foot_skating(&one, &SkatingConfig::rohm()).unwrap();
+    assert_eq!(rohm.definition, SkatingDefinition::Rohm);
+    assert_eq!(
+        (rohm.ratio, rohm.left_ratio, rohm.any_ratio),
+        (0.0, 1.0, 1.0)
+    );
+    assert_eq!(rohm.ankle_height_m, 0.15);
+    // with the any-foot definition's 0.10 m ankle threshold the raised ankle is off the floor
+    let any = foot_skating(&one, &SkatingConfig::default()).unwrap();
+    assert_eq!((any.ratio, any.left_ratio), (0.0, 0.0));
+    let any15 = SkatingConfig {
+        ankle_height_m: 0.15,
+        ..SkatingConfig::default()
+    };
+    assert_eq!(foot_skating(&one, &any15).unwrap().ratio, 1.0);
+    // both feet sliding: both definitions count every step
+    let both = feet_track(10, |t| [t as f64 / 30.0, 0.0, 0.02]);
+    let both = Track::new("both", &both, &[10, 22, 3], 3).unwrap();
+    assert_eq!(
+        foot_skating(&both, &SkatingConfig::rohm()).unwrap().ratio,
+        1.0
+    );
+}

@@ -218,6 +218,8 @@ fn python_all_metrics_match_numpy() {
         "the case must exercise both outcomes: {}",
         sk.ratio
     );
+    let rohm = foot_skating(&joints, &SkatingConfig::rohm()).unwrap();
+    close_all("sk_rohm", &[rohm.ratio], &val(&npz, "sk_rohm"));
     let (sy, jy) = get(&npz, "sk_joints_y");
     let jy = Track::new("joints_y", &jy, &sy, 3).unwrap();
     let cfg_y = SkatingConfig {

@@ -24,6 +24,10 @@ use crate::skeleton::{Joint, Skeleton, SkeletonMotion};
 use crate::{MotionError, Result};
 use lemo_body::rotation::cpu::{Axis, EulerConvention, euler};
 
+/// The most bones a skeleton may have (mocap skeletons have tens; the limit bounds the work a
+/// hostile file can cause).
+pub const MAX_BONES: usize = 1000;
+
 /// A root or bone degree of freedom.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Dof {
@@ -296,6 +300,13 @@ impl AsfSections {
                 format!("expected `begin` in :bonedata, found `{}`", t[0]),
             ));
         }
+        if self.bones.len() >= MAX_BONES {
+            return Err(perr(
+                path,
+                ln,
+                format!("more than {MAX_BONES} bones (not a body skeleton)"),
+            ));
+        }
         let fields = read_bone_fields(lines, i, path, ln, last_line)?;
         let (bone, axis) = fields.into_bone(path, ln)?;
         if self.bones.iter().any(|b| b.name == bone.name) || bone.name == "root" {
@@ -495,12 +506,14 @@ fn link_parents(
 /// The bones reordered so that parents precede children (file order otherwise).
 fn order_parents_first(bones: &[Bone], path: &Path, last_line: usize) -> Result<Vec<Bone>> {
     let mut ordered: Vec<Bone> = Vec::with_capacity(bones.len());
-    let mut placed: Vec<String> = vec!["root".to_string()];
+    let mut placed: std::collections::HashSet<&str> = std::collections::HashSet::from(["root"]);
     while ordered.len() < bones.len() {
         let before = ordered.len();
         for b in bones {
-            if !placed.contains(&b.name) && b.parent.as_ref().is_some_and(|p| placed.contains(p)) {
-                placed.push(b.name.clone());
+            if !placed.contains(b.name.as_str())
+                && b.parent.as_deref().is_some_and(|p| placed.contains(p))
+            {
+                placed.insert(b.name.as_str());
                 ordered.push(b.clone());
             }
         }
@@ -597,7 +610,11 @@ pub fn parse_amc(text: &str, path: &Path, asf: &Asf, opts: &AmcOptions) -> Resul
     for (i, raw) in text.lines().enumerate() {
         let ln = i + 1;
         let l = raw.trim();
-        if l.is_empty() || l.starts_with('#') || l.starts_with(':') {
+        if l.is_empty() || l.starts_with('#') {
+            continue;
+        }
+        if l.starts_with(':') {
+            check_amc_unit(l, asf, path, ln)?;
             continue;
         }
         let t: Vec<&str> = l.split_whitespace().collect();
@@ -639,6 +656,27 @@ pub fn parse_amc(text: &str, path: &Path, asf: &Asf, opts: &AmcOptions) -> Resul
         reader.trans,
         &path.display().to_string(),
     )
+}
+
+/// An AMC header line `l` (line `ln`): `:DEGREES` / `:RADIANS` must agree with the ASF's
+/// `angle` unit (other keywords, e.g. `:FULLY-SPECIFIED`, are accepted).
+fn check_amc_unit(l: &str, asf: &Asf, path: &Path, ln: usize) -> Result<()> {
+    let says_degrees = match l.to_ascii_uppercase().as_str() {
+        ":DEGREES" => true,
+        ":RADIANS" => false,
+        _ => return Ok(()),
+    };
+    if says_degrees != asf.angles_in_degrees {
+        let asf_unit = if asf.angles_in_degrees { "deg" } else { "rad" };
+        return Err(perr(
+            path,
+            ln,
+            format!(
+                "`{l}` disagrees with the skeleton's `:units angle {asf_unit}`: the angles would be read in the wrong unit"
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Parses the values of AMC line `ln` (the tokens after the bone name), all finite.
@@ -698,6 +736,13 @@ impl<'a> AmcReader<'a> {
                     ),
                 ));
             }
+            if frame.3.is_some() {
+                return Err(perr(
+                    path,
+                    ln,
+                    format!("a second `root` line in frame {}", frame.0),
+                ));
+            }
             frame.3 = Some(vals);
         } else {
             let k = *self.bone_index.get(t[0]).ok_or_else(|| {
@@ -717,6 +762,13 @@ impl<'a> AmcReader<'a> {
                         vals.len(),
                         asf.bones[k].dofs.len()
                     ),
+                ));
+            }
+            if frame.2[k].is_some() {
+                return Err(perr(
+                    path,
+                    ln,
+                    format!("a second line for bone `{}` in frame {}", t[0], frame.0),
                 ));
             }
             frame.2[k] = Some(vals);
@@ -904,5 +956,43 @@ mod tests {
         .expect_err("cut")
         .to_string();
         assert!(e.contains("no `end`"), "{e}");
+    }
+
+    #[test]
+    fn amc_duplicates_and_unit_disagreements_are_refused() {
+        let asf = parse_asf(ASF, Path::new("t.asf")).expect("asf");
+        let o = AmcOptions::default();
+        let p = Path::new("t.amc");
+        let e = parse_amc("1\nroot 0 0 0 0 0 0\nup 1 2\nup 3 4\n", p, &asf, &o)
+            .expect_err("duplicate bone")
+            .to_string();
+        assert!(
+            e.starts_with("t.amc:4:") && e.contains("second line for bone `up`"),
+            "{e}"
+        );
+        let e = parse_amc(
+            "1\nroot 0 0 0 0 0 0\nroot 1 0 0 0 0 0\nup 1 2\n",
+            p,
+            &asf,
+            &o,
+        )
+        .expect_err("duplicate root")
+        .to_string();
+        assert!(e.starts_with("t.amc:3:"), "{e}");
+        let e = parse_amc(
+            ":FULLY-SPECIFIED\n:RADIANS\n1\nroot 0 0 0 0 0 0\nup 1 2\n",
+            p,
+            &asf,
+            &o,
+        )
+        .expect_err("units")
+        .to_string();
+        assert!(e.starts_with("t.amc:2:") && e.contains("angle deg"), "{e}");
+        let rad = parse_asf(&ASF.replace("angle deg", "angle rad"), Path::new("t.asf")).unwrap();
+        let e = parse_amc(":DEGREES\n1\nroot 0 0 0 0 0 0\nup 1 2\n", p, &rad, &o)
+            .expect_err("units")
+            .to_string();
+        assert!(e.starts_with("t.amc:1:") && e.contains("angle rad"), "{e}");
+        assert!(parse_amc(":RADIANS\n1\nroot 0 0 0 0 0 0\nup 1 2\n", p, &rad, &o).is_ok());
     }
 }

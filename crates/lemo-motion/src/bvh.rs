@@ -19,6 +19,10 @@ use lemo_body::rotation::cpu::{Axis, EulerConvention, euler};
 /// CMU's mocap unit (the ASF `length 0.45` convention: 1/0.45 inch) in metres.
 pub const CMU_METRES_PER_UNIT: f64 = 0.0254 / 0.45;
 
+/// The most joints a hierarchy may have (mocap skeletons have tens; the limit bounds the work
+/// a hostile file can cause).
+pub const MAX_JOINTS: usize = 1000;
+
 /// Reader options.
 #[derive(Clone, Copy, Debug)]
 pub struct BvhOptions {
@@ -228,6 +232,13 @@ impl<'a> HierarchyReader<'a> {
             ));
         }
         let (name, _) = self.next("a joint name")?;
+        if self.joints.len() >= MAX_JOINTS {
+            return Err(err(
+                path,
+                line,
+                format!("more than {MAX_JOINTS} joints (not a body skeleton)"),
+            ));
+        }
         if self.joints.iter().any(|j| j.name == name) {
             return Err(err(path, line, format!("duplicate joint name `{name}`")));
         }
@@ -384,6 +395,18 @@ fn read_motion_header(lines: &[&str], li: &mut usize, path: &Path) -> Result<(us
             format!("frame time {dt} must be a positive number of seconds"),
         ));
     }
+    let fps = 1.0 / dt;
+    if !(crate::amass::MIN_FPS..=crate::amass::MAX_FPS).contains(&fps) {
+        return Err(err(
+            path,
+            dl,
+            format!(
+                "frame time {dt_s} s is a rate of {fps:e} fps; expected {} to {} fps",
+                crate::amass::MIN_FPS,
+                crate::amass::MAX_FPS
+            ),
+        ));
+    }
     if n_frames == 0 {
         return Err(err(path, fl, "zero frames".to_string()));
     }
@@ -402,8 +425,11 @@ fn read_frames(
 ) -> Result<(Vec<DMat3>, Vec<DVec3>)> {
     let n_ch: usize = channels.iter().map(Vec::len).sum();
     let nj = joints.len();
-    let mut rots = Vec::with_capacity(n_frames * nj);
-    let mut trans = Vec::with_capacity(n_frames * nj);
+    // the declared count is not trusted for the allocation: at most one frame per line follows
+    let lines_left = lines.len().saturating_sub(*li);
+    let capacity = n_frames.min(lines_left).saturating_mul(nj);
+    let mut rots = Vec::with_capacity(capacity);
+    let mut trans = Vec::with_capacity(capacity);
     let mut vals = Vec::with_capacity(n_ch);
     let mut frame = 0usize;
     while frame < n_frames {
@@ -613,5 +639,36 @@ Frame Time: 0.0333333
             .expect_err("extra")
             .to_string();
         assert!(e.starts_with("t.bvh:21:"), "{e}");
+    }
+
+    #[test]
+    fn declared_sizes_are_not_trusted() {
+        let p = Path::new("t.bvh");
+        let o = BvhOptions::default();
+        // a trillion frames declared: no allocation of that size, a truncation error
+        let e = parse_bvh(&SMALL.replace("Frames: 2", "Frames: 1000000000000"), p, &o)
+            .expect_err("frames")
+            .to_string();
+        assert!(e.contains("1000000000000 frames declared"), "{e}");
+        // an absurd frame time is blamed on its line, not on a later file
+        let e = parse_bvh(
+            &SMALL.replace("Frame Time: 0.0333333", "Frame Time: 1e300"),
+            p,
+            &o,
+        )
+        .expect_err("dt")
+        .to_string();
+        assert!(
+            e.starts_with("t.bvh:18:") && e.contains("frame time 1e300 s"),
+            "{e}"
+        );
+        // too many joints
+        let mut big = String::from("HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 0\n");
+        for k in 0..MAX_JOINTS {
+            big.push_str(&format!("JOINT j{k}\n{{\nOFFSET 0 1 0\nCHANNELS 0\n}}\n"));
+        }
+        big.push_str("}\nMOTION\nFrames: 1\nFrame Time: 0.1\n\n");
+        let e = parse_bvh(&big, p, &o).expect_err("joints").to_string();
+        assert!(e.contains("more than 1000 joints"), "{e}");
     }
 }

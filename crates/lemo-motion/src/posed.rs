@@ -90,8 +90,33 @@ pub fn for_each_posed_chunk(
         let end = (start + POSE_CHUNK_FRAMES).min(n);
         let params = chunk_params(model, motion, start..end);
         let out = tch::no_grad(|| model.forward(&params)).map_err(|e| body_err(&e))?;
+        check_finite(&out, start)?;
         visit(start, out)?;
         start = end;
+    }
+    Ok(())
+}
+
+/// Errors on the first frame of a posed chunk (starting at frame `first`) whose vertices or
+/// joints are not finite: finite but huge parameters (poses of 1e20 rad) give NaN vertices, which
+/// must not pass as a result.
+fn check_finite(out: &BodyOutput, first: usize) -> Result<()> {
+    for (what, t) in [("vertices", &out.vertices), ("joints", &out.joints)] {
+        let frames = t.size().first().copied().unwrap_or(0);
+        let ok = Vec::<bool>::try_from(t.isfinite().reshape([frames, -1]).all_dim(1, false))
+            .map_err(|e| MotionError::Invalid {
+                what: "posing the body model".into(),
+                message: e.to_string(),
+            })?;
+        if let Some(f) = ok.iter().position(|&x| !x) {
+            return Err(MotionError::Invalid {
+                what: "posing the body model".into(),
+                message: format!(
+                    "frame {}: the model gives non-finite {what} (poses or translations too large?)",
+                    first + f
+                ),
+            });
+        }
     }
     Ok(())
 }

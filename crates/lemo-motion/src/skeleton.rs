@@ -144,12 +144,26 @@ impl SkeletonMotion {
                 ),
             ));
         }
-        Ok(SkeletonMotion {
+        let m = SkeletonMotion {
             skeleton,
             fps,
             local_rotations,
             local_translations,
-        })
+        };
+        // finite offsets and angles can still overflow in the kinematics (lengths of 1e308)
+        if let Some(t) = (0..m.num_frames()).find(|&t| {
+            let p = m.pose(t);
+            !(p.positions_m.iter().all(|x| x.is_finite())
+                && p.rotations.iter().all(|r| r.is_finite()))
+        }) {
+            return Err(invalid(
+                what,
+                format!(
+                    "frame {t}: the joint positions are not finite (offsets or translations too large)"
+                ),
+            ));
+        }
+        Ok(m)
     }
 
     pub fn num_frames(&self) -> usize {
@@ -262,6 +276,29 @@ mod tests {
             )
             .is_err()
         );
-        assert!(SkeletonMotion::new(sk, 30.0, vec![DMat3::IDENTITY], vec![], "x").is_err());
+        assert!(SkeletonMotion::new(sk.clone(), 30.0, vec![DMat3::IDENTITY], vec![], "x").is_err());
+        // finite translations whose sum overflows
+        let two = Skeleton {
+            joints: vec![
+                sk.joints[0].clone(),
+                Joint {
+                    name: "c".into(),
+                    parent: Some(0),
+                    offset: DVec3::new(1e308, 0.0, 0.0),
+                    end_site: None,
+                },
+            ],
+            metres_per_unit: 10.0,
+        };
+        let e = SkeletonMotion::new(
+            two,
+            30.0,
+            vec![DMat3::IDENTITY; 2],
+            vec![DVec3::ZERO, DVec3::new(1e308, 0.0, 0.0)],
+            "x.bvh",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("x.bvh") && e.contains("frame 0"), "{e}");
     }
 }

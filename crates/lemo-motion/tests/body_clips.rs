@@ -72,3 +72,17 @@ fn walking_clip_contact_labels_alternate_on_the_body() {
     eprintln!("single-support sequence (contact labels): {seq}");
     assert!(seq.len() >= 6, "feet alternate: {seq}");
 }
+
+/// Finite but absurd poses make the body model's output NaN: posing must refuse, naming the frame.
+#[test]
+fn huge_poses_are_an_error_not_nan_vertices() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let model = common_body::load_model(&root.join("fixtures/anny/anny_smplx55_tpose.npz"));
+    let mut m = read_amass(&root.join("fixtures/motion/cmu_131_01_walk.npz")).expect("clip");
+    m.body_pose[63 * 3 + 5] = 1e200;
+    let e = lemo_motion::posed::forward_motion(&model, &m).expect_err("non-finite");
+    assert!(
+        e.to_string().contains("frame 3") && e.to_string().contains("non-finite"),
+        "{e}"
+    );
+}

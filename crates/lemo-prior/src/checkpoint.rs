@@ -46,6 +46,16 @@ impl NamedTensors {
     }
 
     fn insert(&mut self, path: &Path, name: String, t: Tensor) -> Result<()> {
+        if t.is_floating_point() {
+            let bad = t.numel()
+                - usize::try_from(t.isfinite().sum(Kind::Int64).int64_value(&[])).unwrap_or(0);
+            if bad > 0 {
+                return Err(ckpt_err(
+                    path,
+                    format!("tensor `{name}` holds {bad} non-finite value(s) (NaN or infinity)"),
+                ));
+            }
+        }
         if self.tensors.contains_key(&name) {
             return Err(ckpt_err(
                 path,
@@ -377,6 +387,29 @@ mod tests {
         );
         // nothing was copied
         assert!(var_store_tensors(&vs2)["enc_blc2.main.0.weight"].equal(&before));
+    }
+
+    #[test]
+    fn non_finite_weights_are_refused_at_load_naming_the_file() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("nan.safetensors");
+        let mut t = BTreeMap::new();
+        t.insert(
+            "enc.weight".to_string(),
+            Tensor::from_slice(&[1.0f32, f32::NAN, 2.0]),
+        );
+        save_safetensors(&path, &t, &BTreeMap::new()).expect("save");
+        let e = NamedTensors::read(&path).expect_err("NaN").to_string();
+        assert!(
+            e.contains("nan.safetensors") && e.contains("`enc.weight`") && e.contains("non-finite"),
+            "{e}"
+        );
+        let npz = dir.path().join("inf.npz");
+        let mut w = lemo_io::NpzWriter::new();
+        w.add("b", lemo_io::Array::f32(&[2], vec![f32::INFINITY, 0.0]));
+        w.write(&npz).expect("npz");
+        let e = NamedTensors::read(&npz).expect_err("inf").to_string();
+        assert!(e.contains("inf.npz") && e.contains("`b`"), "{e}");
     }
 
     #[test]

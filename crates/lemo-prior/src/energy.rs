@@ -79,6 +79,10 @@ pub fn canonical_rotation(j0: &Tensor) -> Tensor {
     Tensor::stack(&[x, y, z], 1)
 }
 
+/// The fewest frames `E_smooth` takes: its reflect padding by 8 along time needs more than 8
+/// velocity columns.
+pub const MIN_FRAMES: usize = 10;
+
 fn check_inputs(markers: &Tensor, joints: &Tensor) -> Result<()> {
     check_shape(
         markers,
@@ -102,7 +106,7 @@ fn check_inputs(markers: &Tensor, joints: &Tensor) -> Result<()> {
         });
     }
     // reflect padding by 8 along time needs T−1 > 8 velocity columns
-    if t < 10 {
+    if t < MIN_FRAMES as i64 {
         return Err(PriorError::InputShape {
             what: "markers (at least 10 frames for the reflect padding)".into(),
             expected: "[T >= 10, 81, 3]".into(),

@@ -962,7 +962,10 @@ pub fn train(
     if opts.start == Start::Resume {
         resume_from(run, cfg, &mut vs, &mut adam, &params)?;
     }
-    let total = (cfg.epochs * per_epoch).min(cfg.max_steps.unwrap_or(u64::MAX));
+    let total = cfg
+        .epochs
+        .saturating_mul(per_epoch)
+        .min(cfg.max_steps.unwrap_or(u64::MAX));
     let start = adam.step;
     let bar = training_bar(opts.display, cfg, total, start);
     let clock = std::time::Instant::now();

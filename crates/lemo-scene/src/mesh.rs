@@ -749,6 +749,26 @@ impl PlyBody<'_> {
     /// Reads a binary body from `cur` (the byte after the header).
     fn read_binary(&mut self, header: &PlyHeader, mut cur: BinaryCursor<'_>) -> Result<()> {
         for el in &header.elements {
+            // the declared count is checked against the bytes left before any record is read
+            let min_record: usize = el
+                .props
+                .iter()
+                .map(|p| match p {
+                    Prop::One { ty, .. } => ty.size(),
+                    Prop::List { count, .. } => count.size(),
+                })
+                .sum();
+            let left = cur.data.len().saturating_sub(cur.off);
+            if el.count > 0 && (min_record == 0 || el.count > left / min_record) {
+                return Err(parse_err(
+                    self.path,
+                    header.end_line,
+                    format!(
+                        "element `{}` declares {} records of at least {min_record} bytes, {left} bytes follow",
+                        el.name, el.count
+                    ),
+                ));
+            }
             let fprop = face_list_prop(el);
             for _ in 0..el.count {
                 self.binary_record(el, fprop, &mut cur)?;
@@ -851,11 +871,12 @@ impl AsciiTokens<'_> {
     /// A list property: its length, then that many non-negative integer indices.
     fn index_list(&mut self) -> Result<Vec<u32>> {
         let n = self.num()?;
-        if n < 0.0 || n.fract() != 0.0 {
+        let left = self.toks.len() - self.next;
+        if n < 0.0 || n.fract() != 0.0 || n > left as f64 {
             return Err(parse_err(
                 self.path,
                 self.ln,
-                format!("bad list length {n}"),
+                format!("bad list length {n} ({left} values follow on the line)"),
             ));
         }
         let mut poly = Vec::with_capacity(n as usize);
@@ -919,11 +940,11 @@ impl BinaryCursor<'_> {
                 format!("negative list length {n} at byte {}", self.off),
             ));
         }
-        let n = n as usize;
-        if self.off + n * item.size() > self.data.len() {
+        let left = self.data.len().saturating_sub(self.off);
+        if n.fract() != 0.0 || n > (left / item.size()) as f64 {
             return Err(self.eof(el));
         }
-        Ok(n)
+        Ok(n as usize)
     }
 
     /// List item `k` (type `item`) after the cursor.

@@ -47,6 +47,9 @@ pub fn padded_bounds(mesh: &TriMesh, padding_m: f64) -> ([f64; 3], [f64; 3]) {
     )
 }
 
+/// The most worker threads a grid is computed with, whatever `threads` asks.
+pub const MAX_THREADS: usize = 256;
+
 /// The signed-distance grid of `mesh` on the box `[min, max]` with `dims` samples per axis.
 pub fn mesh_sdf(
     mesh: &TriMesh,
@@ -58,9 +61,11 @@ pub fn mesh_sdf(
     if mesh.faces.is_empty() {
         return Err(crate::invalid("mesh SDF", "the mesh has no faces"));
     }
-    // Validates the box and dims.
-    let mut grid = SdfGrid::new(min, max, dims, vec![0.0; dims[0] * dims[1] * dims[2]])?;
-    let threads = opts.threads.max(1);
+    // Validates the box and dims (the size before allocating).
+    let n = crate::sdf::check_dims("mesh SDF", dims)?;
+    let mut grid = SdfGrid::new(min, max, dims, vec![0.0; n])?;
+    // more workers than slabs (or than any machine has cores) only cost thread stacks
+    let threads = opts.threads.clamp(1, MAX_THREADS.min(dims[0]));
     let bvh = Bvh::build(mesh);
     let lattice = Lattice {
         min,
@@ -73,7 +78,7 @@ pub fn mesh_sdf(
 
     // 2. Inside votes from rays along the three axes.
     let rays = RaySetup::new(mesh, min, max);
-    let mut votes = vec![0u8; dims[0] * dims[1] * dims[2]];
+    let mut votes = vec![0u8; n];
     vote_along_z_and_y(&bvh, &lattice, &rays, &mut votes, threads);
     vote_along_x(&bvh, &lattice, &rays, &mut votes, threads);
     apply_sign(&mut grid.values, &votes);

@@ -258,7 +258,8 @@ impl SyntheticScene {
     /// The analytic SDF sampled on a grid over the padded bounds, `dim` samples per axis.
     pub fn sdf_grid(&self, dim: usize, padding_m: f64) -> Result<SdfGrid> {
         let (min, max) = self.bounds(padding_m);
-        let mut grid = SdfGrid::new(min, max, [dim; 3], vec![0.0; dim * dim * dim])?;
+        let n = crate::sdf::check_dims("synthetic scene SDF", [dim; 3])?;
+        let mut grid = SdfGrid::new(min, max, [dim; 3], vec![0.0; n])?;
         let sp = grid.spacing();
         let slab = dim * dim;
         std::thread::scope(|s| {

@@ -22,6 +22,32 @@ use tch::{Device, Kind, Tensor};
 
 use crate::{Result, SceneError};
 
+/// The most samples a grid may have (512³: 512 MiB of float32; PROX's grids are 256³). Every
+/// grid size, from a file or an option, is checked against it before anything is allocated.
+pub const MAX_SDF_SAMPLES: usize = 512 * 512 * 512;
+
+/// Checks grid dimensions (each at least 2, the product at most [`MAX_SDF_SAMPLES`]) before a
+/// grid of them is allocated; returns the sample count. `what` names their source.
+pub fn check_dims(what: &str, dims: [usize; 3]) -> Result<usize> {
+    if let Some(a) = (0..3).find(|&a| dims[a] < 2) {
+        return Err(crate::invalid(
+            what,
+            format!("axis {a}: need at least 2 samples, got {}", dims[a]),
+        ));
+    }
+    dims.iter()
+        .try_fold(1usize, |n, &d| n.checked_mul(d))
+        .filter(|&n| n <= MAX_SDF_SAMPLES)
+        .ok_or_else(|| {
+            crate::invalid(
+                what,
+                format!(
+                    "dims {dims:?}: more than {MAX_SDF_SAMPLES} samples (512³); use fewer samples per axis"
+                ),
+            )
+        })
+}
+
 /// A scene SDF on a regular grid (see the module documentation for the convention).
 #[derive(Clone, Debug, PartialEq)]
 pub struct SdfGrid {
@@ -51,14 +77,17 @@ impl SdfGrid {
                     ),
                 ));
             }
-            if dims[a] < 2 {
+            if !(max[a] - min[a]).is_finite() {
                 return Err(crate::invalid(
                     what,
-                    format!("axis {a}: need at least 2 samples, got {}", dims[a]),
+                    format!(
+                        "axis {a}: the extent from {} to {} overflows",
+                        min[a], max[a]
+                    ),
                 ));
             }
         }
-        let n = dims[0] * dims[1] * dims[2];
+        let n = check_dims(what, dims)?;
         if values.len() != n {
             return Err(crate::invalid(
                 what,
@@ -144,15 +173,18 @@ impl SdfGrid {
             ));
         };
         for a in 0..3 {
-            if max[a] <= min[a] {
+            if max[a] <= min[a] || !(max[a] - min[a]).is_finite() {
                 return Err(field(
                     "max",
-                    format!("axis {a}: max {} is not above min {}", max[a], min[a]),
+                    format!(
+                        "axis {a}: max {} is not a finite distance above min {}",
+                        max[a], min[a]
+                    ),
                 ));
             }
         }
+        let count = check_dims(&format!("{}: field `dim`", json_path.display()), dims)?;
         let arr = lemo_io::read_npy(npy_path)?;
-        let count = dims[0] * dims[1] * dims[2];
         let shape_ok = arr.len() == count && (arr.shape.len() == 1 || arr.shape == dims.to_vec());
         if !shape_ok {
             return Err(SceneError::DimMismatch {

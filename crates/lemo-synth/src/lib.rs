@@ -197,6 +197,7 @@ impl SynthOptions {
             }
         }
         lemo_motion::amass::check_fps("synth option `fps`", self.fps)?;
+        lemo_scene::sdf::check_dims("synth option `sdf_dim`", [self.sdf_dim; 3])?;
         if self.sdf_dim < 2 || self.threads == 0 || self.max_frames == Some(0) {
             return Err(invalid(
                 w,

@@ -2,12 +2,12 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, bail};
+use anyhow::bail;
 use clap::{Args, Subcommand, ValueEnum};
 
 use crate::args::DeviceArg;
 use lemo_body::{BodyModel, BodyParams, LoadOptions};
-use lemo_io::{Array, Npz, NpzWriter};
+use lemo_io::Npz;
 use tch::{Device, Kind, Tensor};
 
 #[derive(Subcommand, Debug)]
@@ -115,6 +115,99 @@ pub fn run(cmd: BodyCmd) -> anyhow::Result<()> {
     }
 }
 
+/// Frames evaluated per forward pass: memory stays bounded by one chunk (and the output is
+/// streamed to the file) whatever the number of frames.
+pub const EVAL_CHUNK_FRAMES: usize = 256;
+
+/// The parameters of a params file: per key, its row count (the batch, or 1 for a row shared by
+/// every frame), its width and its values.
+struct ParamRows {
+    frames: usize,
+    rows: Vec<(&'static str, usize, usize, Vec<f64>)>,
+}
+
+impl ParamRows {
+    /// Reads and checks every parameter: `[B, k]`, finite, one batch size `B` (or 1).
+    fn read(npz: &Npz, path: &std::path::Path) -> anyhow::Result<ParamRows> {
+        if let Some(unknown) = npz
+            .keys()
+            .chain(npz.skipped.iter().map(String::as_str))
+            .find(|k| !PARAM_NAMES.contains(k))
+        {
+            bail!(
+                "{}: unknown parameter `{unknown}` (expected any of {})",
+                path.display(),
+                PARAM_NAMES.join(", ")
+            );
+        }
+        let mut rows = Vec::new();
+        for name in PARAM_NAMES.into_iter().filter(|k| npz.contains(k)) {
+            let (shape, data) = npz.f64(name, &[lemo_io::Dim::Any, lemo_io::Dim::Any])?;
+            rows.push((name, shape[0], shape[1], data));
+        }
+        let frames = rows.iter().map(|r| r.1).max().unwrap_or(1);
+        if let Some((name, n, ..)) = rows.iter().find(|r| r.1 != frames && r.1 != 1) {
+            bail!(
+                "{}: `{name}` has {n} rows, other parameters {frames}: every parameter needs {frames} rows (or 1, shared by all frames)",
+                path.display()
+            );
+        }
+        if frames == 0 {
+            bail!("{}: the parameters have no frames (0 rows)", path.display());
+        }
+        Ok(ParamRows { frames, rows })
+    }
+
+    /// The body parameters of frames `range`.
+    fn chunk(&self, range: std::ops::Range<usize>, kind: Kind, device: Device) -> BodyParams {
+        let mut p = BodyParams::default();
+        for (name, n, w, data) in &self.rows {
+            let (a, b) = if *n == 1 {
+                (0, 1)
+            } else {
+                (range.start, range.end)
+            };
+            let t = Tensor::from_slice(&data[a * w..b * w])
+                .reshape([(b - a) as i64, *w as i64])
+                .to_kind(kind)
+                .to_device(device);
+            let slot = match *name {
+                "betas" => &mut p.betas,
+                "expression" => &mut p.expression,
+                "global_orient" => &mut p.global_orient,
+                "body_pose" => &mut p.body_pose,
+                "jaw_pose" => &mut p.jaw_pose,
+                "leye_pose" => &mut p.leye_pose,
+                "reye_pose" => &mut p.reye_pose,
+                "left_hand_pose" => &mut p.left_hand_pose,
+                "right_hand_pose" => &mut p.right_hand_pose,
+                _ => &mut p.transl,
+            };
+            *slot = Some(t);
+        }
+        p
+    }
+}
+
+/// A tensor's values as f32 on the CPU, checked finite: `what` and the chunk's first frame name
+/// the first bad frame.
+fn finite_f32(t: &Tensor, what: &str, first: usize) -> anyhow::Result<Vec<f32>> {
+    let v = Vec::<f32>::try_from(
+        t.to_kind(Kind::Float)
+            .to_device(Device::Cpu)
+            .contiguous()
+            .reshape([-1]),
+    )?;
+    let per_frame = v.len() / t.size().first().map_or(1, |&n| n.max(1) as usize);
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        bail!(
+            "frame {}: the model gives non-finite {what} (parameters too large?)",
+            first + i / per_frame.max(1)
+        );
+    }
+    Ok(v)
+}
+
 fn eval(a: &EvalArgs) -> anyhow::Result<()> {
     let kind = match a.precision {
         Precision::F32 => Kind::Float,
@@ -122,17 +215,6 @@ fn eval(a: &EvalArgs) -> anyhow::Result<()> {
     };
     let device = a.device.device()?;
     let npz = Npz::open(&a.params)?;
-    if let Some(unknown) = npz
-        .keys()
-        .chain(npz.skipped.iter().map(String::as_str))
-        .find(|k| !PARAM_NAMES.contains(k))
-    {
-        bail!(
-            "{}: unknown parameter `{unknown}` (expected any of {})",
-            a.params.display(),
-            PARAM_NAMES.join(", ")
-        );
-    }
     // as many shape / expression coefficients as given (the model checks them against the file)
     let width = |key: &str| npz.get(key).ok().and_then(|t| t.shape.get(1).copied());
     let opts = LoadOptions {
@@ -144,52 +226,58 @@ fn eval(a: &EvalArgs) -> anyhow::Result<()> {
         flat_hand_mean: a.flat_hand_mean,
     };
     let model = BodyModel::load(&a.model, &opts)?;
-    let get = |name: &str| -> anyhow::Result<Option<Tensor>> {
-        if !npz.contains(name) {
-            return Ok(None);
+    let params = ParamRows::read(&npz, &a.params)?;
+    let n = params.frames;
+    let (nv, nj) = (model.num_vertices(), model.num_output_joints());
+    if n > EVAL_CHUNK_FRAMES {
+        tracing::info!(
+            "{n} frames: evaluated {EVAL_CHUNK_FRAMES} at a time, the output streamed to the file"
+        );
+    }
+    let arrays = [
+        ("vertices".to_string(), vec![n, nv, 3]),
+        ("joints".to_string(), vec![n, nj, 3]),
+    ];
+    let mut joints: Vec<f32> = Vec::new();
+    let mut failure: Option<anyhow::Error> = None;
+    let mut fill = |i: usize, push: &mut lemo_io::PushValues<'_>| {
+        if i == 1 {
+            return push(&joints);
         }
-        let (shape, data) = npz.f64(name, &[lemo_io::Dim::Any, lemo_io::Dim::Any])?;
-        let shape: Vec<i64> = shape.iter().map(|&d| d as i64).collect();
-        Ok(Some(
-            Tensor::from_slice(&data)
-                .reshape(shape)
-                .to_kind(kind)
-                .to_device(device),
-        ))
+        for start in (0..n).step_by(EVAL_CHUNK_FRAMES) {
+            let end = (start + EVAL_CHUNK_FRAMES).min(n);
+            let mut step = || -> anyhow::Result<Vec<f32>> {
+                let out = tch::no_grad(|| model.forward(&params.chunk(start..end, kind, device)))?;
+                joints.extend(finite_f32(&out.joints, "joints", start)?);
+                finite_f32(&out.vertices, "vertices", start)
+            };
+            match step() {
+                Ok(v) => push(&v)?,
+                Err(e) => {
+                    failure = Some(e.context(a.params.display().to_string()));
+                    return Err(std::io::Error::other("stopped"));
+                }
+            }
+        }
+        Ok(())
     };
-    let params = BodyParams {
-        betas: get("betas")?,
-        expression: get("expression")?,
-        global_orient: get("global_orient")?,
-        body_pose: get("body_pose")?,
-        jaw_pose: get("jaw_pose")?,
-        leye_pose: get("leye_pose")?,
-        reye_pose: get("reye_pose")?,
-        left_hand_pose: get("left_hand_pose")?,
-        right_hand_pose: get("right_hand_pose")?,
-        transl: get("transl")?,
-    };
-    let out = tch::no_grad(|| model.forward(&params))
-        .with_context(|| format!("{}", a.params.display()))?;
-    let to_array = |t: &Tensor| -> anyhow::Result<Array> {
-        let shape: Vec<usize> = t.size().iter().map(|&d| d as usize).collect();
-        let data = Vec::<f32>::try_from(
-            t.to_kind(Kind::Float)
-                .to_device(Device::Cpu)
-                .contiguous()
-                .reshape([-1]),
-        )?;
-        Ok(Array::f32(&shape, data))
-    };
-    let mut w = NpzWriter::new();
-    w.add("vertices", to_array(&out.vertices)?)
-        .add("joints", to_array(&out.joints)?);
-    w.write(&a.out)?;
-    tracing::info!(vertices = ?out.vertices.size(), joints = ?out.joints.size(), out = %a.out.display(), "wrote");
+    let written = lemo_io::write_npz_f32_streamed(&a.out, &arrays, &mut fill);
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    written?;
+    tracing::info!(frames = n, vertices = nv, joints = nj, out = %a.out.display(), "wrote");
     Ok(())
 }
 
 fn bench(a: &BenchArgs) -> anyhow::Result<()> {
+    // the sizes become tensor shapes and loop counts: bounded before anything is allocated
+    if !(1..=100_000).contains(&a.batch) || !(1..=100_000).contains(&a.iters) {
+        bail!("--batch and --iters must lie in 1..=100000");
+    }
+    if !(1..=400).contains(&a.num_betas) || a.threads.is_some_and(|t| !(1..=1024).contains(&t)) {
+        bail!("--num-betas must lie in 1..=400 and --threads in 1..=1024");
+    }
     if let Some(t) = a.threads {
         tch::set_num_threads(t);
     }

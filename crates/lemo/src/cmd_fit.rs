@@ -184,7 +184,7 @@ impl FitObserver for CliObserver {
         if reused {
             shown.name = format!("{} (reused)", row.name);
         }
-        if row.name != "input fits" {
+        if !row.name.starts_with(lemo_fit::recording::INPUT_ROW) {
             match lemo_fit::report::metrics_markdown(&[shown]) {
                 Ok(t) => eprintln!("\n{t}"),
                 Err(e) => tracing::warn!("metrics table: {e}"),

@@ -97,6 +97,13 @@ pub struct EvalArgs {
     /// Contact scores above this count as contact (0/1 labels pass unchanged).
     #[arg(long, default_value_t = 0.5)]
     contact_threshold: f64,
+    /// Foot-skating definition: any-foot (a step skates when one foot does; ankle below 0.10 m)
+    /// or rohm (RoHM's evaluation code: both feet; ankle below 0.15 m). docs/metrics.md.
+    #[arg(long, value_enum, default_value_t = m::SkatingDefinition::AnyFoot)]
+    skating: m::SkatingDefinition,
+    /// Ankle height threshold of the skating test (m; default: the definition's own).
+    #[arg(long)]
+    skating_ankle_m: Option<f64>,
     /// Also write metrics.md and PNG plots into this folder.
     #[arg(long)]
     report: Option<PathBuf>,
@@ -185,6 +192,27 @@ fn read_joint_mask(path: &Path, frames: usize, points: usize) -> anyhow::Result<
     Ok(v.into_iter().map(|x| x != 0.0).collect())
 }
 
+/// 2DJE and non-collision of `pred` against the recording `dir` (`--recording`).
+fn recording_metrics(
+    metrics: &mut lemo_eval::Metrics,
+    a: &EvalArgs,
+    pred: &EvalMotion,
+    dir: &Path,
+) -> anyhow::Result<()> {
+    let rec = lemo_scene::prox::ProxRecording::open(dir)?;
+    let ctx = || format!("{} in the recording {}", a.pred.display(), dir.display());
+    metrics.joint_error_2d =
+        Some(recording::joint_error_2d(&rec, &pred.joints, a.conf_threshold).with_context(ctx)?);
+    let v = pred.vertices.as_ref().with_context(|| {
+        format!(
+            "{}: --recording needs vertices (a `vertices` key, or parameters with --model)",
+            a.pred.display()
+        )
+    })?;
+    metrics.non_collision = Some(recording::non_collision(&rec, v).with_context(ctx)?);
+    Ok(())
+}
+
 fn run_eval(a: &EvalArgs) -> anyhow::Result<()> {
     let model = a
         .model
@@ -247,23 +275,17 @@ fn run_eval(a: &EvalArgs) -> anyhow::Result<()> {
         joint_mask,
         marker_mask,
         conf_threshold: a.conf_threshold,
+        skating: a.skating,
+        skating_ankle_height_m: a.skating_ankle_m,
     };
     let mut metrics = lemo_eval::evaluate(&pred, &gt, &opts)
         .with_context(|| format!("{} against {}", a.pred.display(), a.gt.display()))?;
     if let Some(dir) = &a.recording {
-        let rec = lemo_scene::prox::ProxRecording::open(dir)?;
-        let ctx = || format!("{} in the recording {}", a.pred.display(), dir.display());
-        metrics.joint_error_2d = Some(
-            recording::joint_error_2d(&rec, &pred.joints, a.conf_threshold).with_context(ctx)?,
-        );
-        let v = pred.vertices.as_ref().with_context(|| {
-            format!(
-                "{}: --recording needs vertices (a `vertices` key, or parameters with --model)",
-                a.pred.display()
-            )
-        })?;
-        metrics.non_collision = Some(recording::non_collision(&rec, v).with_context(ctx)?);
+        recording_metrics(&mut metrics, a, &pred, dir)?;
     }
+    metrics
+        .check_finite()
+        .with_context(|| format!("{} against {}", a.pred.display(), a.gt.display()))?;
     if let Some(dir) = &a.report {
         let (pj, gj) = (pred.joints.leading(nb), gt.joints.leading(nb));
         let (pn, gn) = (a.pred.display().to_string(), a.gt.display().to_string());

@@ -154,3 +154,86 @@ fn bad_inputs_are_reported() {
     // nothing was written by the failed runs
     assert!(!out.exists());
 }
+
+/// Issue 12: finite but absurd poses, object arrays, a missing file, and a long input.
+#[test]
+fn hostile_params_are_refused_and_long_inputs_are_chunked() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o.npz");
+    let params = dir.path().join("p.npz");
+    // poses of 1e20 rad are finite, but the vertices are not: an error, not NaN with exit 0
+    let mut pose = vec![0.0; 3 * 63];
+    pose[63 + 4] = 1e20;
+    let mut w = NpzWriter::new();
+    w.add("body_pose", Array::f64(&[3, 63], pose));
+    w.write(&params).unwrap();
+    let o = eval(&anny(), &params, &out, &[]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("frame 1") && e.contains("non-finite"),
+        "{e}"
+    );
+    assert!(!out.exists());
+    // an object (pickled) body_pose is an error, not the rest pose
+    let dict = "{'descr': '|O', 'fortran_order': False, 'shape': (), }\n";
+    let mut obj = b"\x93NUMPY\x01\x00".to_vec();
+    obj.extend((dict.len() as u16).to_le_bytes());
+    obj.extend(dict.as_bytes());
+    obj.extend(b"\x80\x02N.");
+    let mut cursor = std::io::Cursor::new(Vec::new());
+    {
+        use std::io::Write;
+        let mut z = zip::ZipWriter::new(&mut cursor);
+        z.start_file("body_pose.npy", zip::write::FileOptions::default())
+            .unwrap();
+        z.write_all(&obj).unwrap();
+        z.finish().unwrap();
+    }
+    std::fs::write(&params, cursor.into_inner()).unwrap();
+    let o = eval(&anny(), &params, &out, &[]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("`body_pose`") && e.contains("object (pickled)"),
+        "{e}"
+    );
+    // a missing file: the operating system's reason is told once
+    let o = eval(&anny(), &dir.path().join("none.npz"), &out, &[]);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("none.npz") && e.matches("os error").count() == 1,
+        "{e}"
+    );
+    // more frames than one chunk: streamed, and every chunk equals the library's result
+    let n = 2 * 256 + 3;
+    let pose: Vec<f64> = (0..n * 63)
+        .map(|i| ((i % 17) as f64 - 8.0) * 0.01)
+        .collect();
+    let mut w = NpzWriter::new();
+    w.add("body_pose", Array::f64(&[n, 63], pose.clone()));
+    w.write(&params).unwrap();
+    let o = eval(&anny(), &params, &out, &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let z = Npz::open(&out).unwrap();
+    let (_, v) = z
+        .f64("vertices", &[Dim::Is(n), Dim::Is(13718), Dim::Is(3)])
+        .unwrap();
+    let model = BodyModel::load(anny(), &LoadOptions::default()).unwrap();
+    for f in [0, 255, 256, n - 1] {
+        let p = BodyParams {
+            body_pose: Some(
+                Tensor::from_slice(&pose[f * 63..(f + 1) * 63])
+                    .reshape([1, 63])
+                    .to_kind(tch::Kind::Float),
+            ),
+            ..BodyParams::default()
+        };
+        let r = Vec::<f32>::try_from(model.forward(&p).unwrap().vertices.reshape([-1])).unwrap();
+        let got = &v[f * 13718 * 3..(f + 1) * 13718 * 3];
+        let max = got
+            .iter()
+            .zip(&r)
+            .map(|(a, b)| (a - f64::from(*b)).abs())
+            .fold(0.0, f64::max);
+        assert!(max < 1e-5, "frame {f}: {max}");
+    }
+}

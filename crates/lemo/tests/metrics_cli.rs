@@ -410,3 +410,75 @@ fn eval_amass_parameters_through_the_body_model() {
     assert!((v["markers"]["mpjpe_mm"].as_f64().unwrap() - 100.0).abs() < 1e-2);
     assert_eq!(v["fps"].as_f64(), Some(30.0));
 }
+
+/// Issue 12: `--skating rohm` counts the steps where both feet skate (ankle below 0.15 m), the
+/// default any-foot definition those where one does; inputs far outside metres give a named
+/// error, not `null` metrics with exit 0.
+#[test]
+fn eval_skating_definitions_and_absurd_inputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let (p, g, out) = (
+        dir.path().join("p.npz"),
+        dir.path().join("g.npz"),
+        dir.path().join("m.json"),
+    );
+    // the left foot (7, 10) slides at 1 m/s on the floor, the right one stands
+    let (t, j) = (12, 22);
+    let mut joints = Vec::new();
+    for f in 0..t {
+        for k in 0..j {
+            let x = if k == 7 || k == 10 {
+                f as f64 / 30.0
+            } else {
+                0.0
+            };
+            let z = if [7, 8, 10, 11].contains(&k) {
+                0.02
+            } else {
+                0.9
+            };
+            joints.extend([x, 0.1 * k as f64, z]);
+        }
+    }
+    write(&p, vec![("joints", Array::f64(&[t, j, 3], joints.clone()))]);
+    write(&g, vec![("joints", Array::f64(&[t, j, 3], joints.clone()))]);
+    let eval = |extra: &[&str]| {
+        let mut args: Vec<&OsStr> = vec![
+            "eval".as_ref(),
+            "--pred".as_ref(),
+            p.as_os_str(),
+            "--gt".as_ref(),
+            g.as_os_str(),
+            "--out".as_ref(),
+            out.as_os_str(),
+        ];
+        args.extend(extra.iter().map(OsStr::new));
+        lemo(&args)
+    };
+    let o = eval(&[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(v["skating"]["pred"]["definition"], "any-foot");
+    assert_eq!(v["skating"]["pred"]["ratio"].as_f64(), Some(1.0));
+    let o = eval(&["--skating", "rohm"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(v["skating"]["pred"]["definition"], "rohm");
+    assert_eq!(v["skating"]["pred"]["ratio"].as_f64(), Some(0.0));
+    assert_eq!(v["skating"]["pred"]["ankle_height_m"].as_f64(), Some(0.15));
+    let o = eval(&["--skating", "rohm", "--skating-ankle-m", "0.01"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    assert_eq!(v["skating"]["pred"]["left_ratio"].as_f64(), Some(0.0));
+    // every coordinate times 1e300: finite inputs, overflowing metrics
+    let huge: Vec<f64> = joints.iter().map(|x| x * 1e300).collect();
+    write(&p, vec![("joints", Array::f64(&[t, j, 3], huge))]);
+    std::fs::remove_file(&out).unwrap();
+    let o = eval(&[]);
+    let e = stderr(&o);
+    assert!(
+        !o.status.success() && e.contains("is not finite") && e.contains("p.npz"),
+        "{e}"
+    );
+    assert!(!out.exists());
+}

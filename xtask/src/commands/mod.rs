@@ -3,5 +3,6 @@
 pub mod bench;
 pub mod convert;
 pub mod fit;
+pub mod fuzz;
 pub mod test;
 pub mod train;

@@ -156,6 +156,20 @@ feet_y = feet[..., [0, 2, 1]] + np.array([0.0, 0.05, 0.0])       # y up, floor a
 out["sk_joints_y"] = feet_y
 out["sk_y"] = skating(feet_y, 1, 0.05, 0.15, 0.10, 0.10, FPS)
 
+
+def skating_rohm(j, floor, fps):
+    """RoHM's evaluation rule, restated: per step, a foot skates when its ankle (below 0.10 + 0.05 m)
+    and its toe (below 0.10 m) are low and both move faster than 0.10 m/s horizontally; the step
+    counts when both feet skate."""
+    low = {7: 0.15, 10: 0.10, 8: 0.15, 11: 0.10}
+    moving = {k: np.linalg.norm(j[1:, k, :2] - j[:-1, k, :2], axis=-1) * fps > 0.10 for k in low}
+    near = {k: (j[:-1, k, 2] - floor) < h for k, h in low.items()}
+    foot = lambda a, t: moving[a] & moving[t] & near[a] & near[t]
+    return np.array([(foot(7, 10) & foot(8, 11)).mean()])
+
+
+out["sk_rohm"] = skating_rohm(feet, 0.0, FPS)
+
 low = feet[..., 2].min(axis=1)
 depth = np.maximum(0.0, 0.0 - low)
 TOL = 0.005

@@ -14,6 +14,8 @@ pub const PROX_CY: f64 = 536.77;
 /// Kinect colour image size (pixels).
 pub const PROX_WIDTH: usize = 1920;
 pub const PROX_HEIGHT: usize = 1080;
+/// The largest image width or height a calibration may state (renderers allocate images of it).
+pub const MAX_IMAGE_SIDE: u64 = 16384;
 
 /// Pinhole intrinsics: `u = fx·X/Z + cx`, `v = fy·Y/Z + cy` on colour-camera points (OpenCV frame:
 /// x right, y down, z forward).
@@ -110,9 +112,14 @@ impl Intrinsics {
                 None => Ok(default),
                 Some(v) => v
                     .as_u64()
-                    .filter(|&n| n > 0)
+                    .filter(|&n| n > 0 && n <= MAX_IMAGE_SIDE)
                     .map(|n| n as usize)
-                    .ok_or_else(|| field(key, format!("expected a positive integer, got {v}"))),
+                    .ok_or_else(|| {
+                        field(
+                            key,
+                            format!("expected an image size in 1..={MAX_IMAGE_SIDE}, got {v}"),
+                        )
+                    }),
             }
         };
         Ok(Intrinsics {

@@ -82,9 +82,28 @@ fn triples(
                 return Ok(None);
             }
         }
+        check_keypoint(&t).map_err(|m| field(format!("point {}: {m}", out.len())))?;
         out.push(t);
     }
     Ok(Some(out))
+}
+
+/// The largest pixel coordinate accepted (far outside any image; larger values are garbage).
+pub const MAX_PIXEL: f64 = 1e6;
+
+/// Checks one (x, y, confidence) triple: a confidence of at least 0 (OpenPose writes [0, 1]; a
+/// negative weight would reward the error), pixel coordinates within ±[`MAX_PIXEL`].
+fn check_keypoint(t: &[f64; 3]) -> std::result::Result<(), String> {
+    if t[2] < 0.0 {
+        return Err(format!("confidence {} is negative", t[2]));
+    }
+    if t[0].abs() > MAX_PIXEL || t[1].abs() > MAX_PIXEL {
+        return Err(format!(
+            "pixel ({}, {}) is beyond ±{MAX_PIXEL:e}",
+            t[0], t[1]
+        ));
+    }
+    Ok(())
 }
 
 /// Reads one OpenPose JSON file. Missing file → `Unobserved`; malformed JSON → error.
