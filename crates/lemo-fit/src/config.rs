@@ -597,7 +597,7 @@ fn validate_temporal(
             &format!("{} exceeds the window length {}", w.stride, w.frames),
         ));
     }
-    if w.frozen + w.stride > w.frames {
+    if w.frozen.saturating_add(w.stride) > w.frames {
         return Err(config_err(
             &format!("{stage}.window.frozen"),
             &format!(

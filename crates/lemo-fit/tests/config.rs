@@ -247,3 +247,20 @@ fn sizes_and_counts_are_bounded_at_load() {
     let e = FitConfig::load(&p).unwrap_err().to_string();
     assert!(e.contains("stage1.optimizer.steps"), "{e}");
 }
+
+/// Window sizes near `usize::MAX` are refused with the field named, not an overflow panic (a case
+/// the `config_toml` fuzz target found: `frozen + stride` wrapped).
+#[test]
+fn huge_window_counts_do_not_overflow() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("huge.toml");
+    let text = Preset::Lemo
+        .toml()
+        .replacen("frozen = 15", "frozen = 18446744073709551615", 1);
+    std::fs::write(&p, text).unwrap();
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(
+        e.contains("huge.toml") && e.contains("stage2.window.frozen"),
+        "{e}"
+    );
+}
