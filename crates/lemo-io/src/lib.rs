@@ -302,6 +302,7 @@ impl Npz {
             let declared = entry.size();
             match read::read_array(&mut entry, Some(declared), path, &name)? {
                 Some(a) => {
+                    read::check_entry_end(&mut entry, path, &name)?;
                     arrays.insert(name, a);
                 }
                 None => skipped.push(name),

@@ -21,6 +21,9 @@ pub const MAX_HEADER_BYTES: usize = 1 << 16;
 /// holds, so that every shape read can become a tensor shape.
 pub const MAX_ELEMENTS: u64 = i64::MAX as u64;
 
+/// The most bytes an `.npz` entry may hold after its array (numpy writes none).
+pub const MAX_TRAILING_BYTES: u64 = 1 << 20;
+
 /// Nesting depth of the header's Python literal beyond which it is refused.
 const MAX_DEPTH: usize = 8;
 
@@ -134,6 +137,22 @@ pub(crate) fn read_array(
         shape: h.shape,
         data,
     }))
+}
+
+/// Reads the rest of an `.npz` entry after its array, so that the archive's CRC-32 of the entry
+/// is checked (the zip reader checks it at the entry's end): a damaged entry is an error, not
+/// silently different values. At most [`MAX_TRAILING_BYTES`] may follow the array.
+pub(crate) fn check_entry_end(r: &mut dyn Read, path: &Path, key: &str) -> Result<()> {
+    let rest = std::io::copy(&mut r.take(MAX_TRAILING_BYTES + 1), &mut std::io::sink())
+        .map_err(|e| fmt_err(path, key, format!("{e} (the archive is damaged)")))?;
+    if rest > MAX_TRAILING_BYTES {
+        return Err(fmt_err(
+            path,
+            key,
+            format!("more than {MAX_TRAILING_BYTES} bytes follow the array"),
+        ));
+    }
+    Ok(())
 }
 
 /// The number of elements of `shape`, checked: every dimension and the product of the non-zero

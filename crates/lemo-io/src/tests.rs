@@ -301,3 +301,38 @@ fn stale_temp_files_of_dead_writers_are_removed() {
     }
     assert!(ours.exists() && plain.exists());
 }
+
+/// A stored entry whose data no longer matches the archive's CRC-32 (one flipped bit) is an error
+/// naming the file and the entry: it used to be read as silently different values.
+#[test]
+fn damaged_entries_fail_their_checksum() {
+    let dict = "{'descr': '<f8', 'fortran_order': False, 'shape': (4,), }";
+    let data: Vec<u8> = [1.0f64, 2.0, 3.0, 4.0]
+        .iter()
+        .flat_map(|v| v.to_le_bytes())
+        .collect();
+    let npy = npy_bytes(dict, &data);
+    let mut cursor = io::Cursor::new(Vec::new());
+    {
+        let mut zip = zip::ZipWriter::new(&mut cursor);
+        let opts =
+            zip::write::FileOptions::default().compression_method(zip::CompressionMethod::Stored);
+        zip.start_file("a.npy", opts).unwrap();
+        zip.write_all(&npy).unwrap();
+        zip.finish().unwrap();
+    }
+    let mut bytes = cursor.into_inner();
+    assert!(open_npz(bytes.clone()).is_ok());
+    // the last byte of the array's data inside the stored entry
+    let at = bytes
+        .windows(8)
+        .position(|w| w == 4.0f64.to_le_bytes())
+        .unwrap()
+        + 7;
+    bytes[at] ^= 0x01;
+    let e = open_npz(bytes).unwrap_err().to_string();
+    assert!(
+        e.contains("x.npz") && e.contains("`a`") && e.contains("checksum"),
+        "{e}"
+    );
+}
