@@ -47,10 +47,26 @@ impl SmoothStats {
             0 => vec![npz.scalar("Xstd")?; d],
             _ => npz.f64("Xstd", &[lemo_io::Dim::Is(d)])?.1,
         };
-        if let Some((i, s)) = std.iter().enumerate().find(|(_, s)| **s <= 0.0) {
+        // the statistics are used in float32: a value must stay finite, and a deviation
+        // positive, there (1e300 would become infinity, 1e-300 zero)
+        if let Some((i, m)) = mean
+            .iter()
+            .enumerate()
+            .find(|(_, m)| !(**m as f32).is_finite())
+        {
+            return Err(PriorError::Invalid {
+                what: format!("{}: Xmean[{i}]", path.display()),
+                message: format!("{m} is beyond the float32 range"),
+            });
+        }
+        if let Some((i, s)) = std
+            .iter()
+            .enumerate()
+            .find(|(_, s)| !((**s as f32).is_finite() && (**s as f32) >= f32::MIN_POSITIVE))
+        {
             return Err(PriorError::Invalid {
                 what: format!("{}: Xstd[{i}]", path.display()),
-                message: format!("must be > 0, got {s}"),
+                message: format!("must be a positive float32 number, got {s}"),
             });
         }
         let to = |v: &[f64]| Tensor::from_slice(v).to_kind(Kind::Float).to_device(device);
@@ -181,6 +197,41 @@ mod tests {
 
     fn lemo() -> PathBuf {
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/lemo")
+    }
+
+    /// Statistics beyond the float32 range (a mean of 1e300, a deviation of 1e-300) are refused
+    /// naming the file and the entry: they used to load as infinity and zero.
+    #[test]
+    fn stats_beyond_float32_are_refused() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join("stats.npz");
+        let write = |mean: f64, std: f64| {
+            let mut w = lemo_io::NpzWriter::new();
+            let mut m = vec![0.1; 243];
+            m[5] = mean;
+            let mut s = vec![0.5; 243];
+            s[7] = std;
+            w.add("Xmean", lemo_io::Array::f64(&[1, 1, 243], m))
+                .add("Xstd", lemo_io::Array::f64(&[243], s));
+            w.write(&path).expect("write");
+        };
+        write(0.1, 0.5);
+        assert!(SmoothStats::load(&path, Device::Cpu).is_ok());
+        write(1e300, 0.5);
+        let e = SmoothStats::load(&path, Device::Cpu)
+            .map(|_| ())
+            .expect_err("mean")
+            .to_string();
+        assert!(
+            e.contains("stats.npz: Xmean[5]") && e.contains("float32"),
+            "{e}"
+        );
+        write(0.1, 1e-300);
+        let e = SmoothStats::load(&path, Device::Cpu)
+            .map(|_| ())
+            .expect_err("std")
+            .to_string();
+        assert!(e.contains("stats.npz: Xstd[7]"), "{e}");
     }
 
     #[test]
