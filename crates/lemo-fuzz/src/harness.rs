@@ -159,9 +159,12 @@ pub fn fuzz_test_with_hang(
         child(t, &dir);
         return None;
     }
+    // the time budget is split over the parser targets; the harness's self-test (not one of
+    // them) always runs its fixed cases, whose outcomes it checks one by one
     let budget = std::env::var(ENV_SECONDS)
         .ok()
         .and_then(|s| s.parse::<f64>().ok())
+        .filter(|_| TARGETS.iter().any(|x| x.name == t.name))
         .map(|s| now_secs() + s / TARGETS.len() as f64);
     Some(parent(test_name, t, (cases, hang_after), budget, &dir))
 }

@@ -7,9 +7,10 @@
 //!   project's writers).
 //! * [`targets`]: one target per parser (`.npy`, `.npz`, AMASS motions, PROX-D fits, marker masks,
 //!   BVH, ASF, AMC, OpenPose keypoints, calibration, cam2world, SDF grids, PLY ascii and binary,
-//!   OBJ, stage configurations in TOML and JSON), each with its property: the reader returns a
-//!   result that passes the target's checks (finite, within bounds) or an error that names the
-//!   file — never a panic, a crash, a hang or a silently wrong result.
+//!   OBJ, stage configurations in TOML and JSON, prior weights, smoothness-prior statistics), each
+//!   with its property: the reader returns a result that passes the target's checks (finite,
+//!   within bounds) or an error that names the file — never a panic, a crash, a hang or a
+//!   silently wrong result.
 //! * [`harness`]: the cases of a target run in a child process under a 2 GiB address-space cap,
 //!   so that an allocation abort or a stack overflow is counted, not fatal to the test run.
 //!

@@ -549,3 +549,33 @@ pub fn mutate_binary(rng: &mut Rng, bytes: &[u8], protect: usize) -> Vec<u8> {
     }
     b
 }
+
+/// A damaged `.safetensors` file: its JSON header mutated as a value (the length field kept
+/// consistent), the length field replaced by an interesting count, or the data damaged.
+pub fn mutate_safetensors(rng: &mut Rng, bytes: &[u8]) -> Vec<u8> {
+    let header_len = bytes
+        .get(..8)
+        .and_then(|b| b.try_into().ok())
+        .map(u64::from_le_bytes)
+        .and_then(|n| usize::try_from(n).ok())
+        .filter(|&n| n <= bytes.len() - 8);
+    let Some(len) = header_len else {
+        return mutate_binary(rng, bytes, 0);
+    };
+    match below(rng, 3) {
+        0 => {
+            let text = String::from_utf8_lossy(&bytes[8..8 + len]).into_owned();
+            let t = mutate_json(rng, &text);
+            let mut out = (t.len() as u64).to_le_bytes().to_vec();
+            out.extend(t.as_bytes());
+            out.extend(&bytes[8 + len..]);
+            out
+        }
+        1 => {
+            let mut out = pick(rng, INTERESTING_DIMS).to_le_bytes().to_vec();
+            out.extend(&bytes[8..]);
+            out
+        }
+        _ => mutate_binary(rng, bytes, 8 + len),
+    }
+}

@@ -31,6 +31,10 @@ pub struct Seeds {
     pub obj: String,
     pub config_toml: String,
     pub config_json: String,
+    /// Prior weights as the project writes them (`lemo_prior::checkpoint::save_safetensors`).
+    pub safetensors: Vec<u8>,
+    /// Smoothness-prior statistics (`Xmean` `[1, 1, 243]`, `Xstd` `[243]`).
+    pub smooth_stats: Vec<(String, NpyParts)>,
 }
 
 /// `.npy` parts of an array as numpy would write it.
@@ -158,6 +162,25 @@ fn cube() -> TriMesh {
     TriMesh::new(v, f, "cube").unwrap_or_else(|e| panic!("cube: {e}"))
 }
 
+/// A small weight file of three tensors (f32, f64, i64) with metadata.
+fn write_weights(path: &Path) {
+    let mut t = std::collections::BTreeMap::new();
+    t.insert(
+        "enc.weight".to_string(),
+        tch::Tensor::from_slice(&[0.5f32, -1.0, 2.0, 0.25, 0.0, 1.5]).reshape([2, 3]),
+    );
+    t.insert(
+        "enc.bias".to_string(),
+        tch::Tensor::from_slice(&[0.1f64, 0.2, 0.3]),
+    );
+    t.insert(
+        "bn.num_batches_tracked".to_string(),
+        tch::Tensor::from_slice(&[7i64]),
+    );
+    let meta = std::collections::BTreeMap::from([("step".to_string(), "3".to_string())]);
+    lemo_prior::checkpoint::save_safetensors(path, &t, &meta).unwrap_or_else(|e| panic!("{e}"));
+}
+
 fn read(path: &Path) -> Vec<u8> {
     std::fs::read(path).unwrap_or_else(|e| panic!("seed {}: {e}", path.display()))
 }
@@ -221,7 +244,17 @@ impl Seeds {
             &[4, 67],
             (0..4 * 67).map(|i| f64::from(i % 3 != 0)).collect(),
         );
+        write_weights(&w("w.safetensors"));
+        let stats = [
+            ("Xmean", Array::f64(&[1, 1, 243], vec![0.1; 243])),
+            ("Xstd", Array::f64(&[243], vec![0.5; 243])),
+        ];
         Seeds {
+            safetensors: read(&w("w.safetensors")),
+            smooth_stats: stats
+                .iter()
+                .map(|(k, a)| (k.to_string(), npy_parts(a)))
+                .collect(),
             bvh: bvh_head(&text(&fx.join("cmu/131_01.bvh")), 3),
             asf: text(&fx.join("cmu/01_playground/test.asf")),
             amc: amc_head(&text(&fx.join("cmu/01_playground/test.amc")), 3),

@@ -12,7 +12,9 @@ use lemo_scene::prox::{CamToWorld, Intrinsics, KeypointFrame, ProxFit};
 use lemo_scene::{SdfGrid, TriMesh};
 use lemo_testkit::Rng;
 
-use crate::mutate::{mutate_binary, mutate_json, mutate_npy, mutate_npz, mutate_text};
+use crate::mutate::{
+    mutate_binary, mutate_json, mutate_npy, mutate_npz, mutate_safetensors, mutate_text,
+};
 use crate::seeds::Seeds;
 
 /// How one case ended.
@@ -333,6 +335,51 @@ fn run_config_json(dir: &Path, _: &Seeds) -> Outcome {
     run_config(&dir.join("c.json"))
 }
 
+fn gen_weights(s: &Seeds, r: &mut Rng) -> Case {
+    vec![("w.safetensors", mutate_safetensors(r, &s.safetensors))]
+}
+
+/// Prior weights: an accepted file holds finite floating-point tensors whose sizes agree with
+/// their shapes.
+fn run_weights(dir: &Path, _: &Seeds) -> Outcome {
+    let nt =
+        lemo_prior::checkpoint::NamedTensors::read(&dir.join("w.safetensors")).or_else(refuse)?;
+    for (name, t) in &nt.tensors {
+        let numel: i64 = t.size().iter().product();
+        if usize::try_from(numel).ok() != Some(t.numel()) {
+            return wrong(format!(
+                "`{name}`: shape {:?}, {} values",
+                t.size(),
+                t.numel()
+            ));
+        }
+        if t.is_floating_point() && t.isfinite().all().int64_value(&[]) == 0 {
+            return wrong(format!("`{name}`: non-finite values accepted"));
+        }
+    }
+    Ok(())
+}
+
+fn gen_smooth_stats(s: &Seeds, r: &mut Rng) -> Case {
+    vec![("stats.npz", mutate_npz(r, &s.smooth_stats))]
+}
+
+/// Smoothness-prior statistics: an accepted file has 243 finite means and 243 finite, positive
+/// standard deviations.
+fn run_smooth_stats(dir: &Path, _: &Seeds) -> Outcome {
+    let st = lemo_prior::energy::SmoothStats::load(&dir.join("stats.npz"), tch::Device::Cpu)
+        .or_else(refuse)?;
+    let v = |t: &tch::Tensor| Vec::<f32>::try_from(t.reshape([-1])).unwrap_or_default();
+    let (mean, std) = (v(&st.xmean), v(&st.xstd));
+    if mean.len() != 243 || std.len() != 243 {
+        return wrong(format!("{} means, {} deviations", mean.len(), std.len()));
+    }
+    if !mean.iter().chain(&std).all(|x| x.is_finite()) || std.iter().any(|&s| s <= 0.0) {
+        return wrong("non-finite mean or non-positive deviation accepted".into());
+    }
+    Ok(())
+}
+
 macro_rules! target {
     ($name:literal, $gen:ident, $run:ident) => {
         Target {
@@ -362,6 +409,8 @@ pub const TARGETS: &[Target] = &[
     target!("obj", gen_obj, run_obj),
     target!("config_toml", gen_config_toml, run_config_toml),
     target!("config_json", gen_config_json, run_config_json),
+    target!("prior_weights", gen_weights, run_weights),
+    target!("smooth_stats", gen_smooth_stats, run_smooth_stats),
 ];
 
 fn gen_self_test(_: &Seeds, r: &mut Rng) -> Case {

@@ -52,6 +52,8 @@ fuzz! {
     obj: 2000,
     config_toml: 1500,
     config_json: 1500,
+    prior_weights: 1500,
+    smooth_stats: 1500,
 }
 
 /// The harness counts every kind of failure: a panic, an allocation beyond the memory cap, a
