@@ -22,6 +22,7 @@ pub mod infill;
 pub mod masks;
 pub mod objective;
 pub mod optim;
+pub mod outdir;
 pub mod output;
 pub mod params;
 pub mod pipeline;

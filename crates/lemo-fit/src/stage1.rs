@@ -16,7 +16,9 @@ use tch::{Kind, Tensor};
 use crate::config::{OptimizerConfig, Stage1Config, Stage1Phase, Stage1Source, Stage1Start};
 use crate::error::{FitError, Result, input_err};
 use crate::objective::{DataTerm, Targets, Weights, energy, keypoint_weights};
-use crate::optim::{Lbfgs, LbfgsConfig};
+use crate::optim::{
+    Lbfgs, LbfgsConfig, MAX_NAN_RETRIES, flat_params, lbfgs_with_rollback, set_flat,
+};
 use crate::params::{MotionParams, flat_f64};
 use crate::problem::Problem;
 use crate::scan::{DepthAvailability, DepthWeights, FrameScan, Visibility, visibility};
@@ -494,31 +496,25 @@ impl Fitter<'_> {
             data: data_weight,
             depth: self.cfg.init_depth_weight,
         };
-        let last = std::cell::Cell::new(f64::NAN);
         let mut closure = || -> Result<f64> {
             zero_grads(&params);
             let Some(e) = init_energy(problem, &y, &frame.keypoints, t0_z, weights)? else {
                 return Ok(0.0);
             };
-            let v = finite_backward(&e)?;
-            last.set(v);
-            Ok(v)
+            finite_backward(&e)
         };
         // nothing to fit without a detected torso keypoint
         if init_energy(problem, &y, &frame.keypoints, t0_z, weights)?.is_none() {
             return Ok(());
         }
         let (lbfgs, steps) = &self.cold;
-        let mut opt = Lbfgs::new(lbfgs.clone());
-        let mut prev_loss = f64::INFINITY;
-        for _ in 0..*steps {
-            opt.step(&params, &mut closure)?;
-            let l = last.get();
-            if (prev_loss - l).abs() <= 1e-9 * prev_loss.abs().max(1.0) {
-                break;
-            }
-            prev_loss = l;
-        }
+        lbfgs_with_rollback(
+            &params,
+            lbfgs,
+            *steps,
+            &mut closure,
+            "Stage 1 camera initialisation",
+        )?;
         *x = y.copy();
         Ok(())
     }
@@ -584,7 +580,9 @@ impl Fitter<'_> {
         let mut opt = Lbfgs::new(lbfgs.clone());
         let last = std::cell::Cell::new(f64::NAN);
         let mut prev_loss = f64::INFINITY;
-        for _ in 0..*steps {
+        let (mut step, mut retries) = (0, 0);
+        while step < *steps {
+            let before = flat_params(&params);
             let vis = scan.map(|_| self.visibility(&y)).transpose()?;
             let targets = Targets {
                 infill: None,
@@ -605,7 +603,25 @@ impl Fitter<'_> {
                 last.set(v);
                 Ok(v)
             };
-            opt.step(&params, &mut closure)?;
+            match opt.step(&params, &mut closure) {
+                Ok(_) => {}
+                // as `optim::lbfgs_with_rollback`: roll back, clear the memory, halve the rate
+                Err(FitError::NonFinite { value, .. }) if retries < MAX_NAN_RETRIES => {
+                    set_flat(&params, &before);
+                    retries += 1;
+                    let lr = lbfgs.lr * 0.5f64.powi(retries as i32);
+                    opt = Lbfgs::new(LbfgsConfig {
+                        lr,
+                        ..lbfgs.clone()
+                    });
+                    tracing::warn!(
+                        "Stage 1: non-finite objective {value}; rolled back, learning rate {lr}"
+                    );
+                    continue;
+                }
+                Err(e) => return Err(e),
+            }
+            step += 1;
             let l = last.get();
             if (prev_loss - l).abs() <= 1e-9 * prev_loss.abs().max(1.0) {
                 break;
