@@ -22,12 +22,13 @@ use crate::pipeline::{Stage, stage_config_text, stage_dir};
 use crate::problem::Problem;
 
 /// The fit-level products written after the stages (besides the report's `camera_frame*.png`).
-const PRODUCTS: [&str; 6] = [
+const PRODUCTS: [&str; 7] = [
     "fit.npz",
     "metrics.json",
     "report.md",
     "metadata.json",
     "top_view.png",
+    "frames.png",
     "contacts.png",
 ];
 

@@ -48,6 +48,9 @@ fn synth(base: &Path, name: &str, frames: usize, seed: u64) -> PathBuf {
             s("16"),
             s("--seed"),
             s(seed.to_string()),
+            // Stage 1 imports them (the quick configuration below)
+            s("--initial-fits"),
+            s("noisy"),
         ],
         None,
     );
@@ -63,7 +66,7 @@ fn quick_config(dir: &Path, max_iter: usize) -> PathBuf {
         .toml()
         .replacen("source = \"fit\"", "source = \"import\"", 1)
         .replacen(
-            "max_iter = 10\nsteps = 3",
+            "max_iter = 30\nsteps = 30",
             &format!("max_iter = {max_iter}\nsteps = 1"),
             1,
         )
@@ -76,6 +79,7 @@ fn quick_config(dir: &Path, max_iter: usize) -> PathBuf {
         .replace("finetune_steps = 10", "finetune_steps = 0");
     assert!(
         cfg.contains("source = \"import\"")
+            && cfg.contains(&format!("max_iter = {max_iter}\nsteps = 1"))
             && cfg.contains("iterations = 1")
             && cfg.contains("finetune_steps = 0")
             && cfg.contains("frames = 10"),
@@ -309,7 +313,9 @@ fn a_missing_initial_fit_is_held_and_named() {
     std::fs::remove_file(first_frame.join("000.npz")).unwrap();
     // Stage 1 fits (the import needs every frame's fit): one phase of one iteration
     let text = std::fs::read_to_string(quick_config(dir.path(), 1)).unwrap();
-    let text = text.replacen("source = \"import\"", "source = \"fit\"", 1);
+    let text = text
+        .replacen("source = \"import\"", "source = \"fit\"", 1)
+        .replacen("warm_start_phase = 4", "warm_start_phase = 0", 1);
     let first = text.find("[[stage1.phases]]").unwrap();
     let second = text[first + 1..].find("[[stage1.phases]]").unwrap() + first + 1;
     let end = text.find("[stage2").unwrap();

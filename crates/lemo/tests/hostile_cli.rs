@@ -371,6 +371,9 @@ fn hostile_inputs_end_in_clear_errors_or_checked_results() {
         s("16"),
         s("--markers"),
         s(root().join("fixtures/anny/SSM2.json")),
+        // `scene info fit` mutates a per-frame fit
+        s("--initial-fits"),
+        s("noisy"),
     ]);
     assert!(st.is_some_and(|s| s.success()), "{err}");
     let rec = base.join("recordings/SynthH_00001_01");
