@@ -8,7 +8,7 @@ use lemo_scene::prox::recording::ProxRecording;
 
 use crate::metrics::{EvalOptions, Metrics, evaluate};
 use crate::motion::{EvalMotion, LoadContext};
-use crate::{Result, invalid, recording};
+use crate::{Result, input_err, invalid, recording};
 
 /// The ground truth of a synthetic recording (`ground_truth/<rec>/motion.npz`), posed on the body
 /// model, with the recording it belongs to.
@@ -20,10 +20,32 @@ pub struct GroundTruth {
     pub options: EvalOptions,
 }
 
+/// The masks that tell the evaluation which frames have an occluded marker: the ground truth's
+/// own (`ground_truth/<rec>/mask_markers.npy`, as `lemo synth` writes them) when present, else the
+/// recording's.
+fn occlusion_mask(rec: &ProxRecording) -> Result<Option<lemo_body::MarkerMask>> {
+    let path = rec.layout.ground_truth_mask();
+    if !path.exists() {
+        return Ok(rec.marker_mask.clone());
+    }
+    let mask = lemo_body::MarkerMask::load(&path)?;
+    if mask.frames != rec.frames.len() {
+        return Err(input_err(
+            &path,
+            format!(
+                "{} frames of masks, the recording has {}",
+                mask.frames,
+                rec.frames.len()
+            ),
+        ));
+    }
+    Ok(Some(mask))
+}
+
 impl GroundTruth {
     /// `None` when the recording has no ground truth. The model is loaded with full hands and a
-    /// flat hand mean (as motion files store hands); the recording's marker mask gives the frames
-    /// with occlusion.
+    /// flat hand mean (as motion files store hands); the ground truth's marker masks (else the
+    /// recording's) give the frames with occlusion.
     pub fn for_recording(rec: &ProxRecording, model_path: &Path) -> Result<Option<GroundTruth>> {
         let Some(path) = rec.ground_truth() else {
             return Ok(None);
@@ -54,7 +76,7 @@ impl GroundTruth {
         }
         let options = EvalOptions {
             fps: Some(30.0),
-            marker_mask: rec.marker_mask.clone(),
+            marker_mask: occlusion_mask(rec)?,
             ..EvalOptions::default()
         };
         Ok(Some(GroundTruth {

@@ -21,9 +21,10 @@
 //! * with [`InitialFits::Noisy`], `PROXD/<rec>/results/<stem>/000.npz`: noisy initial per-frame
 //!   fits in the *camera* frame (translation, orientation, body pose and betas perturbed; hands
 //!   as full 45-d axis-angle);
-//! * `mask_markers/<rec>/mask_markers.npy` `[T, M]` (1 = visible) by LEMO's occlusion rule on the
+//! * `ground_truth/<rec>/mask_markers.npy` `[T, M]` (1 = visible) by LEMO's occlusion rule on the
 //!   rendered scene depth (`lemo_scene::prox::occlusion`; markers outside the image count as
-//!   visible, as in PROX's script);
+//!   visible, as in PROX's script), for the evaluation; with [`MarkerMasks::Recording`] also
+//!   `mask_markers/<rec>/mask_markers.npy`, where a fit reads them;
 //! * `ground_truth/<rec>/motion.npz`: the motion at the recording's frame rate (AMASS SMPL-X G,
 //!   world frame) plus `transl_cam`/`global_orient_cam`, `keypoints_gt` `[T,118,3]` (noise-free
 //!   pixels, visibility as confidence) and `source_frame`.
@@ -149,6 +150,18 @@ pub enum InitialFits {
     Noisy,
 }
 
+/// Where [`synthesize`] writes the marker occlusion masks it derives from the ground truth.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum MarkerMasks {
+    /// Beside the ground truth only (`ground_truth/<rec>/mask_markers.npy`), for the evaluation: a
+    /// fit computes its own from Stage 1, as with a real capture.
+    #[default]
+    GroundTruthOnly,
+    /// Also in the recording (`mask_markers/<rec>/mask_markers.npy`), where a fit reads them, as
+    /// LEMO ships masks for its PROX recordings (a ground-truth-derived input: for tests).
+    Recording,
+}
+
 /// Whether [`synthesize`] writes colour pictures (`Color/<stem>.png`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum ColorImages {
@@ -206,6 +219,8 @@ pub struct SynthOptions {
     pub initial_fits: InitialFits,
     /// Whether to write colour pictures.
     pub color_images: ColorImages,
+    /// Where to write the marker masks.
+    pub marker_masks: MarkerMasks,
     /// What to do with an earlier run's files.
     pub overwrite: Overwrite,
 }
@@ -234,6 +249,7 @@ impl SynthOptions {
             depth_noise: DepthNoise::Kinect,
             initial_fits: InitialFits::Off,
             color_images: ColorImages::Off,
+            marker_masks: MarkerMasks::GroundTruthOnly,
             overwrite: Overwrite::Refuse,
         }
     }

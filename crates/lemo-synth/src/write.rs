@@ -11,7 +11,7 @@ use lemo_scene::prox::recording::ProxLayout;
 use crate::fits::Fits;
 use crate::posed::PosedMotion;
 use crate::stage::Stage;
-use crate::{InitialFits, Overwrite, Result, SynthError, SynthOptions};
+use crate::{InitialFits, MarkerMasks, Overwrite, Result, SynthError, SynthOptions};
 
 /// The folders that belong to one recording alone (files shared with other recordings of the
 /// base, such as the calibration and the scene, are rewritten, not removed).
@@ -82,7 +82,16 @@ pub(crate) fn recording(
         }
     }
     if let Some(mask) = mask {
-        mask.save(&layout.mask_markers())?;
+        std::fs::create_dir_all(layout.ground_truth().parent().unwrap_or(&layout.base)).map_err(
+            |source| SceneError::File {
+                path: layout.ground_truth(),
+                source,
+            },
+        )?;
+        mask.save(&layout.ground_truth_mask())?;
+        if opts.marker_masks == MarkerMasks::Recording {
+            mask.save(&layout.mask_markers())?;
+        }
     }
     ground_truth(posed, stage, fits, keypoints_gt)
 }

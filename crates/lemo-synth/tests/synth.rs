@@ -121,6 +121,18 @@ fn synth_from_a_scene_folder_and_bad_inputs() {
     assert!(rec.sdf.dims == [24; 3]);
     let back = ProxRecording::open(&rec.layout.recording_dir()).unwrap();
     assert_eq!(back.keypoints, rec.keypoints);
+    // the ground truth's masks stay beside the ground truth unless asked for in the recording
+    let mut gt_only = opts.clone();
+    gt_only.marker_masks = lemo_synth::MarkerMasks::GroundTruthOnly;
+    let rec = synthesize(&gt_only).unwrap();
+    assert!(rec.layout.ground_truth_mask().exists());
+    assert!(!rec.layout.mask_markers().exists());
+    assert!(
+        ProxRecording::open(&rec.layout.recording_dir())
+            .unwrap()
+            .marker_mask
+            .is_none()
+    );
 
     assert!(SceneSource::parse("no_such_scene_or_dir").is_err());
     let mut bad = opts.clone();

@@ -10,7 +10,8 @@ use lemo_scene::mesh_sdf::{MeshSdfOptions, mesh_sdf, padded_bounds};
 use lemo_scene::prox::ProxRecording;
 use lemo_scene::scenes::{Layout, SyntheticScene};
 use lemo_synth::{
-    ColorImages, DepthNoise, InitialFits, Overwrite, SceneSource, SynthOptions, synthesize,
+    ColorImages, DepthNoise, InitialFits, MarkerMasks, Overwrite, SceneSource, SynthOptions,
+    synthesize,
 };
 use serde_json::json;
 
@@ -73,6 +74,9 @@ pub struct SynthArgs {
     /// with noise.
     #[arg(long, value_enum, default_value_t = InitialFitsArg::Off)]
     initial_fits: InitialFitsArg,
+    /// Where the marker occlusion masks derived from the ground truth go.
+    #[arg(long, value_enum, default_value_t = MarkerMasksArg::GroundTruthOnly)]
+    marker_masks: MarkerMasksArg,
     /// Also write shaded colour pictures of scene and body (recordings/<rec>/Color/<stem>.png).
     #[arg(long)]
     color_images: bool,
@@ -93,6 +97,15 @@ pub enum DepthNoiseArg {
 pub enum InitialFitsArg {
     Off,
     Noisy,
+}
+
+/// `--marker-masks`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum MarkerMasksArg {
+    /// `ground_truth/<rec>/mask_markers.npy` only (evaluation); a fit computes its own.
+    GroundTruthOnly,
+    /// Also `mask_markers/<rec>/mask_markers.npy`, read by a fit (a ground-truth-derived input).
+    Recording,
 }
 
 #[derive(Subcommand, Debug)]
@@ -150,6 +163,10 @@ fn synth(a: SynthArgs) -> anyhow::Result<()> {
     o.initial_fits = match a.initial_fits {
         InitialFitsArg::Off => InitialFits::Off,
         InitialFitsArg::Noisy => InitialFits::Noisy,
+    };
+    o.marker_masks = match a.marker_masks {
+        MarkerMasksArg::GroundTruthOnly => MarkerMasks::GroundTruthOnly,
+        MarkerMasksArg::Recording => MarkerMasks::Recording,
     };
     if a.color_images {
         o.color_images = ColorImages::Shaded;

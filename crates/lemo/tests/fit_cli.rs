@@ -188,7 +188,12 @@ fn synth_recording(base: &std::path::Path, name: &str, scene: &str, extra: &[&st
 fn masks_are_computed_when_the_recording_has_none() {
     let dir = tempfile::tempdir().unwrap();
     let base = dir.path().join("data");
-    let rec = synth_recording(&base, "SynthM_00001_01", "counter", &[]);
+    let rec = synth_recording(
+        &base,
+        "SynthM_00001_01",
+        "counter",
+        &["--marker-masks", "recording"],
+    );
     let shipped = base.join("mask_markers/SynthM_00001_01/mask_markers.npy");
     assert!(shipped.exists(), "lemo synth writes the masks");
     let kept = dir.path().join("synth_masks.npy");

@@ -374,6 +374,9 @@ fn hostile_inputs_end_in_clear_errors_or_checked_results() {
         // `scene info fit` mutates a per-frame fit
         s("--initial-fits"),
         s("noisy"),
+        // and `scene info mask` the recording's marker masks
+        s("--marker-masks"),
+        s("recording"),
     ]);
     assert!(st.is_some_and(|s| s.success()), "{err}");
     let rec = base.join("recordings/SynthH_00001_01");

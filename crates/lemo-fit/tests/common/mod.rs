@@ -34,7 +34,8 @@ pub fn assets() -> AssetPaths {
 }
 
 /// Options for a synthetic recording of the shipped walk on Anny in `scene`, under `out`, with
-/// noisy initial per-frame fits.
+/// noisy initial per-frame fits and the ground truth's marker masks in the recording (Stage 3
+/// tests that run no Stage 1 read them).
 pub fn synth_options(scene: &str, out: &Path) -> SynthOptions {
     let mut o = SynthOptions::new(
         repo().join("fixtures/motion/cmu_131_02_walk.npz"),
@@ -43,6 +44,7 @@ pub fn synth_options(scene: &str, out: &Path) -> SynthOptions {
         out.to_path_buf(),
     );
     o.initial_fits = InitialFits::Noisy;
+    o.marker_masks = lemo_synth::MarkerMasks::Recording;
     o
 }
 

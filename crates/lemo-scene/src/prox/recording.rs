@@ -151,6 +151,14 @@ impl ProxLayout {
             .join(&self.name)
             .join("mask_markers.npy")
     }
+    /// `ground_truth/<rec>/mask_markers.npy`: marker masks derived from the ground truth, for the
+    /// evaluation only (a fit never reads them).
+    pub fn ground_truth_mask(&self) -> PathBuf {
+        self.base
+            .join("ground_truth")
+            .join(&self.name)
+            .join("mask_markers.npy")
+    }
     pub fn ground_truth(&self) -> PathBuf {
         self.base
             .join("ground_truth")

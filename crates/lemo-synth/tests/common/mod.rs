@@ -49,5 +49,6 @@ pub fn options(dir: &Path, scene: &str) -> SynthOptions {
     o.sdf_dim = 24;
     o.seed = 3;
     o.frame_dropout = 0.25;
+    o.marker_masks = lemo_synth::MarkerMasks::Recording;
     o
 }
