@@ -297,8 +297,8 @@ struct Frame<'a> {
 /// Runs Stage 1. `progress(frame)` is called after each frame.
 ///
 /// libtorch runs single-threaded meanwhile (restored afterwards): one frame's tensors are too
-/// small to share, and on a busy machine OpenMP's waiting threads made the stage five times
-/// slower (docs/performance.md).
+/// small to share, and on a busy machine OpenMP's waiting threads made a frame four times slower
+/// (docs/performance.md, `stage1` benchmark).
 pub fn run(
     problem: &Problem,
     init: &MotionParams,
