@@ -168,9 +168,9 @@ fn each_stage_does_its_job() {
     );
     // Whether the infilling helps is an experiment with its control (the same steps with
     // infilling off), not this test's claim. Measured here (2026-12-15):
-    // occluded-frame MPJPE 20.7 / 16.6 / 18.3 mm for Stages 1 / 2 / 3: with depth-fitted Stage 1
-    // and 2 the shipped infilling prior's targets are worse than the fit's own markers
-    // (docs/priors.md). Stage 3 must still not undo the temporal fit's gain over Stage 1.
+    // occluded-frame MPJPE 20.7 / 16.6 / 18.3 mm for Stages 1 / 2 / 3 (on the demo, Stage 3 with
+    // infilling off is worse still: the rise is Stage 3's own optimisation, docs/fitting.md).
+    // Stage 3 must still not undo the temporal fit's gain over Stage 1.
     assert!(
         s[2].mpjpe_occluded < s[0].mpjpe_occluded,
         "stage 3 must stay below Stage 1's joint error on occluded frames: {table}"
