@@ -55,29 +55,7 @@ pub const SMPLX_FOOT_PARTS: [&[i64]; 4] = [
 
 /// Reads one segment file's `verts_ind` (sorted, unique), checked against `num_vertices`.
 pub fn load_segment(path: &Path, num_vertices: usize) -> Result<Vec<i64>> {
-    let json = crate::read_json(path)?;
-    let field = |m: String| SceneError::Field {
-        path: path.to_path_buf(),
-        field: "verts_ind".into(),
-        message: m,
-    };
-    let arr = json
-        .get("verts_ind")
-        .and_then(|v| v.as_array())
-        .ok_or_else(|| field("missing or not a list".into()))?;
-    let mut ids = Vec::with_capacity(arr.len());
-    for v in arr {
-        let i = v
-            .as_i64()
-            .ok_or_else(|| field(format!("not an integer: {v}")))?;
-        if i < 0 || i as usize >= num_vertices {
-            return Err(field(format!("vertex id {i} outside 0..{num_vertices}")));
-        }
-        ids.push(i);
-    }
-    ids.sort_unstable();
-    ids.dedup();
-    Ok(ids)
+    segment_ids(path, &crate::read_json(path)?, num_vertices)
 }
 
 /// Reads a vertex list (sorted, unique) checked against `num_vertices`: a plain JSON list of ids,
@@ -85,23 +63,53 @@ pub fn load_segment(path: &Path, num_vertices: usize) -> Result<Vec<i64>> {
 pub fn load_vertex_list(path: &Path, num_vertices: usize) -> Result<Vec<i64>> {
     let json = crate::read_json(path)?;
     if json.get("verts_ind").is_some() {
-        return load_segment(path, num_vertices);
+        return segment_ids(path, &json, num_vertices);
     }
-    let field = |m: String| SceneError::Field {
-        path: path.to_path_buf(),
-        field: "(vertex list)".into(),
-        message: m,
-    };
     let arr = json.as_array().ok_or_else(|| {
-        field("expected a list of vertex ids or an object with `verts_ind`".into())
+        field_err(
+            path,
+            "(vertex list)",
+            "expected a list of vertex ids or an object with `verts_ind`".into(),
+        )
     })?;
+    checked_ids(path, "(vertex list)", arr, num_vertices)
+}
+
+/// `verts_ind` of a parsed segment file.
+fn segment_ids(path: &Path, json: &serde_json::Value, num_vertices: usize) -> Result<Vec<i64>> {
+    let arr = json
+        .get("verts_ind")
+        .and_then(|v| v.as_array())
+        .ok_or_else(|| field_err(path, "verts_ind", "missing or not a list".into()))?;
+    checked_ids(path, "verts_ind", arr, num_vertices)
+}
+
+fn field_err(path: &Path, field: &str, message: String) -> SceneError {
+    SceneError::Field {
+        path: path.to_path_buf(),
+        field: field.into(),
+        message,
+    }
+}
+
+/// The ids of a JSON list (sorted, unique), each an integer in `0..num_vertices`.
+fn checked_ids(
+    path: &Path,
+    field: &str,
+    arr: &[serde_json::Value],
+    num_vertices: usize,
+) -> Result<Vec<i64>> {
     let mut ids = Vec::with_capacity(arr.len());
     for v in arr {
         let i = v
             .as_i64()
-            .ok_or_else(|| field(format!("not an integer: {v}")))?;
+            .ok_or_else(|| field_err(path, field, format!("not an integer: {v}")))?;
         if i < 0 || i as usize >= num_vertices {
-            return Err(field(format!("vertex id {i} outside 0..{num_vertices}")));
+            return Err(field_err(
+                path,
+                field,
+                format!("vertex id {i} outside 0..{num_vertices}"),
+            ));
         }
         ids.push(i);
     }
