@@ -7,6 +7,14 @@
 //! The split: the last `test_clips` non-overlapping clips of the last motion file are the test
 //! split, and training clips that overlap them are dropped (for the pose prior, the frames of the
 //! last motion file are the test split).
+//!
+//! Augmentation ([`Augment`]) adds copies of the training motions: left-right mirrored
+//! ([`SmplxMotion::mirrored`]: joints, hands and the markers' sides swap, so the contact labels swap
+//! with them) and played at other speeds (the motion's frame rate scaled, then resampled to
+//! 30 fps). Copies of the last file's clips that cover any frame of a test clip are dropped, so no
+//! augmented copy of held-out motion reaches the training split. A random yaw is not offered: both
+//! representations are expressed in the first frame's facing frame, so a world yaw leaves the
+//! images unchanged.
 
 use std::path::{Path, PathBuf};
 
@@ -37,6 +45,77 @@ pub struct DatasetSpec {
     pub test_clips: usize,
     /// Training clips start every this many frames (30 fps); 120 = LEMO's non-overlapping clips.
     pub stride: usize,
+    /// Copies of the training motions to add.
+    pub augment: Augment,
+}
+
+/// Whether mirrored copies of the training motions are added.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum Mirror {
+    Without,
+    With,
+}
+
+/// Slowest and fastest accepted playback speed of an augmented copy.
+pub const SPEED_RANGE: std::ops::RangeInclusive<f64> = 0.5..=2.0;
+
+/// Augmented copies of the training motions (none by default, as LEMO).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Augment {
+    pub mirror: Mirror,
+    /// Playback speeds of extra copies besides the original's 1 (each in [`SPEED_RANGE`]; 1.2 =
+    /// 20 % faster). With `Mirror::With` every speed is also mirrored.
+    pub speeds: Vec<f64>,
+}
+
+impl Default for Augment {
+    fn default() -> Augment {
+        Augment {
+            mirror: Mirror::Without,
+            speeds: Vec::new(),
+        }
+    }
+}
+
+impl Augment {
+    fn validate(&self) -> Result<()> {
+        for &k in &self.speeds {
+            if !(k.is_finite() && SPEED_RANGE.contains(&k)) || k == 1.0 {
+                return Err(invalid(
+                    "augmentation speeds",
+                    format!(
+                        "{k}: each speed must lie in {}..={} and differ from 1 (the original is always kept)",
+                        SPEED_RANGE.start(),
+                        SPEED_RANGE.end()
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// (speed, mirrored) of every copy, the original `(1, Without)` first.
+    fn variants(&self) -> Vec<(f64, Mirror)> {
+        let mirrors: &[Mirror] = match self.mirror {
+            Mirror::Without => &[Mirror::Without],
+            Mirror::With => &[Mirror::Without, Mirror::With],
+        };
+        std::iter::once(1.0)
+            .chain(self.speeds.iter().copied())
+            .flat_map(|k| mirrors.iter().map(move |&m| (k, m)))
+            .collect()
+    }
+}
+
+/// The copy of `m` played `speed` times faster, mirrored or not (`rest_pelvis`: the body's rest
+/// root joint for this motion, metres).
+fn augmented(m: &SmplxMotion, speed: f64, mirror: Mirror, rest_pelvis: [f64; 3]) -> SmplxMotion {
+    let mut c = match mirror {
+        Mirror::Without => m.clone(),
+        Mirror::With => m.mirrored(rest_pelvis),
+    };
+    c.fps = m.fps * speed;
+    c
 }
 
 /// What was built.
@@ -97,7 +176,7 @@ pub fn build(spec: &DatasetSpec) -> Result<DatasetSummary> {
             ),
         ));
     }
-    let (train, test) = split_clips(spec)?;
+    let (train, test) = split_clips(spec, &model)?;
     let pose = |c: &SmplxMotion| pose_motion(&model, &set, c);
     let train: Vec<PosedClip> = train
         .iter()
@@ -129,8 +208,66 @@ pub fn build(spec: &DatasetSpec) -> Result<DatasetSummary> {
     })
 }
 
-/// Every clip of the motions (`stride` apart), split into (train, test).
-fn split_clips(spec: &DatasetSpec) -> Result<(Vec<SmplxMotion>, Vec<SmplxMotion>)> {
+/// A clip cut from a (possibly augmented) copy of a motion file.
+struct SourcedClip {
+    file: usize,
+    /// 30 fps frame where the clip starts in its copy.
+    start: usize,
+    speed: f64,
+    mirror: Mirror,
+    clip: SmplxMotion,
+}
+
+impl SourcedClip {
+    fn is_original(&self) -> bool {
+        self.speed == 1.0 && self.mirror == Mirror::Without
+    }
+
+    /// The 30 fps frames `[from, to)` of the original file the clip covers.
+    fn source_frames(&self) -> (f64, f64) {
+        let s = self.start as f64 * self.speed;
+        (s, s + CLIP_FRAMES as f64 * self.speed)
+    }
+}
+
+/// Every clip (`stride` apart) of the motions and of their augmented copies.
+fn sourced_clips(spec: &DatasetSpec, model: &BodyModel) -> Result<Vec<SourcedClip>> {
+    spec.augment.validate()?;
+    let mut clips = Vec::new();
+    for (file, path) in spec.motions.iter().enumerate() {
+        let m = lemo_motion::amass::read_amass(path)?;
+        if m.up != UpAxis::Z {
+            return Err(invalid(
+                &path.display().to_string(),
+                "expected a Z-up motion (AMASS convention)".into(),
+            ));
+        }
+        let rest = match spec.augment.mirror {
+            Mirror::With => lemo_motion::posed::rest_pelvis(model, &m)?,
+            Mirror::Without => [0.0; 3],
+        };
+        for (speed, mirror) in spec.augment.variants() {
+            let copy = augmented(&m, speed, mirror, rest);
+            for (start, clip) in lemo_motion::clips::strided_clips(&copy, spec.stride)? {
+                clips.push(SourcedClip {
+                    file,
+                    start,
+                    speed,
+                    mirror,
+                    clip,
+                });
+            }
+        }
+    }
+    Ok(clips)
+}
+
+/// Every clip of the motions (`stride` apart) and of their augmented copies, split into (train,
+/// test).
+fn split_clips(
+    spec: &DatasetSpec,
+    model: &BodyModel,
+) -> Result<(Vec<SmplxMotion>, Vec<SmplxMotion>)> {
     if spec.stride == 0 || !CLIP_FRAMES.is_multiple_of(spec.stride) {
         return Err(invalid(
             "dataset stride",
@@ -140,26 +277,15 @@ fn split_clips(spec: &DatasetSpec) -> Result<(Vec<SmplxMotion>, Vec<SmplxMotion>
             ),
         ));
     }
-    let mut clips = Vec::new();
-    for (fi, path) in spec.motions.iter().enumerate() {
-        let m = lemo_motion::amass::read_amass(path)?;
-        if m.up != UpAxis::Z {
-            return Err(invalid(
-                &path.display().to_string(),
-                "expected a Z-up motion (AMASS convention)".into(),
-            ));
-        }
-        for (start, clip) in lemo_motion::clips::strided_clips(&m, spec.stride)? {
-            clips.push((fi, start, clip));
-        }
-    }
+    let clips = sourced_clips(spec, model)?;
     let last = spec.motions.len().saturating_sub(1);
     let mut test_starts: Vec<usize> = clips
         .iter()
-        .filter(|(f, s, _)| *f == last && s % CLIP_FRAMES == 0)
-        .map(|(_, s, _)| *s)
+        .filter(|c| c.file == last && c.is_original() && c.start % CLIP_FRAMES == 0)
+        .map(|c| c.start)
         .collect();
-    if test_starts.len() < spec.test_clips || clips.len() <= spec.test_clips {
+    let originals = clips.iter().filter(|c| c.is_original()).count();
+    if test_starts.len() < spec.test_clips || originals <= spec.test_clips {
         let last_name = spec
             .motions
             .get(last)
@@ -168,26 +294,26 @@ fn split_clips(spec: &DatasetSpec) -> Result<(Vec<SmplxMotion>, Vec<SmplxMotion>
         return Err(invalid(
             "dataset split",
             format!(
-                "{} clips of {CLIP_FRAMES} frames in the motions ({} non-overlapping in the last one, {last_name}): more than the {} test clips (--test-clips) are needed, and that many in the last file",
-                clips.len(),
+                "{originals} clips of {CLIP_FRAMES} frames in the motions ({} non-overlapping in the last one, {last_name}): more than the {} test clips (--test-clips) are needed, and that many in the last file",
                 test_starts.len(),
                 spec.test_clips
             ),
         ));
     }
     test_starts.drain(..test_starts.len() - spec.test_clips);
-    let overlaps_test = |f: usize, s: usize| {
-        f == last
+    let overlaps_test = |c: &SourcedClip| {
+        let (from, to) = c.source_frames();
+        c.file == last
             && test_starts
                 .iter()
-                .any(|&t| s < t + CLIP_FRAMES && t < s + CLIP_FRAMES)
+                .any(|&t| from < (t + CLIP_FRAMES) as f64 && (t as f64) < to)
     };
     let (mut train, mut test) = (Vec::new(), Vec::new());
-    for (f, s, clip) in clips {
-        if f == last && test_starts.contains(&s) {
-            test.push(clip);
-        } else if !overlaps_test(f, s) {
-            train.push(clip);
+    for c in clips {
+        if c.file == last && c.is_original() && test_starts.contains(&c.start) {
+            test.push(c.clip);
+        } else if !overlaps_test(&c) {
+            train.push(c.clip);
         }
     }
     Ok((train, test))
@@ -299,15 +425,25 @@ fn pose_dataset(spec: &DatasetSpec) -> Result<DatasetSummary> {
             "at least two motion files are needed (the last one is the test split)".into(),
         ));
     }
+    if !spec.augment.speeds.is_empty() {
+        return Err(invalid(
+            "pose dataset",
+            "speed augmentation applies to the smooth and infill datasets (the pose prior sees single frames)".into(),
+        ));
+    }
     let (mut train, mut test) = (Vec::new(), Vec::new());
     for (i, path) in spec.motions.iter().enumerate() {
         let m = lemo_motion::amass::read_amass(path)?;
-        let dst = if i + 1 == spec.motions.len() {
-            &mut test
-        } else {
-            &mut train
-        };
-        dst.extend(m.body_pose.iter().map(|&x| x as f32));
+        if i + 1 == spec.motions.len() {
+            test.extend(m.body_pose.iter().map(|&x| x as f32));
+            continue;
+        }
+        train.extend(m.body_pose.iter().map(|&x| x as f32));
+        if spec.augment.mirror == Mirror::With {
+            // the body pose does not depend on the root joint's rest position
+            let mirrored = m.mirrored([0.0; 3]);
+            train.extend(mirrored.body_pose.iter().map(|&x| x as f32));
+        }
     }
     let (n_train, n_test) = (train.len() / 63, test.len() / 63);
     let mut w = NpzWriter::new();

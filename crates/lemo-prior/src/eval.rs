@@ -4,6 +4,9 @@
 //!   masks, reconstruct them with the network and with per-marker linear interpolation in time
 //!   (between the nearest visible frames; held constant before the first / after the last visible
 //!   frame; the clip mean where a marker is never visible), and compare the errors in metres.
+//!   The contact rows are scored too: the network's logits (contact iff > 0) against the clips'
+//!   labels, separately for foot contacts whose input rows the mask hides (the foot's heel or toe
+//!   occluded) and for those it shows.
 //! * Smoothness: `E_smooth` of clean velocity images against the same clips with jittered
 //!   positions.
 
@@ -11,6 +14,8 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use tch::{Kind, Tensor};
+
+use lemo_metrics::ground::{ContactScores, contact_scores};
 
 use crate::energy::{PAD, latent_time_diff_sq};
 use crate::nets::{InfillAe, SmoothPrior};
@@ -25,6 +30,45 @@ pub struct InfillComparison {
     /// Occluded (clip, marker, frame) entries compared.
     pub occluded: usize,
     pub clips: usize,
+    /// Foot contacts (4 per frame: left heel, right heel, left toe, right toe) whose input rows
+    /// the masks hide: what the prior must infer. None when the masks hide none.
+    pub contact_hidden: Option<ContactScores>,
+    /// Foot contacts whose labels are in the input. None when the masks hide all.
+    pub contact_shown: Option<ContactScores>,
+}
+
+/// Predicted and true contacts, split by whether the mask hid the input row.
+#[derive(Default)]
+struct ContactTally {
+    hidden: (Vec<bool>, Vec<bool>),
+    shown: (Vec<bool>, Vec<bool>),
+}
+
+impl ContactTally {
+    /// `logits`, `labels` and `mask` `[N, 4, W]`: the output's, the clips' and the mask's contact rows.
+    fn add(&mut self, logits: &Tensor, labels: &Tensor, mask: &Tensor) -> Result<()> {
+        let flat =
+            |t: Tensor| -> Result<Vec<bool>> { Ok(Vec::try_from(&t.contiguous().reshape([-1]))?) };
+        let pred = flat(logits.gt(0.0))?;
+        let truth = flat(labels.gt(0.5))?;
+        let shown = flat(mask.gt(0.5))?;
+        for ((p, t), s) in pred.into_iter().zip(truth).zip(shown) {
+            let side = if s { &mut self.shown } else { &mut self.hidden };
+            side.0.push(p);
+            side.1.push(t);
+        }
+        Ok(())
+    }
+
+    fn scores(&self) -> Result<(Option<ContactScores>, Option<ContactScores>)> {
+        let score = |(pred, truth): &(Vec<bool>, Vec<bool>)| -> Result<Option<ContactScores>> {
+            if pred.is_empty() {
+                return Ok(None);
+            }
+            Ok(Some(contact_scores(pred, truth)?))
+        };
+        Ok((score(&self.hidden)?, score(&self.shown)?))
+    }
 }
 
 /// `clips` `[N, 4, 208, W]` normalised (as `lemo prior dataset infill` writes), `marker_std` the
@@ -45,6 +89,7 @@ pub fn infill_vs_linear(
         .to_kind(Kind::Float)
         .reshape([1, 201, 1]);
     let (mut e_net, mut e_lin, mut count) = (0.0, 0.0, 0usize);
+    let mut tally = ContactTally::default();
     for _ in 0..draws {
         let mask = masks.draw(&mut rng, n as usize, w)?; // [N, 208, W]
         let x0 = clips.select(1, 0) * &mask;
@@ -53,6 +98,11 @@ pub fn infill_vs_linear(
             .select(1, 0)
             .narrow(1, 1, 208)
             .narrow(2, 8, w);
+        tally.add(
+            &out.narrow(1, 204, 4),
+            &clips.select(1, 0).narrow(1, 204, 4),
+            &mask.narrow(1, 204, 4),
+        )?;
         let gt = clips.select(1, 0).narrow(1, 3, 201);
         let pred = out.narrow(1, 3, 201);
         let lin = linear_fill(&gt, &mask.narrow(1, 3, 201))?;
@@ -79,11 +129,14 @@ pub fn infill_vs_linear(
         count += k as usize;
     }
     let c = count.max(1) as f64;
+    let (contact_hidden, contact_shown) = tally.scores()?;
     Ok(InfillComparison {
         infill_m: e_net / c,
         linear_m: e_lin / c,
         occluded: count,
         clips: n as usize,
+        contact_hidden,
+        contact_shown,
     })
 }
 

@@ -46,6 +46,8 @@ pub enum PriorError {
     Body(#[from] lemo_body::BodyError),
     #[error(transparent)]
     Motion(#[from] lemo_motion::MotionError),
+    #[error(transparent)]
+    Metrics(#[from] lemo_metrics::MetricsError),
     /// The weight file does not fit the network: every missing, mis-shaped and unexpected tensor is listed.
     #[error("{path}: weights do not fit the {net} network: {}", mismatch_summary(.missing, .mis_shaped, .unexpected))]
     WeightMismatch {

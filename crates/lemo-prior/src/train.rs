@@ -43,9 +43,9 @@ pub fn smooth_loss(prior: &SmoothPrior, v: &Tensor) -> Result<Loss> {
 pub const INFILL_WEIGHTS: [f64; 3] = [10.0, 10.0, 1.0];
 
 /// Infilling prior (docs/method.md §4.4): `10·mean|Ŷ−Y|` over padded rows 0..205 + `10·mean|ΔŶ−ΔY|` (time differences, same rows) +
-/// `BCEWithLogits` on rows 205..210. `x` = masked padded input `[B, 4, 210, W]`, `y` = unmasked
-/// padded target (channel 0 is used).
-pub fn infill_loss(ae: &InfillAe, x: &Tensor, y: &Tensor) -> Result<Loss> {
+/// `contact_weight · BCEWithLogits` on rows 205..210 (LEMO: `contact_weight` 1, `INFILL_WEIGHTS[2]`).
+/// `x` = masked padded input `[B, 4, 210, W]`, `y` = unmasked padded target (channel 0 is used).
+pub fn infill_loss(ae: &InfillAe, x: &Tensor, y: &Tensor, contact_weight: f64) -> Result<Loss> {
     check_shape(x, "infill input", &[None, Some(4), Some(210), None])?;
     check_shape(y, "infill target", &[None, None, Some(210), None])?;
     let out = ae.forward(x)?.select(1, 0);
@@ -64,8 +64,8 @@ pub fn infill_loss(ae: &InfillAe, x: &Tensor, y: &Tensor) -> Result<Loss> {
             None,
             tch::Reduction::Mean,
         );
-    let [wb, wv, wc] = INFILL_WEIGHTS;
-    let total = &body * wb + &vel * wv + &cont * wc;
+    let [wb, wv, _] = INFILL_WEIGHTS;
+    let total = &body * wb + &vel * wv + &cont * contact_weight;
     Ok(Loss {
         total,
         parts: vec![("body", body), ("body_v", vel), ("contact", cont)],
@@ -530,6 +530,14 @@ pub struct TrainConfig {
     pub z_channels: i64,
     /// VPoser training: KL weight.
     pub kl_weight: f64,
+    /// Infilling prior: weight of the contact BCE (LEMO: 1; the body terms weigh 10 and 10).
+    /// Checkpoints written before the option existed read as LEMO's 1.
+    #[serde(default = "lemo_contact_weight")]
+    pub contact_weight: f64,
+}
+
+fn lemo_contact_weight() -> f64 {
+    INFILL_WEIGHTS[2]
 }
 
 impl TrainConfig {
@@ -554,6 +562,7 @@ impl TrainConfig {
             random_mask_epochs: 20,
             z_channels: 64,
             kl_weight: 5e-3,
+            contact_weight: lemo_contact_weight(),
         }
     }
 
@@ -569,6 +578,12 @@ impl TrainConfig {
         }
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return bad("lr", format!("must be a positive number, got {}", self.lr));
+        }
+        if !(self.contact_weight.is_finite() && self.contact_weight >= 0.0) {
+            return bad(
+                "contact_weight",
+                format!("must be a number >= 0, got {}", self.contact_weight),
+            );
         }
         if self.checkpoint_every == 0 || self.test_every == 0 {
             return bad("checkpoint_every / test_every", "must be >= 1".into());
@@ -677,7 +692,7 @@ pub fn batch_loss(
             let x0 = batch.select(1, 0) * mask;
             let x = Tensor::cat(&[x0.unsqueeze(1), batch.narrow(1, 1, 3)], 1).reflection_pad2d(PAD);
             let y = batch.reflection_pad2d(PAD);
-            infill_loss(ae, &x, &y)
+            infill_loss(ae, &x, &y, cfg.contact_weight)
         }
         Net::Pose(vp) => {
             let b = batch.size()[0];
@@ -1028,6 +1043,10 @@ pub fn train(
     }
     bar.finish();
     let steps_this_run = adam.step - start;
+    if !run.checkpoint().exists() {
+        // a run of 0 steps (`max_steps` 0): the initialised network, as promised in the summary
+        save_checkpoint(run, &vs, &adam, cfg, 0)?;
+    }
     let secs = clock.elapsed().as_secs_f64();
     Ok(TrainSummary {
         steps: adam.step,

@@ -159,7 +159,13 @@ fn python_infilling_prior_matches_pytorch_with_random_weights() {
         eprintln!("infill {case} {:?}: rel err z {ez:e}, rec {er:e}", x.size());
         assert!(ez < 1e-5 && er < 1e-5, "infill {case}: z {ez:e} rec {er:e}");
     }
-    let loss = infill_loss(&ae, get(&nt, "train.x"), get(&nt, "train.y")).expect("loss");
+    let loss = infill_loss(
+        &ae,
+        get(&nt, "train.x"),
+        get(&nt, "train.y"),
+        lemo_prior::train::INFILL_WEIGHTS[2],
+    )
+    .expect("loss");
     check_step(&vs, &nt, &loss, &["infill"], 1e-5);
 }
 

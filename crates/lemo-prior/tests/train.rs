@@ -326,3 +326,45 @@ fn dataset_from_arrays_and_npz() {
             .contains("test")
     );
 }
+
+#[test]
+fn zero_steps_write_the_initialised_network_and_contact_weight_scales_the_bce() {
+    tch::set_num_threads(2);
+    let data = infill_data(4, 20);
+    let run = RunDir {
+        dir: tempfile::tempdir().expect("tempdir").keep(),
+    };
+    let mut c = cfg(PriorKind::Infill);
+    c.max_steps = Some(0);
+    let s = train(
+        &c,
+        &data,
+        None,
+        &run,
+        &TrainOptions::quiet(Device::Cpu, Start::Fresh),
+    )
+    .expect("0-step run");
+    assert_eq!(s.steps, 0);
+    let w = NamedTensors::read(&run.weights()).expect("the untrained weights are written");
+    assert!(!w.tensors.is_empty());
+
+    // the contact BCE enters the total with the configured weight
+    let mut vs = tch::nn::VarStore::new(Device::Cpu);
+    let ae = lemo_prior::nets::InfillAe::new(&vs.root());
+    lemo_prior::checkpoint::load_var_store(&mut vs, &[run.weights()], "infill").expect("load");
+    let x = data.train.narrow(0, 0, 2).reflection_pad2d([8, 8, 1, 1]);
+    let total = |wc: f64| {
+        let l = lemo_prior::train::infill_loss(&ae, &x, &x, wc).expect("loss");
+        let contact = l.parts.iter().find(|(k, _)| *k == "contact").expect("part");
+        (l.total.double_value(&[]), contact.1.double_value(&[]))
+    };
+    let ((t1, c1), (t10, c10)) = (total(1.0), total(10.0));
+    assert_eq!(c1, c10);
+    assert!(
+        ((t10 - t1) - 9.0 * c1).abs() < 1e-4 * t10,
+        "{t1} {t10} {c1}"
+    );
+    c.contact_weight = -1.0;
+    let e = c.validate().expect_err("negative contact weight");
+    assert!(e.to_string().contains("contact_weight"), "{e}");
+}

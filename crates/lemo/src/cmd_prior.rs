@@ -97,6 +97,13 @@ pub struct DatasetArgs {
     /// overlap a test clip are dropped. Must divide 120.
     #[arg(long, default_value_t = 120)]
     pub stride: usize,
+    /// Also add the left-right mirrored copy of every training motion (smooth, infill, pose).
+    #[arg(long)]
+    pub mirror: bool,
+    /// Also add copies of every training motion played at these speeds (e.g. 0.8,1.2; each in
+    /// 0.5..=2, not 1; smooth and infill). Copies of held-out frames never reach the training split.
+    #[arg(long, value_delimiter = ',')]
+    pub speeds: Vec<f64>,
 }
 
 #[derive(Args, Debug)]
@@ -154,6 +161,9 @@ pub struct TrainArgs {
     /// Smoothness prior latent channels (64 or 256).
     #[arg(long, default_value_t = 64)]
     pub z_channels: i64,
+    /// Infill: weight of the contact BCE against the body terms' 10 + 10 (LEMO: 1).
+    #[arg(long, default_value_t = lemo_prior::train::INFILL_WEIGHTS[2])]
+    pub contact_weight: f64,
     /// Continue from OUT/checkpoint.safetensors.
     #[arg(long)]
     pub resume: bool,
@@ -252,6 +262,7 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
     cfg.test_every = a.test_every;
     cfg.random_mask_epochs = a.random_mask_epochs;
     cfg.z_channels = a.z_channels;
+    cfg.contact_weight = a.contact_weight;
     cfg.validate()?;
     let device = a.device.device()?;
     let data = Dataset::load(&a.data, kind)?;
@@ -301,6 +312,14 @@ fn dataset(a: DatasetArgs) -> anyhow::Result<()> {
         out: a.out,
         test_clips: a.test_clips,
         stride: a.stride,
+        augment: lemo_prior::dataset::Augment {
+            mirror: if a.mirror {
+                lemo_prior::dataset::Mirror::With
+            } else {
+                lemo_prior::dataset::Mirror::Without
+            },
+            speeds: a.speeds,
+        },
     };
     let summary = lemo_prior::dataset::build(&spec)?;
     println!("{}", serde_json::to_string(&summary)?);

@@ -149,3 +149,94 @@ fn dataset_errors() {
     );
     assert!(!out.exists());
 }
+
+#[test]
+fn augmentation_adds_mirrored_and_faster_copies_of_training_frames_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let walk = ["cmu_131_01_walk.npz"]; // 249 frames: clip [0, 120) trains, [120, 240) is held out
+    let plain = dir.path().join("plain.npz");
+    let o = lemo(&args("infill", Some("SSM2.json"), &walk, &plain));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let aug = dir.path().join("aug.npz");
+    let mut a = args("infill", Some("SSM2.json"), &walk, &aug);
+    a.extend(["--mirror".into(), "--speeds".into(), "0.8,1.2".into()]);
+    let o = lemo(&a);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (p, z) = (Npz::open(&plain).unwrap(), Npz::open(&aug).unwrap());
+    let shape = |n| [Dim::Is(n), Dim::Is(4), Dim::Is(208), Dim::Is(119)];
+    p.check_shape("train", &shape(1)).unwrap();
+    // kept: the original, its mirror, and the 0.8x copy's first clip (source frames [0, 96)) with
+    // its mirror; dropped: the 0.8x copy's second clip ([96, 192)) and the 1.2x copy's only clip
+    // ([0, 144)), which cover held-out frames
+    let (_, train) = z.f64("train", &shape(4)).unwrap();
+    let (_, test) = z.f64("test", &shape(1)).unwrap();
+    // the held-out clip is the same motion; only the normalisation (statistics of the larger
+    // training split) differs, and its contact rows (0/1, not normalised) are identical
+    let (_, test_plain) = p.f64("test", &shape(1)).unwrap();
+    let plane = 208 * 119;
+    let contacts =
+        |img: &[f64], clip: usize| img[clip * 4 * plane..][204 * 119..208 * 119].to_vec();
+    assert_eq!(contacts(&test, 0), contacts(&test_plain, 0));
+    // the mirrored copy (clip 1) has the original's (clip 0) contacts with left and right swapped
+    let (orig, mirrored) = (contacts(&train, 0), contacts(&train, 1));
+    for (row, swapped) in [(0, 1), (1, 0), (2, 3), (3, 2)] {
+        assert_eq!(
+            orig[row * 119..(row + 1) * 119],
+            mirrored[swapped * 119..(swapped + 1) * 119],
+            "contact row {row}"
+        );
+    }
+    // and the same forward root velocity (channel 2)
+    let fwd = |clip: usize| &train[clip * 4 * plane + 2 * plane..][..119];
+    let d = fwd(0)
+        .iter()
+        .zip(fwd(1))
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(d < 1e-4, "forward velocity differs by {d}");
+
+    for (speeds, want) in [("1", "differ from 1"), ("3", "0.5..=2")] {
+        let mut a = args(
+            "infill",
+            Some("SSM2.json"),
+            &walk,
+            &dir.path().join("bad.npz"),
+        );
+        a.extend(["--speeds".into(), speeds.into()]);
+        let o = lemo(&a);
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && e.contains("augmentation speeds") && e.contains(want),
+            "{e}"
+        );
+    }
+    let mut a = args(
+        "pose",
+        None,
+        &["cmu_131_01_walk.npz", "cmu_131_02_walk.npz"],
+        &dir.path().join("pose.npz"),
+    );
+    a.extend(["--speeds".into(), "0.8".into()]);
+    let o = lemo(&a);
+    assert!(
+        String::from_utf8_lossy(&o.stderr)
+            .contains("speed augmentation applies to the smooth and infill"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // a mirrored pose dataset doubles the training poses
+    let out = dir.path().join("pose_m.npz");
+    let mut a = args(
+        "pose",
+        None,
+        &["cmu_131_01_walk.npz", "cmu_131_02_walk.npz"],
+        &out,
+    );
+    a.push("--mirror".into());
+    let o = lemo(&a);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        Npz::open(&out).unwrap().get("train").unwrap().shape,
+        vec![498, 63]
+    );
+}

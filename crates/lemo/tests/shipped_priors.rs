@@ -1,8 +1,8 @@
 //! The priors shipped in fixtures/priors (made by the commands in docs/priors.md) on the held-out
 //! shipped clip: the infiller beats linear interpolation under real PROX occlusion masks, and the
-//! smoothness prior gives lower E_smooth to real motion than to jittered motion. The datasets are
-//! rebuilt with the recipe's command, which must reproduce the shipped statistics. The infiller's
-//! assertion is also run on an untrained network of the same shape, which must fail it.
+//! smoothness prior gives lower E_smooth to real motion than to jittered motion, by a margin. The
+//! datasets are rebuilt with the recipe's command, which must reproduce the shipped statistics.
+//! Every assertion is also run on an untrained network of the same shape, which must fail it.
 #![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
@@ -147,6 +147,26 @@ fn shipped_infiller_beats_linear_interpolation() {
     );
 }
 
+/// `lemo prior train KIND --max-steps 0`: the untrained network of the same shape (PyTorch's
+/// default initialisation, seeded), as a weights file.
+fn untrained(kind: &str, data: &Path, batch: &str, out: &Path) -> PathBuf {
+    lemo(&[
+        s("prior"),
+        s("train"),
+        s(kind),
+        s("--data"),
+        s(data),
+        s("--out"),
+        s(out),
+        s("--max-steps"),
+        s("0"),
+        s("--batch-size"),
+        s(batch),
+        s("--quiet"),
+    ]);
+    out.join("weights.safetensors")
+}
+
 #[test]
 fn shipped_smoothness_prior_prefers_real_motion() {
     let dir = tempfile::tempdir().unwrap();
@@ -157,13 +177,18 @@ fn shipped_smoothness_prior_prefers_real_motion() {
         &stats,
         &root().join("fixtures/priors/smooth_prior_stats.npz"),
     );
-    for jitter in ["0.005", "0.01"] {
+    // E_smooth(jittered) / E_smooth(real) − 1 must reach this, per jitter: half of what the
+    // shipped prior measured on 2026-12-15 (4.9e-4 at 5 mm, 1.9e-3 at 1 cm; docs/priors.md), and
+    // more than 5 times what untrained encoders of the same shape give (at most 3.6e-5 and
+    // 1.2e-4 over seeds 0, 1, 2)
+    let needed = [("0.005", 2.5e-4), ("0.01", 1e-3)];
+    let excess = |weights: &Path, jitter: &str| -> (f64, serde_json::Value) {
         let out = lemo(&[
             s("prior"),
             s("evaluate"),
             s("smooth"),
             s("--weights"),
-            s(root().join("fixtures/priors/smooth_prior.safetensors")),
+            s(weights),
             s("--data"),
             s(&data),
             s("--stats"),
@@ -173,9 +198,21 @@ fn shipped_smoothness_prior_prefers_real_motion() {
         ]);
         let v: serde_json::Value = serde_json::from_str(&out).unwrap();
         let (real, jit) = (v["real"].as_f64().unwrap(), v["jittered"].as_f64().unwrap());
+        (jit / real - 1.0, v)
+    };
+    let shipped = root().join("fixtures/priors/smooth_prior.safetensors");
+    let random = untrained("smooth", &data, "10", &dir.path().join("untrained"));
+    for (jitter, need) in needed {
+        let (e, v) = excess(&shipped, jitter);
         assert!(
-            real < jit,
-            "jitter {jitter} m: E_smooth real {real} is not below jittered {jit}"
+            e >= need,
+            "jitter {jitter} m: E_smooth of jittered motion exceeds real motion's by {e}, less than {need}: {v}"
+        );
+        // the assertion can fail: an untrained encoder of the same shape does not pass it
+        let (e, v) = excess(&random, jitter);
+        assert!(
+            e < need,
+            "jitter {jitter} m: an untrained encoder passes the quality assertion ({e}): {v}"
         );
     }
 }
