@@ -128,22 +128,42 @@ fn shipped_infiller_beats_linear_interpolation() {
         assert!(v["occluded"].as_u64().unwrap() > 1000, "{v}");
         (net, lin, v)
     };
+    // balanced accuracy (mean of the true-positive and true-negative rates) of the contacts that
+    // the masks hide: 0.5 for a constant or random guess
+    let balanced = |v: &serde_json::Value| -> f64 {
+        let c = &v["contact_hidden"];
+        let n = |k: &str| c[k].as_f64().unwrap();
+        let (tp, fp, fneg, tn) = (
+            n("true_positive"),
+            n("false_positive"),
+            n("false_negative"),
+            n("true_negative"),
+        );
+        assert!(tp + fneg > 100.0 && tn + fp > 100.0, "{v}");
+        0.5 * (tp / (tp + fneg) + tn / (tn + fp))
+    };
     let (net, lin, v) = evaluate(&root().join("fixtures/priors/infill_prior.safetensors"));
-    // measured 2026-12-15: 0.1713 m against 0.1960 m (12.6 % better, docs/priors.md)
+    // measured 2026-12-15: 0.1716 m against 0.1960 m (12.4 % better), hidden contacts balanced
+    // accuracy 0.605 (docs/priors.md)
     assert!(
         net < 0.95 * lin,
         "infilling {net} m is not 5 % better than linear interpolation {lin} m: {v}"
     );
-    // the assertion can fail: an untrained network of the same shape does not pass it
-    tch::manual_seed(3);
-    let vs = tch::nn::VarStore::new(tch::Device::Cpu);
-    let _net = lemo_prior::nets::InfillAe::new(&vs.root());
-    let random = dir.path().join("random_infill.safetensors");
-    lemo_prior::checkpoint::save_var_store(&vs, &random).unwrap();
+    assert!(
+        balanced(&v) > 0.55,
+        "hidden contacts: balanced accuracy {} <= 0.55: {v}",
+        balanced(&v)
+    );
+    // the assertions can fail: an untrained network of the same shape passes neither
+    let random = untrained("infill", &data, "5", &dir.path().join("untrained"));
     let (net, lin, v) = evaluate(&random);
     assert!(
         net >= 0.95 * lin,
-        "an untrained infilling network passes the quality assertion: {v}"
+        "an untrained infilling network passes the marker assertion: {v}"
+    );
+    assert!(
+        balanced(&v) <= 0.55,
+        "an untrained infilling network passes the contact assertion: {v}"
     );
 }
 

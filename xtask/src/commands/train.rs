@@ -100,6 +100,9 @@ fn default_recipe(kind: &str) -> Vec<(&'static str, String)> {
             ("--epochs", "45".into()),
             ("--lr", "1e-3".into()),
             ("--random-mask-epochs", "10".into()),
+            // chosen on a validation clip of the training motions (docs/priors.md): LEMO's 1
+            // leaves the contact head at the base rate
+            ("--contact-weight", "10".into()),
             ("--masks", masks),
         ],
         _ => vec![
