@@ -311,6 +311,26 @@ impl Dataset {
         Ok(ds)
     }
 
+    /// The dataset with `n` of its training samples, drawn without replacement by a ChaCha stream
+    /// of `seed` and kept in their file order (for learning curves); the test split unchanged.
+    pub fn subset_train(&self, n: usize, seed: u64) -> Result<Dataset> {
+        let have = self.train.size()[0] as usize;
+        if n == 0 || n > have {
+            return Err(PriorError::Invalid {
+                what: "training subset".into(),
+                message: format!("{n} samples asked for, the training split has {have}"),
+            });
+        }
+        let mut idx: Vec<i64> = (0..have as i64).collect();
+        idx.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ 0x5ab5e7));
+        let mut keep = idx[..n].to_vec();
+        keep.sort_unstable();
+        Ok(Dataset {
+            train: self.train.index_select(0, &Tensor::from_slice(&keep)),
+            test: self.test.shallow_clone(),
+        })
+    }
+
     /// Stacks per-clip arrays (e.g. `lemo_motion::repr::Image::to_array()`, shape `[C, H, W]`, or
     /// `[63]` poses) into `[N, …]` train and test tensors, validated for `kind`.
     pub fn from_arrays(

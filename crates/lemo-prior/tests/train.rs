@@ -368,3 +368,26 @@ fn zero_steps_write_the_initialised_network_and_contact_weight_scales_the_bce() 
     let e = c.validate().expect_err("negative contact weight");
     assert!(e.to_string().contains("contact_weight"), "{e}");
 }
+
+#[test]
+fn training_subsets_are_seeded_and_checked() {
+    let data = infill_data(6, 20);
+    let a = data.subset_train(3, 7).expect("subset");
+    let b = data.subset_train(3, 7).expect("subset");
+    assert_eq!(a.train.size()[0], 3);
+    assert!(
+        a.train.equal(&b.train),
+        "the same seed gives the same subset"
+    );
+    assert!(a.test.equal(&data.test), "the test split is kept");
+    assert!(
+        data.subset_train(6, 7)
+            .expect("all")
+            .train
+            .equal(&data.train)
+    );
+    for n in [0, 7] {
+        let e = data.subset_train(n, 7).expect_err("out of range");
+        assert!(e.to_string().contains("training split has 6"), "{e}");
+    }
+}

@@ -164,6 +164,10 @@ pub struct TrainArgs {
     /// Infill: weight of the contact BCE against the body terms' 10 + 10 (LEMO: 1).
     #[arg(long, default_value_t = lemo_prior::train::INFILL_WEIGHTS[2])]
     pub contact_weight: f64,
+    /// Train on this many of the dataset's training samples (a seeded subset, for learning
+    /// curves); pass the same value with --resume.
+    #[arg(long)]
+    pub train_samples: Option<usize>,
     /// Continue from OUT/checkpoint.safetensors.
     #[arg(long)]
     pub resume: bool,
@@ -265,7 +269,10 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
     cfg.contact_weight = a.contact_weight;
     cfg.validate()?;
     let device = a.device.device()?;
-    let data = Dataset::load(&a.data, kind)?;
+    let mut data = Dataset::load(&a.data, kind)?;
+    if let Some(n) = a.train_samples {
+        data = data.subset_train(n, a.seed)?;
+    }
     let masks = a.masks.as_deref().map(MaskPool::load).transpose()?;
     let run = RunDir { dir: a.out.clone() };
     let opts = lemo_prior::train::TrainOptions {
