@@ -61,8 +61,10 @@ fn amass_mode_fits_the_visible_markers_and_smooths() {
         "{:?}",
         r.temporal_losses
     );
-    // markers of the fitted body against the targets on visible markers, and the motion's smoothness
-    let score = |m: &lemo_motion::SmplxMotion| -> (f64, f64) {
+    // markers of the fitted body against the targets on visible markers, and the motion's
+    // smoothness: the joints' mean acceleration and E_smooth (the smoothness prior's energy, the
+    // term the temporal stage adds)
+    let score = |m: &lemo_motion::SmplxMotion| -> (f64, f64, f64) {
         let n = m.num_frames();
         let out = lemo_motion::posed::forward_motion(&body.model, m).unwrap();
         let mk: Vec<f64> = Vec::try_from(
@@ -91,22 +93,17 @@ fn amass_mode_fits_the_visible_markers_and_smooths() {
         )
         .unwrap();
         let track = lemo_metrics::Track::new("fit", &j, &[n, 22, 3], 3).unwrap();
+        let m81 = out.vertices.index_select(1, &body.markers81);
         (
             err.0 / err.1 as f64,
             lemo_metrics::mean_acceleration(&track, 30.0).unwrap().mean,
+            smooth.energy(&m81, &out.joints).unwrap().double_value(&[]),
         )
     };
-    // E_smooth (the smoothness prior's energy, what the temporal stage adds) of a motion
-    let e_smooth = |m: &lemo_motion::SmplxMotion| -> f64 {
-        let out = lemo_motion::posed::forward_motion(&body.model, m).unwrap();
-        let m81 = out.vertices.index_select(1, &body.markers81);
-        smooth.energy(&m81, &out.joints).unwrap().double_value(&[])
-    };
-    let (pf_err, pf_acc) = score(&r.perframe);
-    let (t_err, t_acc) = score(&r.temporal);
+    let (pf_err, pf_acc, pf_es) = score(&r.perframe);
+    let (t_err, t_acc, t_es) = score(&r.temporal);
     let gt = clip.slice(0, r.perframe.num_frames());
-    let (gt_err, gt_acc) = score(&gt);
-    let (pf_es, t_es, gt_es) = (e_smooth(&r.perframe), e_smooth(&r.temporal), e_smooth(&gt));
+    let (gt_err, gt_acc, gt_es) = score(&gt);
     eprintln!(
         "visible-marker error: per-frame {pf_err:.4} m, temporal {t_err:.4} m, gt {gt_err:.4}; acceleration {pf_acc:.2} → {t_acc:.2} m/s² (gt {gt_acc:.2}); E_smooth {pf_es:.4e} → {t_es:.4e} (gt {gt_es:.4e})"
     );

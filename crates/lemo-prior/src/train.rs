@@ -1063,8 +1063,9 @@ pub fn train(
     }
     bar.finish();
     let steps_this_run = adam.step - start;
-    if !run.checkpoint().exists() {
-        // a run of 0 steps (`max_steps` 0): the initialised network, as promised in the summary
+    if steps_this_run == 0 && opts.start == Start::Fresh {
+        // a fresh run of 0 steps (`max_steps` 0): the initialised network, as the summary
+        // promises, and not whatever checkpoint an earlier run left in the folder
         save_checkpoint(run, &vs, &adam, cfg, 0)?;
     }
     let secs = clock.elapsed().as_secs_f64();

@@ -335,6 +335,15 @@ fn zero_steps_write_the_initialised_network_and_contact_weight_scales_the_bce() 
         dir: tempfile::tempdir().expect("tempdir").keep(),
     };
     let mut c = cfg(PriorKind::Infill);
+    // an earlier run left its checkpoint in the folder: a fresh 0-step run replaces it
+    train(
+        &c,
+        &data,
+        None,
+        &run,
+        &TrainOptions::quiet(Device::Cpu, Start::Fresh),
+    )
+    .expect("earlier run");
     c.max_steps = Some(0);
     let s = train(
         &c,
@@ -347,6 +356,7 @@ fn zero_steps_write_the_initialised_network_and_contact_weight_scales_the_bce() 
     assert_eq!(s.steps, 0);
     let w = NamedTensors::read(&run.weights()).expect("the untrained weights are written");
     assert!(!w.tensors.is_empty());
+    assert_eq!(weights(&run).metadata["step"], "0");
 
     // the contact BCE enters the total with the configured weight
     let mut vs = tch::nn::VarStore::new(Device::Cpu);
