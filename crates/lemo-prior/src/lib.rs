@@ -78,6 +78,11 @@ pub enum PriorError {
         step: u64,
         checkpoint: String,
     },
+    /// A fresh training run was pointed at a folder that holds an earlier run's files.
+    #[error(
+        "{path} is from an earlier run: continue it with --resume, start over with --replace (deletes it), or choose another --out"
+    )]
+    RunInUse { path: PathBuf },
     #[error("torch: {0}")]
     Torch(#[from] tch::TchError),
 }

@@ -788,6 +788,34 @@ impl RunDir {
     pub fn log(&self) -> PathBuf {
         self.dir.join("log.jsonl")
     }
+    /// The files a run writes (the checkpoint, the weights, the log).
+    pub fn files(&self) -> [PathBuf; 3] {
+        [self.checkpoint(), self.weights(), self.log()]
+    }
+
+    /// Prepares the folder for a run that starts as `start` says: a fresh run needs a folder
+    /// without an earlier run's files ([`PriorError::RunInUse`] names the first one found); a
+    /// replacing run deletes them first; a resumed run keeps them.
+    pub fn prepare(&self, start: Start) -> Result<()> {
+        let io = |path: &Path, source| lemo_io::IoError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        std::fs::create_dir_all(&self.dir).map_err(|e| io(&self.dir, e))?;
+        match start {
+            Start::Resume => Ok(()),
+            Start::Fresh => match self.files().into_iter().find(|f| f.exists()) {
+                Some(path) => Err(PriorError::RunInUse { path }),
+                None => Ok(()),
+            },
+            Start::Replace => {
+                for f in self.files().iter().filter(|f| f.exists()) {
+                    std::fs::remove_file(f).map_err(|e| io(f, e))?;
+                }
+                Ok(())
+            }
+        }
+    }
 }
 
 /// What a finished run reports.
@@ -854,7 +882,10 @@ fn losses_json(v: &[(&'static str, f64)]) -> serde_json::Value {
 /// Whether a run starts from scratch or continues from its checkpoint.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Start {
+    /// From scratch, into a folder that holds no earlier run.
     Fresh,
+    /// From scratch, after deleting the earlier run's checkpoint, weights and log in the folder.
+    Replace,
     /// From `run/checkpoint.safetensors`, exactly (parameters, Adam state, step).
     Resume,
 }
@@ -968,7 +999,8 @@ fn epoch_order(cfg: &TrainConfig, n: i64, epoch: u64) -> Vec<i64> {
     perm
 }
 
-/// Trains `cfg.kind` on `data`, writing into `run`. With [`Start::Resume`], continues from
+/// Trains `cfg.kind` on `data`, writing into `run` (prepared by [`RunDir::prepare`]: a fresh run
+/// never mixes its files with an earlier run's). With [`Start::Resume`], continues from
 /// `run/checkpoint.safetensors` exactly (parameters, Adam state, step; data order and masks are
 /// functions of (seed, step)). A non-finite loss stops the run with
 /// [`PriorError::NonFiniteLoss`], leaving the last checkpoint as it was.
@@ -987,10 +1019,7 @@ pub fn train(
         );
     }
     let per_epoch = steps_per_epoch(cfg, data)?;
-    std::fs::create_dir_all(&run.dir).map_err(|source| lemo_io::IoError::Io {
-        path: run.dir.clone(),
-        source,
-    })?;
+    run.prepare(opts.start)?;
     let (mut vs, net) = build_net(cfg, opts.device)?;
     let params = trainable(&vs);
     let mut adam = Adam::new(cfg.lr);
@@ -1063,9 +1092,9 @@ pub fn train(
     }
     bar.finish();
     let steps_this_run = adam.step - start;
-    if steps_this_run == 0 && opts.start == Start::Fresh {
+    if steps_this_run == 0 && opts.start != Start::Resume {
         // a fresh run of 0 steps (`max_steps` 0): the initialised network, as the summary
-        // promises, and not whatever checkpoint an earlier run left in the folder
+        // promises
         save_checkpoint(run, &vs, &adam, cfg, 0)?;
     }
     let secs = clock.elapsed().as_secs_f64();

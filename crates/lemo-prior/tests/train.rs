@@ -335,7 +335,7 @@ fn zero_steps_write_the_initialised_network_and_contact_weight_scales_the_bce() 
         dir: tempfile::tempdir().expect("tempdir").keep(),
     };
     let mut c = cfg(PriorKind::Infill);
-    // an earlier run left its checkpoint in the folder: a fresh 0-step run replaces it
+    // an earlier run left its files in the folder
     train(
         &c,
         &data,
@@ -344,15 +344,36 @@ fn zero_steps_write_the_initialised_network_and_contact_weight_scales_the_bce() 
         &TrainOptions::quiet(Device::Cpu, Start::Fresh),
     )
     .expect("earlier run");
+    let log_before = std::fs::read_to_string(run.log()).expect("log");
+    let weights_before = std::fs::read(run.weights()).expect("weights");
     c.max_steps = Some(0);
-    let s = train(
+    // a fresh run refuses the folder and leaves it as it was
+    let e = train(
         &c,
         &data,
         None,
         &run,
         &TrainOptions::quiet(Device::Cpu, Start::Fresh),
     )
+    .expect_err("a used folder");
+    assert!(matches!(e, lemo_prior::PriorError::RunInUse { .. }), "{e}");
+    assert!(e.to_string().contains("checkpoint.safetensors"), "{e}");
+    assert!(e.to_string().contains("--replace"), "{e}");
+    assert_eq!(std::fs::read_to_string(run.log()).expect("log"), log_before);
+    assert_eq!(
+        std::fs::read(run.weights()).expect("weights"),
+        weights_before
+    );
+    // a replacing 0-step run deletes the earlier run and writes the initialised network
+    let s = train(
+        &c,
+        &data,
+        None,
+        &run,
+        &TrainOptions::quiet(Device::Cpu, Start::Replace),
+    )
     .expect("0-step run");
+    assert!(!run.log().exists(), "the earlier run's log is deleted");
     assert_eq!(s.steps, 0);
     let w = NamedTensors::read(&run.weights()).expect("the untrained weights are written");
     assert!(!w.tensors.is_empty());

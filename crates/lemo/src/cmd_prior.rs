@@ -169,8 +169,12 @@ pub struct TrainArgs {
     #[arg(long)]
     pub train_samples: Option<usize>,
     /// Continue from OUT/checkpoint.safetensors.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "replace")]
     pub resume: bool,
+    /// Start from scratch in an OUT that holds an earlier run, deleting its checkpoint, weights
+    /// and log (without this or --resume, such an OUT is refused).
+    #[arg(long)]
+    pub replace: bool,
     #[arg(long, value_enum, default_value_t = DeviceArg::Cpu)]
     pub device: DeviceArg,
     /// Hide the progress bar.
@@ -279,6 +283,8 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
         device,
         start: if a.resume {
             Start::Resume
+        } else if a.replace {
+            Start::Replace
         } else {
             Start::Fresh
         },
