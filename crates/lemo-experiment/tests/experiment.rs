@@ -41,6 +41,7 @@ fn small_config(dir: &Path) -> std::path::PathBuf {
             lr: 0.005,
             iterations: 6,
             lr_steps: vec![],
+            cosine: None,
         };
     }
     cfg.stage3.infill.finetune_steps = 2;

@@ -12,7 +12,8 @@
 //! every strategy) and `<stage>_<strategy>.npz` (final parameters) into `--out DIR` (default
 //! `target/bench/converge`).
 //!
-//! usage: bench_converge `[--out DIR] [--iterations 900] [--stages 2,3]`   (needs $LEMO_PYTHON)
+//! usage: bench_converge `[--out DIR] [--iterations 900] [--stages 2,3] [--only NAME,…]` (the
+//! reference always runs)   (needs $LEMO_PYTHON)
 #![allow(clippy::unwrap_used)]
 // Scenario tests and benchmark drivers read top to bottom; their length is not split up.
 #![allow(clippy::too_many_lines)]
@@ -25,6 +26,7 @@ mod reference;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use lemo_fit::config::OptimizerConfig;
 use lemo_fit::objective::InfillTargets;
 use lemo_fit::optim::{Adam, Lbfgs, LbfgsConfig};
 use lemo_fit::temporal::{TemporalStage, WindowObjective, with_mean_betas};
@@ -33,16 +35,57 @@ use tch::Device;
 
 type Error = Box<dyn std::error::Error>;
 
+/// An Adam learning-rate schedule over a run of `n` steps.
+#[derive(Clone, Copy, Debug)]
+enum Schedule {
+    /// The same learning rate throughout (LEMO: 0.005; its Stage 2 and 3 `lr_steps` are empty).
+    Constant(f64),
+    /// Ten steps of linear warm-up to `peak`, then a cosine decay to `floor` at the last step.
+    Cosine { peak: f64, floor: f64 },
+    /// `first`, then half of it after a third of the steps, a quarter after two thirds.
+    Step { first: f64 },
+}
+
+impl Schedule {
+    fn lr(self, it: usize, n: usize) -> f64 {
+        match self {
+            Schedule::Constant(lr) => lr,
+            Schedule::Cosine { peak, floor } => {
+                let warm = 10usize;
+                if it < warm {
+                    return peak * (it + 1) as f64 / warm as f64;
+                }
+                let x = (it - warm) as f64 / (n.saturating_sub(warm).max(1)) as f64;
+                floor + 0.5 * (peak - floor) * (1.0 + (std::f64::consts::PI * x.min(1.0)).cos())
+            }
+            Schedule::Step { first } => {
+                if it < n / 3 {
+                    first
+                } else if it < 2 * n / 3 {
+                    first / 2.0
+                } else {
+                    first / 4.0
+                }
+            }
+        }
+    }
+}
+
 /// How a strategy moves the parameters.
 #[derive(Clone, Debug)]
 enum Plan {
-    /// Adam for `iterations` steps with the learning rate `lr(it)`.
+    /// Adam for `iterations` steps with the learning rate `schedule` and Adam's `beta2`.
     Adam {
         iterations: usize,
-        lr: fn(usize, usize) -> f64,
+        schedule: Schedule,
+        beta2: f64,
     },
     /// L-BFGS with a strong-Wolfe line search, at most `evaluations` objective evaluations.
     Lbfgs { evaluations: usize, history: usize },
+    /// A preset's own optimiser of the stage (Adam: its steps and its schedule).
+    Preset(Preset),
+    /// Adam as `OptimizerConfig` gives it (what `Preset` becomes for a stage).
+    Configured(OptimizerConfig),
 }
 
 #[derive(Clone, Debug)]
@@ -52,66 +95,74 @@ struct Strategy {
     plan: Plan,
 }
 
-/// LEMO's schedule: lr 0.005 throughout (its Stage 2 and 3 `lr_steps` are empty).
-fn lemo_lr(_it: usize, _n: usize) -> f64 {
-    0.005
-}
+/// LEMO's learning rate.
+const LEMO_LR: f64 = 0.005;
+/// torch's default second-moment decay.
+const BETA2: f64 = 0.999;
 
-/// Ten steps of linear warm-up to 0.02, then a cosine decay to 0.0005 at the last step.
-fn cosine_lr(it: usize, n: usize) -> f64 {
-    let (peak, floor, warm) = (0.02, 0.0005, 10usize);
-    if it < warm {
-        return peak * (it + 1) as f64 / warm as f64;
-    }
-    let x = (it - warm) as f64 / (n.saturating_sub(warm).max(1)) as f64;
-    floor + 0.5 * (peak - floor) * (1.0 + (std::f64::consts::PI * x.min(1.0)).cos())
-}
-
-/// A step decay: 0.02, then 0.01 after a third of the steps, 0.005 after two thirds.
-fn step_lr(it: usize, n: usize) -> f64 {
-    if it < n / 3 {
-        0.02
-    } else if it < 2 * n / 3 {
-        0.01
-    } else {
-        0.005
+fn adam(iterations: usize, schedule: Schedule) -> Plan {
+    Plan::Adam {
+        iterations,
+        schedule,
+        beta2: BETA2,
     }
 }
 
 fn strategies(iterations: usize) -> Vec<Strategy> {
     let third = (iterations / 3).max(1);
+    let cosine = |peak| Schedule::Cosine {
+        peak,
+        floor: 0.0005,
+    };
     vec![
         Strategy {
             name: "adam900",
             what: "LEMO: Adam, lr 0.005, 900 steps (the reference)",
-            plan: Plan::Adam {
-                iterations,
-                lr: lemo_lr,
-            },
+            plan: adam(iterations, Schedule::Constant(LEMO_LR)),
         },
         Strategy {
             name: "adam-lemo-third",
             what: "LEMO's Adam (lr 0.005) stopped after a third of the steps",
-            plan: Plan::Adam {
-                iterations: third,
-                lr: lemo_lr,
-            },
+            plan: adam(third, Schedule::Constant(LEMO_LR)),
         },
         Strategy {
             name: "adam-cosine",
             what: "Adam, 10 warm-up steps to lr 0.02, cosine decay to 0.0005 over a third of the steps",
+            plan: adam(third, cosine(0.02)),
+        },
+        Strategy {
+            name: "adam-cosine-0.05",
+            what: "Adam, 10 warm-up steps to lr 0.05, cosine decay to 0.0005 over a third of the steps",
+            plan: adam(third, cosine(0.05)),
+        },
+        Strategy {
+            name: "adam-cosine-0.1",
+            what: "Adam, 10 warm-up steps to lr 0.1, cosine decay to 0.0005 over a third of the steps",
+            plan: adam(third, cosine(0.1)),
+        },
+        Strategy {
+            name: "adam-cosine-0.05-b2",
+            what: "adam-cosine-0.05 with Adam's beta2 0.99 instead of 0.999",
             plan: Plan::Adam {
                 iterations: third,
-                lr: cosine_lr,
+                schedule: cosine(0.05),
+                beta2: 0.99,
             },
+        },
+        Strategy {
+            name: "adam-0.02",
+            what: "Adam, lr 0.02 throughout, a third of the steps",
+            plan: adam(third, Schedule::Constant(0.02)),
         },
         Strategy {
             name: "adam-step",
             what: "Adam, lr 0.02 / 0.01 / 0.005 for a third of the steps each, a third of the steps in all",
-            plan: Plan::Adam {
-                iterations: third,
-                lr: step_lr,
-            },
+            plan: adam(third, Schedule::Step { first: 0.02 }),
+        },
+        Strategy {
+            name: "lemo-fast",
+            what: "the lemo-fast preset: Adam, 10 warm-up steps to lr 0.05, cosine decay to 0.0005, 300 steps",
+            plan: Plan::Preset(Preset::LemoFast),
         },
         Strategy {
             name: "lbfgs",
@@ -174,8 +225,13 @@ fn run_strategy(
     let t0 = Instant::now();
     let mut evaluations = 0;
     match plan {
-        Plan::Adam { iterations, lr } => {
-            let mut adam = Adam::new(lr(0, *iterations));
+        Plan::Adam {
+            iterations,
+            schedule,
+            beta2,
+        } => {
+            let mut adam = Adam::new(schedule.lr(0, *iterations));
+            adam.beta2 = *beta2;
             for it in 0..*iterations {
                 let v = obj.evaluate()?.total.double_value(&[]);
                 evaluations += 1;
@@ -186,10 +242,30 @@ fn run_strategy(
                 if reached(v) {
                     break;
                 }
-                adam.lr = lr(it, *iterations);
+                adam.lr = schedule.lr(it, *iterations);
                 adam.update(&obj.named);
             }
         }
+        Plan::Configured(opt) => {
+            let OptimizerConfig::Adam { iterations, .. } = opt else {
+                return Err("a preset's temporal stage does not run Adam".into());
+            };
+            let mut adam = Adam::new(opt.lr_at(0));
+            for it in 0..*iterations {
+                let v = obj.evaluate()?.total.double_value(&[]);
+                evaluations += 1;
+                curve.push(t0, v);
+                if !v.is_finite() {
+                    return Err(format!("non-finite objective at step {it}").into());
+                }
+                if reached(v) {
+                    break;
+                }
+                adam.lr = opt.lr_at(it);
+                adam.update(&obj.named);
+            }
+        }
+        Plan::Preset(p) => return Err(format!("{} not resolved for the stage", p.name()).into()),
         Plan::Lbfgs {
             evaluations: budget,
             history,
@@ -289,6 +365,8 @@ struct Args {
     out: PathBuf,
     iterations: usize,
     stages: Vec<Stage>,
+    /// Strategy names to run besides the reference (all when empty).
+    only: Vec<String>,
 }
 
 fn parse_args(repo: &Path) -> Result<Args, Error> {
@@ -296,6 +374,7 @@ fn parse_args(repo: &Path) -> Result<Args, Error> {
         out: repo.join("target/bench/converge"),
         iterations: 900,
         stages: vec![Stage::Two, Stage::Three],
+        only: Vec::new(),
     };
     let mut it = std::env::args().skip(1).filter(|a| a != "--");
     while let Some(k) = it.next() {
@@ -313,12 +392,18 @@ fn parse_args(repo: &Path) -> Result<Args, Error> {
                     })
                     .collect::<Result<_, _>>()?;
             }
+            "--only" => a.only = v()?.split(',').map(str::to_string).collect(),
             _ => {
-                return Err(
-                    format!("unknown argument `{k}` (--out, --iterations, --stages)").into(),
-                );
+                return Err(format!(
+                    "unknown argument `{k}` (--out, --iterations, --stages, --only)"
+                )
+                .into());
             }
         }
+    }
+    let known: Vec<&str> = strategies(a.iterations).iter().map(|s| s.name).collect();
+    if let Some(bad) = a.only.iter().find(|n| !known.contains(&n.as_str())) {
+        return Err(format!("--only: no strategy `{bad}` (known: {})", known.join(", ")).into());
     }
     if a.iterations < 3 {
         return Err("--iterations must be at least 3".into());
@@ -368,14 +453,27 @@ fn main() -> Result<(), Error> {
         let mut target: Option<(f64, f64)> = None; // (objective, seconds) of the reference
         let mut has_targets = false;
         let mut start_objective = f64::NAN;
-        for s in strategies(args.iterations) {
+        let chosen = strategies(args.iterations)
+            .into_iter()
+            .enumerate()
+            .filter(|(i, s)| {
+                *i == 0 || args.only.is_empty() || args.only.iter().any(|n| n == s.name)
+            })
+            .map(|(_, s)| s);
+        for s in chosen {
             eprintln!("{}: {} ...", stage.name, s.name);
+            let plan = match &s.plan {
+                Plan::Preset(p) => Plan::Configured(
+                    lemo_fit::pipeline::temporal_stage(&p.config()?, *stage_id).optimizer,
+                ),
+                other => other.clone(),
+            };
             let out = run_strategy(
                 &problem,
                 &stage,
                 &weights,
                 (win, &like),
-                &s.plan,
+                &plan,
                 target.map(|t| t.0),
             )?;
             let (goal, _) = *target.get_or_insert((out.final_objective, out.seconds));

@@ -28,13 +28,17 @@ pub const MAX_PHASES: usize = 100;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum OptimizerConfig {
-    /// Adam with a piecewise-constant learning rate: `lr` until the first entry of `lr_steps`, …
+    /// Adam with a piecewise-constant learning rate: `lr` until the first entry of `lr_steps`, …;
+    /// or, with `cosine`, a linear warm-up to `lr` and a cosine decay.
     Adam {
         lr: f64,
         iterations: usize,
         /// `[iteration, lr]` pairs: from `iteration` on (strictly after, as LEMO's `step > k`), use `lr`.
         #[serde(default)]
         lr_steps: Vec<LrStep>,
+        /// A warm-up and cosine decay instead of `lr_steps` (the `lemo-fast` preset).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        cosine: Option<CosineSchedule>,
     },
     /// L-BFGS with strong-Wolfe line search; `steps` calls of up to `max_iter` iterations each.
     Lbfgs {
@@ -49,6 +53,27 @@ pub enum OptimizerConfig {
         #[serde(default = "lbfgs_history")]
         history_size: usize,
     },
+}
+
+/// Adam's learning rate over `iterations` steps: `lr · (it + 1) / warmup` for the first `warmup`
+/// steps, then a cosine from `lr` down to `final_lr` at the last step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CosineSchedule {
+    pub warmup: usize,
+    pub final_lr: f64,
+}
+
+impl CosineSchedule {
+    /// The learning rate at iteration `it` of `iterations`, peaking at `lr`.
+    pub fn lr_at(&self, lr: f64, it: usize, iterations: usize) -> f64 {
+        if it < self.warmup {
+            return lr * (it + 1) as f64 / self.warmup as f64;
+        }
+        let decay = iterations.saturating_sub(self.warmup).max(1);
+        let x = ((it - self.warmup) as f64 / decay as f64).min(1.0);
+        self.final_lr + 0.5 * (lr - self.final_lr) * (1.0 + (std::f64::consts::PI * x).cos())
+    }
 }
 
 /// A learning-rate change: after iteration `after` (exclusive), use `lr`.
@@ -78,6 +103,12 @@ impl OptimizerConfig {
     pub fn lr_at(&self, it: usize) -> f64 {
         match self {
             // the steps increase (validated): the last one passed is the first from the end
+            OptimizerConfig::Adam {
+                lr,
+                iterations,
+                cosine: Some(c),
+                ..
+            } => c.lr_at(*lr, it, *iterations),
             OptimizerConfig::Adam { lr, lr_steps, .. } => lr_steps
                 .iter()
                 .rev()
@@ -93,6 +124,7 @@ impl OptimizerConfig {
                 lr,
                 iterations,
                 lr_steps,
+                cosine,
             } => {
                 positive(&format!("{field}.lr"), *lr)?;
                 count_in(
@@ -101,6 +133,22 @@ impl OptimizerConfig {
                     1,
                     MAX_ITERATIONS,
                 )?;
+                if let Some(c) = cosine {
+                    if !lr_steps.is_empty() {
+                        return Err(config_err(
+                            &format!("{field}.cosine"),
+                            "replaces lr_steps: give one of the two",
+                        ));
+                    }
+                    count_in(&format!("{field}.cosine.warmup"), c.warmup, 0, *iterations)?;
+                    positive(&format!("{field}.cosine.final_lr"), c.final_lr)?;
+                    if c.final_lr > *lr {
+                        return Err(config_err(
+                            &format!("{field}.cosine.final_lr"),
+                            &format!("{} is above the peak lr {lr}", c.final_lr),
+                        ));
+                    }
+                }
                 for (i, s) in lr_steps.iter().enumerate() {
                     positive(&format!("{field}.lr_steps[{i}].lr"), s.lr)?;
                     if i > 0 && s.after <= lr_steps[i - 1].after {
@@ -415,6 +463,55 @@ pub struct FitConfig {
     pub amass_temporal: AmassTemporalConfig,
 }
 
+/// The key of a configuration that starts from a preset.
+const EXTENDS: &str = "extends";
+/// How many presets a configuration may extend in a chain (the shipped ones need 2).
+const MAX_EXTENDS_DEPTH: usize = 4;
+
+/// `table` with its `extends` chain resolved: the named preset's table with `table` merged in.
+fn resolve_extends(mut table: toml::Table, path: &Path, depth: usize) -> Result<toml::Table> {
+    let Some(base) = table.remove(EXTENDS) else {
+        return Ok(table);
+    };
+    let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();
+    let preset = base
+        .as_str()
+        .and_then(Preset::from_name)
+        .ok_or_else(|| FitError::ConfigFile {
+            path: path.to_path_buf(),
+            message: format!("`{EXTENDS}` = {base}: expected a preset name, one of {names:?}"),
+        })?;
+    if depth >= MAX_EXTENDS_DEPTH {
+        return Err(FitError::ConfigFile {
+            path: path.to_path_buf(),
+            message: format!("`{EXTENDS}` chains more than {MAX_EXTENDS_DEPTH} presets"),
+        });
+    }
+    let base: toml::Table =
+        preset
+            .toml()
+            .parse()
+            .map_err(|e: toml::de::Error| FitError::ConfigFile {
+                path: Path::new(preset.name()).to_path_buf(),
+                message: e.to_string(),
+            })?;
+    let mut merged = resolve_extends(base, Path::new(preset.name()), depth + 1)?;
+    merge_tables(&mut merged, table);
+    Ok(merged)
+}
+
+/// Merges `top` into `base`: tables key by key, every other value replaced.
+fn merge_tables(base: &mut toml::Table, top: toml::Table) {
+    for (k, v) in top {
+        match (base.get_mut(&k), v) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(t)) => merge_tables(b, t),
+            (_, v) => {
+                base.insert(k, v);
+            }
+        }
+    }
+}
+
 /// Shipped presets.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 #[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
@@ -424,6 +521,9 @@ pub enum Preset {
     Lemo,
     /// Few iterations for the demo and the tests.
     Demo,
+    /// `lemo` with a third of the temporal stages' Adam steps, under a warm-up and cosine decay
+    /// of the learning rate (docs/performance.md, "converge").
+    LemoFast,
 }
 
 impl Preset {
@@ -431,22 +531,23 @@ impl Preset {
         match self {
             Preset::Lemo => "lemo",
             Preset::Demo => "demo",
+            Preset::LemoFast => "lemo-fast",
         }
     }
+
+    /// Every preset, in the order of the documentation.
+    pub const ALL: [Preset; 3] = [Preset::Lemo, Preset::LemoFast, Preset::Demo];
 
     pub fn from_name(name: &str) -> Option<Preset> {
-        match name {
-            "lemo" => Some(Preset::Lemo),
-            "demo" => Some(Preset::Demo),
-            _ => None,
-        }
+        Preset::ALL.into_iter().find(|p| p.name() == name)
     }
 
-    /// The preset's TOML text.
+    /// The preset's TOML text (`lemo-fast`'s names the preset it `extends`).
     pub fn toml(self) -> &'static str {
         match self {
             Preset::Lemo => include_str!("../presets/lemo.toml"),
             Preset::Demo => include_str!("../presets/demo.toml"),
+            Preset::LemoFast => include_str!("../presets/lemo-fast.toml"),
         }
     }
 
@@ -480,11 +581,25 @@ impl FitConfig {
         }
     }
 
+    /// Reads a configuration from TOML text (`path` names it in errors). A top-level
+    /// `extends = "PRESET"` starts from that preset and replaces what the text gives: tables are
+    /// merged key by key, every other value (arrays such as `stage1.phases` included) is replaced.
     pub fn from_toml(text: &str, path: &Path) -> Result<FitConfig> {
-        let cfg: FitConfig = toml::from_str(text).map_err(|e| FitError::ConfigFile {
+        let file_err = |message: String| FitError::ConfigFile {
             path: path.to_path_buf(),
-            message: e.to_string(),
-        })?;
+            message,
+        };
+        // a TOML table holds integers up to i64::MAX only: a text it cannot hold goes to serde
+        // directly, which reads `usize` fields whole and so reports their bounds by name
+        let cfg: FitConfig = match text.parse::<toml::Table>() {
+            Ok(table) if table.contains_key(EXTENDS) => {
+                toml::Value::Table(resolve_extends(table, path, 0)?)
+                    .try_into()
+                    .map_err(|e: toml::de::Error| file_err(e.to_string()))?
+            }
+            // parsed from the text, so that errors point at its lines
+            _ => toml::from_str(text).map_err(|e| file_err(e.to_string()))?,
+        };
         cfg.validate().map_err(|e| e.in_file(path))?;
         Ok(cfg)
     }

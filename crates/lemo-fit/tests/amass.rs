@@ -38,6 +38,7 @@ fn amass_mode_fits_the_visible_markers_and_smooths() {
         lr: 0.01,
         iterations: 40,
         lr_steps: vec![],
+        cosine: None,
     };
     let fit = MarkerFit {
         body: &body,

@@ -84,7 +84,8 @@ fn presets_parse_and_lemo_matches_the_reference_yaml() {
             OptimizerConfig::Adam {
                 lr: num(y, "lr"),
                 iterations: num(y, "maxiters") as usize,
-                lr_steps: vec![]
+                lr_steps: vec![],
+                cosine: None
             }
         );
         assert_eq!(kp.hand_weight, num(y, "hand_joints_weights"));
@@ -263,4 +264,96 @@ fn huge_window_counts_do_not_overflow() {
         e.contains("huge.toml") && e.contains("stage2.window.frozen"),
         "{e}"
     );
+}
+
+#[test]
+fn lemo_fast_extends_lemo_and_changes_only_the_temporal_optimisers() {
+    let lemo = Preset::Lemo.config().unwrap();
+    let fast = Preset::LemoFast.config().unwrap();
+    assert_eq!(Preset::from_name("lemo-fast"), Some(Preset::LemoFast));
+    for opt in [&fast.stage2.optimizer, &fast.stage3.optimizer] {
+        let OptimizerConfig::Adam {
+            lr,
+            iterations,
+            lr_steps,
+            cosine,
+        } = opt
+        else {
+            panic!("adam");
+        };
+        assert_eq!((*lr, *iterations), (0.05, 300));
+        assert!(lr_steps.is_empty());
+        let c = cosine.as_ref().unwrap();
+        assert_eq!((c.warmup, c.final_lr), (10, 0.0005));
+        // warm-up, peak, decay to the floor
+        assert!((opt.lr_at(0) - 0.005).abs() < 1e-12);
+        assert!((opt.lr_at(9) - 0.05).abs() < 1e-12);
+        assert!((opt.lr_at(299) - 0.0005).abs() < 1e-3 * 0.05);
+        assert!(opt.lr_at(150) < 0.05 && opt.lr_at(150) > 0.0005);
+    }
+    // everything else is lemo's
+    let mut same = fast.clone();
+    same.stage2.optimizer = lemo.stage2.optimizer.clone();
+    same.stage3.optimizer = lemo.stage3.optimizer.clone();
+    assert_eq!(same, lemo);
+}
+
+#[test]
+fn extends_merges_tables_and_bad_schedules_name_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    // one value changed; the rest of its table and the other stages kept
+    let p = write(
+        "mine.toml",
+        "extends = \"lemo-fast\"\n[stage2.window]\nstride = 60\n",
+    );
+    let c = FitConfig::load(&p).unwrap();
+    let fast = Preset::LemoFast.config().unwrap();
+    assert_eq!((c.stage2.window.stride, c.stage2.window.frames), (60, 100));
+    assert_eq!(c.stage2.optimizer, fast.stage2.optimizer);
+    assert_eq!(c.stage3, fast.stage3);
+    // an unknown preset, an unknown key, a schedule that is not one
+    let p = write("bad_base.toml", "extends = \"lemo-slow\"\n");
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(
+        e.contains("bad_base.toml") && e.contains("lemo-slow") && e.contains("lemo-fast"),
+        "{e}"
+    );
+    let p = write(
+        "typo.toml",
+        "extends = \"lemo\"\n[stage2.window]\nstrid = 60\n",
+    );
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("typo.toml") && e.contains("strid"), "{e}");
+    let adam = |extra: &str| {
+        format!(
+            "extends = \"lemo\"\n[stage2.optimizer]\nkind = \"adam\"\nlr = 0.05\niterations = 100\n{extra}\n"
+        )
+    };
+    for (name, extra, field) in [
+        (
+            "both.toml",
+            "lr_steps = [{ after = 5, lr = 0.01 }]\ncosine = { warmup = 1, final_lr = 0.001 }",
+            "stage2.optimizer.cosine",
+        ),
+        (
+            "up.toml",
+            "cosine = { warmup = 1, final_lr = 0.1 }",
+            "stage2.optimizer.cosine.final_lr",
+        ),
+        (
+            "long.toml",
+            "cosine = { warmup = 101, final_lr = 0.001 }",
+            "stage2.optimizer.cosine.warmup",
+        ),
+    ] {
+        let e = FitConfig::load(&write(name, &adam(extra)))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(name) && e.contains(field), "{e}");
+    }
 }

@@ -51,11 +51,13 @@ fn each_stage_does_its_job() {
         lr: 0.005,
         iterations: 40,
         lr_steps: vec![],
+        cosine: None,
     };
     cfg.stage3.optimizer = OptimizerConfig::Adam {
         lr: 0.005,
         iterations: 40,
         lr_steps: vec![],
+        cosine: None,
     };
     cfg.stage3.infill.finetune_steps = 5;
     // Stage 1 with a third of the demo's L-BFGS calls: this test is about the temporal stages
@@ -240,6 +242,7 @@ fn stages_run_in_the_given_order(problem: &Problem, cfg: &FitConfig, fitted: &Pa
             lr: 0.005,
             iterations: 5,
             lr_steps: vec![],
+            cosine: None,
         };
     }
     std::fs::create_dir_all(swap.join("stage1")).unwrap();
@@ -342,4 +345,59 @@ fn bad_inputs_name_the_file() {
         e.to_string().contains("infill_prior.safetensors") && e.to_string().contains("statistics"),
         "{e}"
     );
+}
+
+/// `lemo-fast`'s temporal schedule against LEMO's on a short Stage 2 window, both compressed to
+/// the same 60 Adam steps (so the same time: every step costs one evaluation of the same
+/// objective), from the same start (Stage 1's initial guess, the mean pose): the warm-up and
+/// cosine decay must end lower. LEMO's constant lr 0.005 in its place ties and fails.
+#[test]
+fn lemo_fast_beats_lemo_adam_in_the_same_steps() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut so = synth_options("counter", &dir.path().join("data"));
+    so.max_frames = Some(30);
+    so.sdf_dim = 64;
+    let synth = synth(&so);
+    let problem = Problem::load(&synth.layout.recording_dir(), &assets(), Device::Cpu).unwrap();
+    let start =
+        lemo_fit::temporal::with_mean_betas(&lemo_fit::stage1::initial_params(&problem).unwrap());
+    let steps = 60;
+    let objective_after = |preset: Preset| {
+        let cfg = preset.config().unwrap();
+        let mut stage = pipeline::temporal_stage(&cfg, Stage::Two);
+        let OptimizerConfig::Adam { iterations, .. } = &mut stage.optimizer else {
+            panic!("{}: the temporal stages run Adam", preset.name());
+        };
+        *iterations = steps;
+        let weights = stage.objective_weights(&problem);
+        let win = lemo_fit::windows::plan_windows(problem.frames, &stage.window).unwrap()[0];
+        let obj = lemo_fit::temporal::WindowObjective::new(
+            &problem,
+            &stage,
+            &weights,
+            win,
+            &start.narrow(win.start, win.len),
+        )
+        .unwrap();
+        let lr_at = |it: usize| stage.optimizer.lr_at(it);
+        lemo_fit::optim::adam_with_rollback(
+            &obj.named,
+            steps,
+            &lr_at,
+            &mut |_| Ok(obj.evaluate()?.total.double_value(&[])),
+            &mut |_| {},
+            &|it| format!("{} step {it}", preset.name()),
+        )
+        .unwrap();
+        tch::no_grad(|| obj.energy())
+            .unwrap()
+            .total
+            .double_value(&[])
+    };
+    let (lemo, fast) = (
+        objective_after(Preset::Lemo),
+        objective_after(Preset::LemoFast),
+    );
+    eprintln!("objective after {steps} steps: lemo {lemo:.5}, lemo-fast {fast:.5}");
+    assert!(fast < lemo, "lemo-fast {fast} is not below lemo {lemo}");
 }
