@@ -93,7 +93,7 @@ pub struct SuiteFile {
     pub description: String,
     /// The split file of the motions (`fixtures/motion/split.txt`).
     pub split: PathBuf,
-    /// A `lemo fit` preset name (`demo`, `lemo`), or a configuration file with `config`.
+    /// A `lemo fit` preset name (`demo`, `lemo`, `lemo-fast`), or a configuration file with `config`.
     pub preset: String,
     #[serde(default)]
     pub config: Option<PathBuf>,
@@ -159,7 +159,11 @@ impl Suite {
                 .ok_or_else(|| {
                     suite_err(
                         path,
-                        format!("preset `{}`: expected demo or lemo", file.preset),
+                        format!(
+                            "preset `{}`: expected one of {:?}",
+                            file.preset,
+                            Preset::ALL.map(Preset::name)
+                        ),
                     )
                 })?
                 .config()?,
