@@ -500,11 +500,17 @@ fn resolve_extends(mut table: toml::Table, path: &Path, depth: usize) -> Result<
     Ok(merged)
 }
 
-/// Merges `top` into `base`: tables key by key, every other value replaced.
+/// Merges `top` into `base`: tables key by key, every other value replaced. A table whose `kind`
+/// changes (an optimiser: `adam` for `lbfgs`) is replaced whole, since the other kind's keys
+/// would not fit it.
 fn merge_tables(base: &mut toml::Table, top: toml::Table) {
     for (k, v) in top {
         match (base.get_mut(&k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(t)) => merge_tables(b, t),
+            (Some(toml::Value::Table(b)), toml::Value::Table(t))
+                if t.get("kind").is_none_or(|kind| b.get("kind") == Some(kind)) =>
+            {
+                merge_tables(b, t);
+            }
             (_, v) => {
                 base.insert(k, v);
             }

@@ -316,6 +316,21 @@ fn extends_merges_tables_and_bad_schedules_name_the_field() {
     assert_eq!((c.stage2.window.stride, c.stage2.window.frames), (60, 100));
     assert_eq!(c.stage2.optimizer, fast.stage2.optimizer);
     assert_eq!(c.stage3, fast.stage3);
+    // an optimiser of another kind replaces the preset's whole (L-BFGS keys would not fit Adam)
+    let p = write(
+        "adam_stage1.toml",
+        "extends = \"lemo\"\n[stage1.optimizer]\nkind = \"adam\"\nlr = 0.01\niterations = 50\n",
+    );
+    let c = FitConfig::load(&p).unwrap();
+    assert_eq!(
+        c.stage1.optimizer,
+        OptimizerConfig::Adam {
+            lr: 0.01,
+            iterations: 50,
+            lr_steps: vec![],
+            cosine: None
+        }
+    );
     // an unknown preset, an unknown key, a schedule that is not one
     let p = write("bad_base.toml", "extends = \"lemo-slow\"\n");
     let e = FitConfig::load(&p).unwrap_err().to_string();
