@@ -26,7 +26,7 @@ mod reference;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use lemo_fit::config::OptimizerConfig;
+use lemo_fit::config::{CosineSchedule, OptimizerConfig};
 use lemo_fit::objective::InfillTargets;
 use lemo_fit::optim::{Adam, Lbfgs, LbfgsConfig};
 use lemo_fit::temporal::{TemporalStage, WindowObjective, with_mean_betas};
@@ -50,14 +50,11 @@ impl Schedule {
     fn lr(self, it: usize, n: usize) -> f64 {
         match self {
             Schedule::Constant(lr) => lr,
-            Schedule::Cosine { peak, floor } => {
-                let warm = 10usize;
-                if it < warm {
-                    return peak * (it + 1) as f64 / warm as f64;
-                }
-                let x = (it - warm) as f64 / (n.saturating_sub(warm).max(1)) as f64;
-                floor + 0.5 * (peak - floor) * (1.0 + (std::f64::consts::PI * x.min(1.0)).cos())
+            Schedule::Cosine { peak, floor } => CosineSchedule {
+                warmup: 10,
+                final_lr: floor,
             }
+            .lr_at(peak, it, n),
             Schedule::Step { first } => {
                 if it < n / 3 {
                     first
@@ -210,6 +207,34 @@ fn total(obj: &WindowObjective<'_>) -> Result<f64, Error> {
     Ok(tch::no_grad(|| obj.energy())?.total.double_value(&[]))
 }
 
+/// Adam for `iterations` steps with `beta2` and the learning rate `lr_at(it)`, logging every
+/// evaluation into `curve`; stops early once `reached` says so. Returns the evaluations made.
+fn run_adam(
+    obj: &WindowObjective<'_>,
+    (iterations, beta2): (usize, f64),
+    lr_at: &dyn Fn(usize) -> f64,
+    reached: &dyn Fn(f64) -> bool,
+    (t0, curve): (Instant, &mut Curve),
+) -> Result<usize, Error> {
+    let mut adam = Adam::new(lr_at(0));
+    adam.beta2 = beta2;
+    let mut evaluations = 0;
+    for it in 0..iterations {
+        let v = obj.evaluate()?.total.double_value(&[]);
+        evaluations += 1;
+        curve.push(t0, v);
+        if !v.is_finite() {
+            return Err(format!("non-finite objective at step {it}").into());
+        }
+        if reached(v) {
+            break;
+        }
+        adam.lr = lr_at(it);
+        adam.update(&obj.named);
+    }
+    Ok(evaluations)
+}
+
 /// Runs `plan` from `like`; stops early once the objective is at or below `target`.
 fn run_strategy(
     problem: &Problem,
@@ -230,40 +255,27 @@ fn run_strategy(
             schedule,
             beta2,
         } => {
-            let mut adam = Adam::new(schedule.lr(0, *iterations));
-            adam.beta2 = *beta2;
-            for it in 0..*iterations {
-                let v = obj.evaluate()?.total.double_value(&[]);
-                evaluations += 1;
-                curve.push(t0, v);
-                if !v.is_finite() {
-                    return Err(format!("non-finite objective at step {it}").into());
-                }
-                if reached(v) {
-                    break;
-                }
-                adam.lr = schedule.lr(it, *iterations);
-                adam.update(&obj.named);
-            }
+            let lr_at = |it| schedule.lr(it, *iterations);
+            evaluations = run_adam(
+                &obj,
+                (*iterations, *beta2),
+                &lr_at,
+                &reached,
+                (t0, &mut curve),
+            )?;
         }
         Plan::Configured(opt) => {
             let OptimizerConfig::Adam { iterations, .. } = opt else {
                 return Err("a preset's temporal stage does not run Adam".into());
             };
-            let mut adam = Adam::new(opt.lr_at(0));
-            for it in 0..*iterations {
-                let v = obj.evaluate()?.total.double_value(&[]);
-                evaluations += 1;
-                curve.push(t0, v);
-                if !v.is_finite() {
-                    return Err(format!("non-finite objective at step {it}").into());
-                }
-                if reached(v) {
-                    break;
-                }
-                adam.lr = opt.lr_at(it);
-                adam.update(&obj.named);
-            }
+            let lr_at = |it| opt.lr_at(it);
+            evaluations = run_adam(
+                &obj,
+                (*iterations, BETA2),
+                &lr_at,
+                &reached,
+                (t0, &mut curve),
+            )?;
         }
         Plan::Preset(p) => return Err(format!("{} not resolved for the stage", p.name()).into()),
         Plan::Lbfgs {
