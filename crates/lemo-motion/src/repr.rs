@@ -264,37 +264,97 @@ impl GlobalMarkerStats {
     /// LEMO's recipe: `Xmean` = per-dimension mean over all clips and frames of the canonical
     /// positions; `Xstd` = the standard deviation (ddof 0) of all values, one scalar for all dims.
     pub fn compute(clips: &[GlobalMarkersRepr]) -> Result<GlobalMarkerStats> {
-        let first = clips
-            .first()
-            .ok_or_else(|| invalid("global stats", "no clips"))?;
-        let d = first.canonical.count * 3;
-        let mut sum = vec![0.0; d];
-        let mut n = 0usize;
+        let mut b = GlobalMarkerStatsBuilder::default();
         for c in clips {
-            if c.canonical.count * 3 != d {
-                return Err(invalid(
-                    "global stats",
-                    "clips have different marker counts",
-                ));
-            }
-            for row in c.canonical.data.chunks_exact(d) {
-                for (s, x) in sum.iter_mut().zip(row) {
-                    *s += x;
-                }
-                n += 1;
-            }
+            b.add(c)?;
         }
-        let xmean: Vec<f64> = sum.iter().map(|s| s / n as f64).collect();
-        let all_mean = xmean.iter().sum::<f64>() / d as f64;
-        let var = clips
-            .iter()
-            .flat_map(|c| c.canonical.data.iter())
-            .map(|x| (x - all_mean).powi(2))
-            .sum::<f64>()
-            / (n * d) as f64;
+        b.finish()
+    }
+}
+
+/// Mean and sum of squared deviations of a set of values, merged set by set (Chan et al.'s
+/// pairwise update), so that statistics over clips streamed one at a time equal those over all
+/// values at once to rounding.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Moments {
+    pub count: f64,
+    pub mean: f64,
+    /// Sum of squared deviations from `mean`.
+    pub m2: f64,
+}
+
+impl Moments {
+    /// The moments of `values` (two passes over them).
+    pub fn of(values: &[f64]) -> Moments {
+        if values.is_empty() {
+            return Moments::default();
+        }
+        let count = values.len() as f64;
+        let mean = values.iter().sum::<f64>() / count;
+        let m2 = values.iter().map(|x| (x - mean).powi(2)).sum();
+        Moments { count, mean, m2 }
+    }
+
+    /// The moments of the union of the two sets.
+    pub fn merge(self, o: Moments) -> Moments {
+        if o.count == 0.0 {
+            return self;
+        }
+        if self.count == 0.0 {
+            return o;
+        }
+        let count = self.count + o.count;
+        let delta = o.mean - self.mean;
+        Moments {
+            count,
+            mean: self.mean + delta * o.count / count,
+            m2: self.m2 + o.m2 + delta * delta * self.count * o.count / count,
+        }
+    }
+
+    /// Standard deviation with ddof 0.
+    pub fn std(&self) -> f64 {
+        (self.m2 / self.count.max(1.0)).sqrt()
+    }
+}
+
+/// [`GlobalMarkerStats`] accumulated one clip at a time (for datasets streamed from disk).
+#[derive(Clone, Debug, Default)]
+pub struct GlobalMarkerStatsBuilder {
+    sum: Vec<f64>,
+    frames: usize,
+    all: Moments,
+}
+
+impl GlobalMarkerStatsBuilder {
+    pub fn add(&mut self, c: &GlobalMarkersRepr) -> Result<()> {
+        let d = c.canonical.count * 3;
+        if self.sum.is_empty() {
+            self.sum = vec![0.0; d];
+        } else if self.sum.len() != d {
+            return Err(invalid(
+                "global stats",
+                "clips have different marker counts",
+            ));
+        }
+        for row in c.canonical.data.chunks_exact(d) {
+            for (s, x) in self.sum.iter_mut().zip(row) {
+                *s += x;
+            }
+            self.frames += 1;
+        }
+        self.all = self.all.merge(Moments::of(&c.canonical.data));
+        Ok(())
+    }
+
+    pub fn finish(&self) -> Result<GlobalMarkerStats> {
+        if self.frames == 0 {
+            return Err(invalid("global stats", "no clips"));
+        }
+        let xmean = self.sum.iter().map(|s| s / self.frames as f64).collect();
         Ok(GlobalMarkerStats {
             xmean,
-            xstd: vec![var.sqrt(); d],
+            xstd: vec![self.all.std(); self.sum.len()],
         })
     }
 }
@@ -532,55 +592,59 @@ impl LocalMarkerStats {
     /// one std over all channel-0 values (contact rows included), then contact rows mean 0 / std 1;
     /// the root velocities (channels 1 and 2) pooled; the yaw velocity (channel 3) alone (ddof 0).
     pub fn compute(clips: &[&LocalMarkersRepr]) -> Result<LocalMarkerStats> {
-        if clips.is_empty() {
+        let mut b = LocalMarkerStatsBuilder::default();
+        for c in clips {
+            b.add(c);
+        }
+        b.finish()
+    }
+}
+
+/// [`LocalMarkerStats`] accumulated one clip at a time (for datasets streamed from disk).
+#[derive(Clone, Debug, Default)]
+pub struct LocalMarkerStatsBuilder {
+    sum: Vec<f64>,
+    cols: usize,
+    local: Moments,
+    xy: Moments,
+    r: Moments,
+}
+
+impl LocalMarkerStatsBuilder {
+    pub fn add(&mut self, c: &LocalMarkersRepr) {
+        let w = c.cols();
+        if self.sum.is_empty() {
+            self.sum = vec![0.0; LOCAL_ROWS];
+        }
+        for (r, row) in c.local.chunks_exact(w).enumerate() {
+            self.sum[r] += row.iter().sum::<f64>();
+        }
+        self.cols += w;
+        self.local = self.local.merge(Moments::of(&c.local));
+        self.xy = self
+            .xy
+            .merge(Moments::of(&c.root_vel_x))
+            .merge(Moments::of(&c.root_vel_y));
+        self.r = self.r.merge(Moments::of(&c.yaw_vel));
+    }
+
+    pub fn finish(&self) -> Result<LocalMarkerStats> {
+        if self.cols == 0 {
             return Err(invalid("local stats", "no clips"));
         }
-        let mut sum = vec![0.0; LOCAL_ROWS];
-        let mut n = 0usize;
-        for c in clips {
-            let w = c.cols();
-            for (r, row) in c.local.chunks_exact(w).enumerate() {
-                sum[r] += row.iter().sum::<f64>();
-            }
-            n += w;
-        }
-        let mut xmean_local: Vec<f64> = sum.iter().map(|s| s / n as f64).collect();
-        let mean_all = xmean_local.iter().sum::<f64>() / LOCAL_ROWS as f64;
-        let var: f64 = clips
-            .iter()
-            .flat_map(|c| c.local.iter())
-            .map(|x| (x - mean_all).powi(2))
-            .sum();
-        let std0 = (var / (n * LOCAL_ROWS) as f64).sqrt();
-        let mut xstd_local = vec![std0; LOCAL_ROWS];
+        let mut xmean_local: Vec<f64> = self.sum.iter().map(|s| s / self.cols as f64).collect();
+        let mut xstd_local = vec![self.local.std(); LOCAL_ROWS];
         for r in CONTACT_ROW..LOCAL_ROWS {
             xmean_local[r] = 0.0;
             xstd_local[r] = 1.0;
         }
-        let pooled = |vals: Vec<f64>| -> (f64, f64) {
-            let m = vals.iter().sum::<f64>() / vals.len() as f64;
-            let v = vals.iter().map(|x| (x - m).powi(2)).sum::<f64>() / vals.len() as f64;
-            (m, v.sqrt())
-        };
-        let (xmean_global_xy, xstd_global_xy) = pooled(
-            clips
-                .iter()
-                .flat_map(|c| c.root_vel_x.iter().chain(&c.root_vel_y).copied())
-                .collect(),
-        );
-        let (xmean_global_r, xstd_global_r) = pooled(
-            clips
-                .iter()
-                .flat_map(|c| c.yaw_vel.iter().copied())
-                .collect(),
-        );
         Ok(LocalMarkerStats {
             xmean_local,
             xstd_local,
-            xmean_global_xy,
-            xstd_global_xy,
-            xmean_global_r,
-            xstd_global_r,
+            xmean_global_xy: self.xy.mean,
+            xstd_global_xy: self.xy.std(),
+            xmean_global_r: self.r.mean,
+            xstd_global_r: self.r.std(),
         })
     }
 }

@@ -22,7 +22,10 @@ use lemo_body::{BodyModel, LoadOptions, MarkerSet};
 use lemo_io::{Array, Data, NpzWriter};
 use lemo_motion::clips::CLIP_FRAMES;
 use lemo_motion::posed::{PosedClip, pose_motion};
-use lemo_motion::repr::{self, Facing, GlobalMarkerStats, LocalMarkerStats};
+use lemo_motion::repr::{
+    self, Facing, GlobalMarkerStats, GlobalMarkerStatsBuilder, GlobalMarkersRepr, LocalMarkerStats,
+    LocalMarkerStatsBuilder, LocalMarkersRepr,
+};
 use lemo_motion::{SmplxMotion, UpAxis};
 use serde::Serialize;
 use tch::Kind;
@@ -78,7 +81,7 @@ impl Default for Augment {
 }
 
 impl Augment {
-    fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         for &k in &self.speeds {
             if !(k.is_finite() && SPEED_RANGE.contains(&k)) || k == 1.0 {
                 return Err(invalid(
@@ -95,7 +98,7 @@ impl Augment {
     }
 
     /// (speed, mirrored) of every copy, the original `(1, Without)` first.
-    fn variants(&self) -> Vec<(f64, Mirror)> {
+    pub(crate) fn variants(&self) -> Vec<(f64, Mirror)> {
         let mirrors: &[Mirror] = match self.mirror {
             Mirror::Without => &[Mirror::Without],
             Mirror::With => &[Mirror::Without, Mirror::With],
@@ -109,7 +112,12 @@ impl Augment {
 
 /// The copy of `m` played `speed` times faster, mirrored or not (`rest_pelvis`: the body's rest
 /// root joint for this motion, metres).
-fn augmented(m: &SmplxMotion, speed: f64, mirror: Mirror, rest_pelvis: [f64; 3]) -> SmplxMotion {
+pub(crate) fn augmented(
+    m: &SmplxMotion,
+    speed: f64,
+    mirror: Mirror,
+    rest_pelvis: [f64; 3],
+) -> SmplxMotion {
     let mut c = match mirror {
         Mirror::Without => m.clone(),
         Mirror::With => m.mirrored(rest_pelvis),
@@ -130,7 +138,7 @@ pub struct DatasetSummary {
     pub shape: Vec<usize>,
 }
 
-fn invalid(what: &str, message: String) -> PriorError {
+pub(crate) fn invalid(what: &str, message: String) -> PriorError {
     PriorError::Invalid {
         what: what.to_string(),
         message,
@@ -148,34 +156,10 @@ pub fn stats_path(out: &Path) -> PathBuf {
 
 /// Builds and writes the dataset of `spec`.
 pub fn build(spec: &DatasetSpec) -> Result<DatasetSummary> {
-    let want = match spec.kind {
-        PriorKind::Smooth => 81,
-        PriorKind::Infill => 67,
-        PriorKind::Pose => return pose_dataset(spec),
-    };
-    let opts = LoadOptions {
-        kind: Kind::Double,
-        flat_hand_mean: true,
-        ..LoadOptions::default()
-    };
-    let model = BodyModel::load(&spec.model, &opts)?;
-    let markers = spec.markers.as_ref().ok_or_else(|| {
-        invalid(
-            "dataset",
-            "a marker set is required for smooth and infill".into(),
-        )
-    })?;
-    let set = MarkerSet::load(markers, model.num_vertices())?;
-    if set.len() != want {
-        return Err(invalid(
-            &markers.display().to_string(),
-            format!(
-                "{} markers, the {} prior needs {want}",
-                set.len(),
-                spec.kind.name()
-            ),
-        ));
+    if spec.kind == PriorKind::Pose {
+        return pose_dataset(spec);
     }
+    let (model, set) = load_posing(spec.kind, &spec.model, spec.markers.as_deref())?;
     let (train, test) = split_clips(spec, &model)?;
     let pose = |c: &SmplxMotion| pose_motion(&model, &set, c);
     let train: Vec<PosedClip> = train
@@ -186,11 +170,17 @@ pub fn build(spec: &DatasetSpec) -> Result<DatasetSummary> {
         .iter()
         .map(pose)
         .collect::<std::result::Result<_, _>>()?;
+    let mut builder = StatsBuilder::new(spec.kind)?;
+    for p in &train {
+        builder.add(p)?;
+    }
+    let clip_stats = builder.finish()?;
     let stats = stats_path(&spec.out);
-    let (train_img, test_img) = match spec.kind {
-        PriorKind::Smooth => smooth_images(&train, &test, want, &stats)?,
-        _ => infill_images(&train, &test, &stats)?,
+    clip_stats.save(&stats)?;
+    let images = |clips: &[PosedClip]| -> Result<Vec<Array>> {
+        clips.iter().map(|p| clip_stats.image(p)).collect()
     };
+    let (train_img, test_img) = (images(&train)?, images(&test)?);
     let mut w = NpzWriter::new();
     w.add("train", stack(&train_img)?)
         .add("test", stack(&test_img)?);
@@ -206,6 +196,43 @@ pub fn build(spec: &DatasetSpec) -> Result<DatasetSummary> {
         test: test_img.len(),
         shape,
     })
+}
+
+/// The body model (float64, flat hand mean, as LEMO poses its training clips) and the marker set of
+/// a smooth (81 markers) or infill (67) dataset.
+pub(crate) fn load_posing(
+    kind: PriorKind,
+    model: &Path,
+    markers: Option<&Path>,
+) -> Result<(BodyModel, MarkerSet)> {
+    let want = match kind {
+        PriorKind::Smooth => 81,
+        _ => 67,
+    };
+    let opts = LoadOptions {
+        kind: Kind::Double,
+        flat_hand_mean: true,
+        ..LoadOptions::default()
+    };
+    let model = BodyModel::load(model, &opts)?;
+    let markers = markers.ok_or_else(|| {
+        invalid(
+            "dataset",
+            "a marker set is required for smooth and infill".into(),
+        )
+    })?;
+    let set = MarkerSet::load(markers, model.num_vertices())?;
+    if set.len() != want {
+        return Err(invalid(
+            &markers.display().to_string(),
+            format!(
+                "{} markers, the {} prior needs {want}",
+                set.len(),
+                kind.name()
+            ),
+        ));
+    }
+    Ok((model, set))
 }
 
 /// A clip cut from a (possibly augmented) copy of a motion file.
@@ -319,80 +346,103 @@ fn split_clips(
     Ok((train, test))
 }
 
-/// `global_markers` images `[1, 243, T]`, normalised with statistics of the training clips.
-fn smooth_images(
-    train: &[PosedClip],
-    test: &[PosedClip],
-    markers: usize,
-    stats_out: &Path,
-) -> Result<(Vec<Array>, Vec<Array>)> {
-    // canonical positions do not depend on the statistics: build once with neutral ones
+/// The `global_markers` representation of a posed clip (canonical positions; its padded image
+/// is left un-normalised: the images are built by [`ClipStats::image`]).
+fn smooth_repr(p: &PosedClip) -> Result<GlobalMarkersRepr> {
+    let d = 3 * p.markers.count;
     let neutral = GlobalMarkerStats {
-        xmean: vec![0.0; 3 * markers],
-        xstd: vec![1.0; 3 * markers],
+        xmean: vec![0.0; d],
+        xstd: vec![1.0; d],
     };
-    let r = |p: &PosedClip| repr::global_markers(&p.markers, p.hips0[0], p.hips0[1], &neutral);
-    let train_r = train
-        .iter()
-        .map(r)
-        .collect::<std::result::Result<Vec<_>, _>>()?;
-    let test_r = test
-        .iter()
-        .map(r)
-        .collect::<std::result::Result<Vec<_>, _>>()?;
-    let stats = GlobalMarkerStats::compute(&train_r)?;
-    stats.save(stats_out)?;
-    let image = |x: &repr::GlobalMarkersRepr| {
-        let v = x.normalised(&stats); // [T, 243] frame-major → [1, 243, T]
-        let (t, d) = (v.len() / (3 * markers), 3 * markers);
-        let data: Vec<f32> = (0..d)
-            .flat_map(|k| (0..t).map(move |f| (f, k)))
-            .map(|(f, k)| v[f * d + k] as f32)
-            .collect();
-        Array::f32(&[1, d, t], data)
-    };
-    Ok((
-        train_r.iter().map(image).collect(),
-        test_r.iter().map(image).collect(),
-    ))
+    Ok(repr::global_markers(
+        &p.markers, p.hips0[0], p.hips0[1], &neutral,
+    )?)
 }
 
-/// `local_markers_4chan` images `[4, 208, W]`, normalised with statistics of the training clips.
-fn infill_images(
-    train: &[PosedClip],
-    test: &[PosedClip],
-    stats_out: &Path,
-) -> Result<(Vec<Array>, Vec<Array>)> {
-    let r = |p: &PosedClip| {
-        repr::local_markers_4chan(
-            &p.pelvis,
-            &p.markers,
-            p.hips0[0],
-            p.hips0[1],
-            Facing::LEMO_TRAINING,
-        )
-    };
-    let train_r = train
-        .iter()
-        .map(r)
-        .collect::<std::result::Result<Vec<_>, _>>()?;
-    let test_r = test
-        .iter()
-        .map(r)
-        .collect::<std::result::Result<Vec<_>, _>>()?;
-    let stats = LocalMarkerStats::compute(&train_r.iter().collect::<Vec<_>>())?;
-    stats.save(stats_out)?;
-    let image = |x: &repr::LocalMarkersRepr| {
-        let img = x.normalised(&stats);
-        Array::f32(
-            &[img.channels, img.rows, img.cols],
-            img.data.iter().map(|&v| v as f32).collect(),
-        )
-    };
-    Ok((
-        train_r.iter().map(image).collect(),
-        test_r.iter().map(image).collect(),
-    ))
+/// The `local_markers_4chan` representation of a posed clip (LEMO's training facing).
+fn infill_repr(p: &PosedClip) -> Result<LocalMarkersRepr> {
+    Ok(repr::local_markers_4chan(
+        &p.pelvis,
+        &p.markers,
+        p.hips0[0],
+        p.hips0[1],
+        Facing::LEMO_TRAINING,
+    )?)
+}
+
+/// Normalisation statistics of the smooth or infill representation, accumulated one training clip
+/// at a time (the same for a dataset held in memory and one streamed into shards).
+pub(crate) enum StatsBuilder {
+    Smooth(GlobalMarkerStatsBuilder),
+    Infill(LocalMarkerStatsBuilder),
+}
+
+/// The finished statistics of [`StatsBuilder`].
+pub(crate) enum ClipStats {
+    Smooth(GlobalMarkerStats),
+    Infill(LocalMarkerStats),
+}
+
+impl StatsBuilder {
+    pub(crate) fn new(kind: PriorKind) -> Result<StatsBuilder> {
+        match kind {
+            PriorKind::Smooth => Ok(StatsBuilder::Smooth(Default::default())),
+            PriorKind::Infill => Ok(StatsBuilder::Infill(Default::default())),
+            PriorKind::Pose => Err(invalid(
+                "dataset",
+                "the pose prior's samples are not normalised".into(),
+            )),
+        }
+    }
+
+    pub(crate) fn add(&mut self, p: &PosedClip) -> Result<()> {
+        match self {
+            StatsBuilder::Smooth(b) => b.add(&smooth_repr(p)?)?,
+            StatsBuilder::Infill(b) => b.add(&infill_repr(p)?),
+        }
+        Ok(())
+    }
+
+    pub(crate) fn finish(&self) -> Result<ClipStats> {
+        Ok(match self {
+            StatsBuilder::Smooth(b) => ClipStats::Smooth(b.finish()?),
+            StatsBuilder::Infill(b) => ClipStats::Infill(b.finish()?),
+        })
+    }
+}
+
+impl ClipStats {
+    pub(crate) fn save(&self, path: &Path) -> Result<()> {
+        match self {
+            ClipStats::Smooth(s) => s.save(path)?,
+            ClipStats::Infill(s) => s.save(path)?,
+        }
+        Ok(())
+    }
+
+    /// The normalised image of a posed clip: `global_markers` `[1, 243, T]` (smooth) or
+    /// `local_markers_4chan` `[4, 208, T−1]` (infill), float32.
+    pub(crate) fn image(&self, p: &PosedClip) -> Result<Array> {
+        match self {
+            ClipStats::Smooth(stats) => {
+                let v = smooth_repr(p)?.normalised(stats); // [T, 3K] frame-major → [1, 3K, T]
+                let d = 3 * p.markers.count;
+                let t = v.len() / d;
+                let data: Vec<f32> = (0..d)
+                    .flat_map(|k| (0..t).map(move |f| (f, k)))
+                    .map(|(f, k)| v[f * d + k] as f32)
+                    .collect();
+                Ok(Array::f32(&[1, d, t], data))
+            }
+            ClipStats::Infill(stats) => {
+                let img = infill_repr(p)?.normalised(stats);
+                Ok(Array::f32(
+                    &[img.channels, img.rows, img.cols],
+                    img.data.iter().map(|&v| v as f32).collect(),
+                ))
+            }
+        }
+    }
 }
 
 /// Stacks same-shape float32 arrays along a new first axis.

@@ -32,7 +32,9 @@ pub mod energy;
 pub mod eval;
 pub mod nets;
 
+pub mod amass;
 pub mod dataset;
+pub mod shards;
 pub mod train;
 
 use std::path::PathBuf;

@@ -247,7 +247,8 @@ impl PriorKind {
             PriorKind::Pose => "pose",
         }
     }
-    fn check(self, t: &Tensor, what: &str) -> Result<()> {
+    /// Checks that `t` is a batch of this prior's samples.
+    pub(crate) fn check(self, t: &Tensor, what: &str) -> Result<()> {
         match self {
             PriorKind::Smooth => {
                 check_shape(t, what, &[None, Some(1), Some(243), None]).and_then(|_| {
@@ -394,6 +395,52 @@ impl Dataset {
     }
 }
 
+/// Training samples that [`train`] draws batches from: held in memory ([`Dataset`]) or streamed
+/// from disk ([`crate::shards::ShardSet`]).
+pub trait TrainData {
+    /// Checks the sample shapes for `kind` (`origin` names the data in errors).
+    fn validate(&self, kind: PriorKind, origin: &str) -> Result<()>;
+    /// The number of training samples.
+    fn train_len(&self) -> i64;
+    /// The sample order of `epoch`: a permutation of `0..train_len()` that is a function of
+    /// (`seed`, `epoch`) only, so that a resumed run draws the same batches.
+    fn epoch_order(&self, seed: u64, epoch: u64) -> Vec<i64>;
+    /// The training samples `idx`, stacked along a new first axis.
+    fn train_batch(&self, idx: &[i64]) -> Result<Tensor>;
+    /// The losses of `net` over the whole test split, averaged per sample.
+    fn test_losses(
+        &self,
+        net: &Net,
+        cfg: &TrainConfig,
+        device: Device,
+    ) -> Result<Vec<(&'static str, f64)>>;
+}
+
+impl TrainData for Dataset {
+    fn validate(&self, kind: PriorKind, origin: &str) -> Result<()> {
+        Dataset::validate(self, kind, origin)
+    }
+    fn train_len(&self) -> i64 {
+        self.train.size()[0]
+    }
+    fn epoch_order(&self, seed: u64, epoch: u64) -> Vec<i64> {
+        let mut perm: Vec<i64> = (0..self.train_len()).collect();
+        perm.shuffle(&mut step_rng(seed, 0, epoch));
+        perm
+    }
+    fn train_batch(&self, idx: &[i64]) -> Result<Tensor> {
+        Ok(self.train.index_select(0, &Tensor::from_slice(idx)))
+    }
+    fn test_losses(
+        &self,
+        net: &Net,
+        cfg: &TrainConfig,
+        device: Device,
+    ) -> Result<Vec<(&'static str, f64)>> {
+        test_losses(net, cfg, &self.test, device)
+    }
+}
+
 /// Real occlusion masks for the infilling prior (docs/method.md §4.4, epochs > 20): 120-frame windows of PROX
 /// marker masks (`[frames, 67]`, 1 = visible) with an occluded fraction >= 0.05.
 #[derive(Debug)]
@@ -531,6 +578,20 @@ fn random_marker_masks(rng: &mut ChaCha8Rng, b: usize) -> Tensor {
     Tensor::from_slice(&m).reshape([b as i64, 208, 1])
 }
 
+/// LEMO's `num_epoch` (../shared/reference/lemo-priors.md §3.2): effectively "until stopped"; a
+/// run is stopped by hand and continued with [`Start::Resume`].
+pub const LEMO_EPOCHS: u64 = 100_000;
+
+/// A named training configuration.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "clap", derive(clap::ValueEnum))]
+pub enum Recipe {
+    /// LEMO's released runs: Adam lr 1e-4, batch 60 (smooth) or 120 (infill), 100,000 epochs
+    /// (until stopped), the test loss every 500 steps and a checkpoint every 1,000; for infill,
+    /// random-marker masks up to epoch 20 and PROX masks after.
+    Lemo,
+}
+
 /// Training options (one struct per run; validated by [`TrainConfig::validate`]).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct TrainConfig {
@@ -583,6 +644,16 @@ impl TrainConfig {
             z_channels: 64,
             kl_weight: 5e-3,
             contact_weight: lemo_contact_weight(),
+        }
+    }
+
+    /// The configuration of `recipe` for `kind`.
+    pub fn recipe(kind: PriorKind, recipe: Recipe) -> TrainConfig {
+        match recipe {
+            Recipe::Lemo => TrainConfig {
+                epochs: LEMO_EPOCHS,
+                ..TrainConfig::lemo(kind)
+            },
         }
     }
 
@@ -917,8 +988,8 @@ impl TrainOptions {
 }
 
 /// Steps per epoch (the last incomplete batch is dropped, as LEMO's loader does).
-fn steps_per_epoch(cfg: &TrainConfig, data: &Dataset) -> Result<u64> {
-    let n = data.train.size()[0] as u64;
+fn steps_per_epoch(cfg: &TrainConfig, data: &dyn TrainData) -> Result<u64> {
+    let n = data.train_len() as u64;
     let bs = cfg.batch_size as u64;
     if n / bs == 0 {
         return Err(PriorError::Invalid {
@@ -992,13 +1063,6 @@ fn non_finite(run: &RunDir, which: &str, value: f64, step: u64) -> PriorError {
     }
 }
 
-/// The data order of an epoch: a permutation that is a function of (seed, epoch) only.
-fn epoch_order(cfg: &TrainConfig, n: i64, epoch: u64) -> Vec<i64> {
-    let mut perm: Vec<i64> = (0..n).collect();
-    perm.shuffle(&mut step_rng(cfg.seed, 0, epoch));
-    perm
-}
-
 /// Trains `cfg.kind` on `data`, writing into `run` (prepared by [`RunDir::prepare`]: a fresh run
 /// never mixes its files with an earlier run's). With [`Start::Resume`], continues from
 /// `run/checkpoint.safetensors` exactly (parameters, Adam state, step; data order and masks are
@@ -1006,7 +1070,7 @@ fn epoch_order(cfg: &TrainConfig, n: i64, epoch: u64) -> Vec<i64> {
 /// [`PriorError::NonFiniteLoss`], leaving the last checkpoint as it was.
 pub fn train(
     cfg: &TrainConfig,
-    data: &Dataset,
+    data: &dyn TrainData,
     masks: Option<&MaskPool>,
     run: &RunDir,
     opts: &TrainOptions,
@@ -1034,13 +1098,12 @@ pub fn train(
     let bar = training_bar(opts.display, cfg, total, start);
     let clock = std::time::Instant::now();
     let (mut last_train, mut last_test) = (Vec::new(), Vec::new());
-    let n = data.train.size()[0];
     let mut order: Option<(u64, Vec<i64>)> = None;
     while adam.step < total {
         let step = adam.step;
         let epoch = step / per_epoch;
         if order.as_ref().is_none_or(|(e, _)| *e != epoch) {
-            order = Some((epoch, epoch_order(cfg, n, epoch)));
+            order = Some((epoch, data.epoch_order(cfg.seed, epoch)));
         }
         let perm = order
             .as_ref()
@@ -1048,8 +1111,7 @@ pub fn train(
             .unwrap_or_default();
         let i = (step % per_epoch) as usize * cfg.batch_size;
         let batch = data
-            .train
-            .index_select(0, &Tensor::from_slice(&perm[i..i + cfg.batch_size]))
+            .train_batch(&perm[i..i + cfg.batch_size])?
             .to_device(opts.device);
         tch::manual_seed((cfg.seed ^ 0x5eed).wrapping_add(step) as i64);
         let loss = batch_loss(
@@ -1073,7 +1135,7 @@ pub fn train(
         let done = adam.step;
         bar.set_position(done);
         if done.is_multiple_of(cfg.test_every) || done == total {
-            last_test = test_losses(&net, cfg, &data.test, opts.device)?;
+            last_test = data.test_losses(&net, cfg, opts.device)?;
             let line = serde_json::json!({"step": done, "epoch": epoch, "train": losses_json(&last_train), "test": losses_json(&last_test)});
             append_log(run, &line)?;
         }

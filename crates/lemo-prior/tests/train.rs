@@ -422,3 +422,14 @@ fn training_subsets_are_seeded_and_checked() {
         assert!(e.to_string().contains("training split has 6"), "{e}");
     }
 }
+
+#[test]
+fn lemo_recipe_is_lemos_released_configuration() {
+    use lemo_prior::train::{LEMO_EPOCHS, Recipe};
+    let s = TrainConfig::recipe(PriorKind::Smooth, Recipe::Lemo);
+    assert_eq!((s.batch_size, s.lr, s.epochs), (60, 1e-4, LEMO_EPOCHS));
+    assert_eq!((s.checkpoint_every, s.test_every), (1000, 500));
+    let i = TrainConfig::recipe(PriorKind::Infill, Recipe::Lemo);
+    assert_eq!((i.batch_size, i.lr, i.random_mask_epochs), (120, 1e-4, 20));
+    assert_eq!(i.contact_weight, 1.0);
+}

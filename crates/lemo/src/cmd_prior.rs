@@ -7,7 +7,10 @@ use clap::{Args, Subcommand};
 
 use crate::args::DeviceArg;
 use lemo_prior::energy::SmoothEnergy;
-use lemo_prior::train::{Dataset, Display, MaskPool, PriorKind, RunDir, Start, TrainConfig};
+use lemo_prior::shards::ShardSet;
+use lemo_prior::train::{
+    Dataset, Display, MaskPool, PriorKind, Recipe, RunDir, Start, TrainConfig, TrainData,
+};
 use tch::{Kind, Tensor};
 
 #[derive(Subcommand, Debug)]
@@ -72,26 +75,50 @@ pub struct ExportArgs {
 }
 
 #[derive(Args, Debug)]
+#[command(group(clap::ArgGroup::new("source").required(true).args(["motion", "amass_root"])))]
 pub struct DatasetArgs {
     /// smooth or infill.
     #[arg(value_enum)]
     pub kind: PriorKind,
-    /// Motion files (AMASS SMPL-X G or SMPL+H G .npz, Z-up).
-    #[arg(long, required = true, num_args = 1..)]
+    /// Motion files (AMASS SMPL-X G or SMPL+H G .npz, Z-up), built in memory into one .npz.
+    #[arg(long, num_args = 1..)]
     pub motion: Vec<PathBuf>,
-    /// SMPL-X-layout body model the motions are for.
+    /// An AMASS root (`ROOT/<dataset>/…/*_poses.npz` or `*_stageii.npz`), split by sub-dataset
+    /// (LEMO's lists unless --train-datasets / --test-datasets are given) and streamed into a
+    /// folder of shards (--out): for corpora that do not fit in memory. Train with
+    /// `lemo prior train --data OUT`.
+    #[arg(long, conflicts_with_all = ["motion", "test_clips"])]
+    pub amass_root: Option<PathBuf>,
+    /// With --amass-root: the training sub-datasets (default: LEMO's 12).
+    #[arg(long, value_delimiter = ',', requires = "amass_root")]
+    pub train_datasets: Vec<String>,
+    /// With --amass-root: the test sub-datasets (default: LEMO's TCD_handMocap, TotalCapture, SFU).
+    #[arg(long, value_delimiter = ',', requires = "amass_root")]
+    pub test_datasets: Vec<String>,
+    /// SMPL-X-layout body model the motions are for (with --amass-root: the neutral model, used
+    /// for genders without their own).
     #[arg(long)]
-    pub model: PathBuf,
+    pub model: Option<PathBuf>,
+    /// With --amass-root: the model for files whose gender is male.
+    #[arg(long, requires = "amass_root")]
+    pub model_male: Option<PathBuf>,
+    /// With --amass-root: the model for files whose gender is female.
+    #[arg(long, requires = "amass_root")]
+    pub model_female: Option<PathBuf>,
     /// Marker set JSON: 81 markers (SSM2 + hand/face) for smooth, 67 (SSM2) for infill (unused
     /// for pose).
     #[arg(long)]
     pub markers: Option<PathBuf>,
-    /// Output .npz.
+    /// Output .npz (--motion) or a new shard folder (--amass-root).
     #[arg(long)]
     pub out: PathBuf,
-    /// Clips held out as the test split (the last non-overlapping ones of the last motion file).
-    #[arg(long, default_value_t = 1)]
-    pub test_clips: usize,
+    /// Clips held out as the test split (the last non-overlapping ones of the last motion file;
+    /// not with --amass-root, whose test split is the test sub-datasets).
+    #[arg(long)]
+    pub test_clips: Option<usize>,
+    /// With --amass-root: samples per shard (default: about 64 MB of them).
+    #[arg(long, requires = "amass_root")]
+    pub shard_samples: Option<usize>,
     /// Training clips start every this many frames (30 fps); 120 = LEMO's non-overlapping clips.
     /// Smaller strides augment a small motion set with overlapping clips; training clips that
     /// overlap a test clip are dropped. Must divide 120.
@@ -130,13 +157,19 @@ pub struct TrainArgs {
     pub kind: PriorKind,
     /// .npz with `train` and `test` arrays: smooth [N,1,243,T] normalised global_markers;
     /// infill [N,4,208,W] normalised local_markers_4chan; pose [N,63] axis-angle body poses.
+    /// Or a shard folder from `lemo prior dataset --amass-root`, streamed from disk.
     #[arg(long)]
     pub data: PathBuf,
     /// Run folder (checkpoint.safetensors, weights.safetensors, log.jsonl).
     #[arg(long)]
     pub out: PathBuf,
-    #[arg(long, default_value_t = 1)]
-    pub epochs: u64,
+    /// A named configuration (`lemo`: LEMO's released runs, 100,000 epochs, i.e. until stopped
+    /// and resumed); the flags below override its values.
+    #[arg(long, value_enum)]
+    pub recipe: Option<Recipe>,
+    /// Default: 1, or the recipe's.
+    #[arg(long)]
+    pub epochs: Option<u64>,
     /// Stop after this many optimiser steps in total.
     #[arg(long)]
     pub max_steps: Option<u64>,
@@ -256,8 +289,13 @@ fn smooth_energy(a: &SmoothEnergyArgs) -> anyhow::Result<()> {
 
 fn train(a: &TrainArgs) -> anyhow::Result<()> {
     let kind = a.kind;
-    let mut cfg = TrainConfig::lemo(kind);
-    cfg.epochs = a.epochs;
+    let mut cfg = match a.recipe {
+        Some(r) => TrainConfig::recipe(kind, r),
+        None => TrainConfig::lemo(kind),
+    };
+    if let Some(e) = a.epochs {
+        cfg.epochs = e;
+    }
     cfg.max_steps = a.max_steps;
     if let Some(b) = a.batch_size {
         cfg.batch_size = b;
@@ -273,10 +311,21 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
     cfg.contact_weight = a.contact_weight;
     cfg.validate()?;
     let device = a.device.device()?;
-    let mut data = Dataset::load(&a.data, kind)?;
-    if let Some(n) = a.train_samples {
-        data = data.subset_train(n, a.seed)?;
-    }
+    let data: Box<dyn TrainData> = if ShardSet::is_shard_dir(&a.data) {
+        if a.train_samples.is_some() {
+            bail!(
+                "--train-samples takes an .npz dataset; {} is a shard folder",
+                a.data.display()
+            );
+        }
+        Box::new(ShardSet::open(&a.data, kind)?)
+    } else {
+        let mut data = Dataset::load(&a.data, kind)?;
+        if let Some(n) = a.train_samples {
+            data = data.subset_train(n, a.seed)?;
+        }
+        Box::new(data)
+    };
     let masks = a.masks.as_deref().map(MaskPool::load).transpose()?;
     let run = RunDir { dir: a.out.clone() };
     let opts = lemo_prior::train::TrainOptions {
@@ -294,7 +343,7 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
             Display::ProgressBar
         },
     };
-    let s = lemo_prior::train::train(&cfg, &data, masks.as_ref(), &run, &opts)?;
+    let s = lemo_prior::train::train(&cfg, data.as_ref(), masks.as_ref(), &run, &opts)?;
     let obj = |v: &[(&str, f64)]| {
         serde_json::Value::Object(
             v.iter()
@@ -317,22 +366,58 @@ fn dataset(a: DatasetArgs) -> anyhow::Result<()> {
     if a.kind != PriorKind::Pose && a.markers.is_none() {
         bail!("--markers is required for smooth and infill");
     }
+    let augment = lemo_prior::dataset::Augment {
+        mirror: if a.mirror {
+            lemo_prior::dataset::Mirror::With
+        } else {
+            lemo_prior::dataset::Mirror::Without
+        },
+        speeds: a.speeds,
+    };
+    if let Some(root) = a.amass_root {
+        let mut split = lemo_prior::amass::SplitLists::lemo();
+        if !a.train_datasets.is_empty() {
+            split.train = a.train_datasets;
+        }
+        if !a.test_datasets.is_empty() {
+            split.test = a.test_datasets;
+        }
+        let spec = lemo_prior::amass::AmassSpec {
+            kind: a.kind,
+            root,
+            split,
+            models: lemo_prior::amass::GenderModels {
+                neutral: a.model,
+                male: a.model_male,
+                female: a.model_female,
+            },
+            markers: a.markers,
+            out: a.out,
+            shard_samples: a
+                .shard_samples
+                .unwrap_or_else(|| lemo_prior::amass::default_shard_samples(a.kind)),
+            stride: a.stride,
+            augment,
+        };
+        let summary = lemo_prior::amass::build(&spec)?;
+        println!("{}", serde_json::to_string(&summary)?);
+        return Ok(());
+    }
+    let model = match (a.model, a.kind) {
+        (Some(m), _) => m,
+        // the pose dataset reads body poses only
+        (None, PriorKind::Pose) => PathBuf::new(),
+        (None, _) => bail!("--model is required for smooth and infill"),
+    };
     let spec = lemo_prior::dataset::DatasetSpec {
         kind: a.kind,
         motions: a.motion,
-        model: a.model,
+        model,
         markers: a.markers,
         out: a.out,
-        test_clips: a.test_clips,
+        test_clips: a.test_clips.unwrap_or(1),
         stride: a.stride,
-        augment: lemo_prior::dataset::Augment {
-            mirror: if a.mirror {
-                lemo_prior::dataset::Mirror::With
-            } else {
-                lemo_prior::dataset::Mirror::Without
-            },
-            speeds: a.speeds,
-        },
+        augment,
     };
     let summary = lemo_prior::dataset::build(&spec)?;
     println!("{}", serde_json::to_string(&summary)?);

@@ -240,3 +240,102 @@ fn augmentation_adds_mirrored_and_faster_copies_of_training_frames_only() {
         vec![498, 63]
     );
 }
+
+/// A shipped motion copied into an AMASS-style tree with the given gender.
+fn place(name: &str, gender: lemo_motion::Gender, to: &std::path::Path) {
+    let mut m = lemo_motion::amass::read_amass(&root().join("fixtures/motion").join(name)).unwrap();
+    m.gender = gender;
+    std::fs::create_dir_all(to.parent().unwrap()).unwrap();
+    lemo_motion::amass::write_smplx_g(to, &m).unwrap();
+}
+
+#[test]
+fn amass_root_builds_shards_that_train_reads() {
+    use lemo_motion::Gender;
+    let dir = tempfile::tempdir().unwrap();
+    let tree = dir.path().join("amass");
+    place(
+        "cmu_131_01_walk.npz",
+        Gender::Female,
+        &tree.join("ACCAD/s1/a_poses.npz"),
+    );
+    place(
+        "cmu_131_03_walk.npz",
+        Gender::Male,
+        &tree.join("SFU/s2/b_poses.npz"),
+    );
+    let anny = root().join("fixtures/anny/anny_smplx55_tpose.npz");
+    let out = dir.path().join("shards");
+    let s = |p: &std::path::Path| p.display().to_string();
+    let mut a: Vec<String> = ["prior", "dataset", "smooth", "--amass-root"]
+        .map(String::from)
+        .to_vec();
+    a.extend([
+        s(&tree),
+        "--model".into(),
+        s(&anny),
+        "--markers".into(),
+        s(&root().join("fixtures/anny/SSM2_withhand.json")),
+        "--out".into(),
+        s(&out),
+    ]);
+    // LEMO's split: ACCAD trains, SFU tests; both genders fall back to the neutral --model
+    let o = lemo(&a);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let summary: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        (summary["train"].as_u64(), summary["test"].as_u64()),
+        (Some(2), Some(2))
+    );
+    assert!(out.join("stats.npz").is_file() && out.join("manifest.json").is_file());
+    // the same command again is refused: the folder holds the first build
+    let o = lemo(&a);
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("is not empty"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    // --test-clips belongs to --motion
+    let mut b = a.clone();
+    b.extend(["--test-clips".into(), "1".into()]);
+    assert!(!lemo(&b).status.success());
+
+    let run = dir.path().join("run");
+    let t: Vec<String> = [
+        "prior",
+        "train",
+        "smooth",
+        "--data",
+        &s(&out),
+        "--out",
+        &s(&run),
+        "--recipe",
+        "lemo",
+        "--batch-size",
+        "2",
+        "--max-steps",
+        "1",
+        "--quiet",
+    ]
+    .map(String::from)
+    .to_vec();
+    let o = lemo(&t);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(r["steps"], 1);
+    assert!(
+        r["test"]["loss"].as_f64().is_some_and(f64::is_finite),
+        "{r}"
+    );
+    // a shard folder of smooth samples is not infill data
+    let mut t2 = t.clone();
+    t2[2] = "infill".into();
+    t2[6] = s(&dir.path().join("run2"));
+    assert_eq!(t[5], "--out");
+    let o = lemo(&t2);
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && e.contains("holds smooth samples"),
+        "{e}"
+    );
+}
