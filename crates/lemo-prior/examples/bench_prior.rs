@@ -27,7 +27,9 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-fn rust_train(batch: i64, steps: i64, t: i64) -> f64 {
+/// (training-step throughput, whole-run throughput) of the Rust side, clips/s: the steps alone,
+/// as the PyTorch side is timed, and the `train` call with its final checkpoint write.
+fn rust_train(batch: i64, steps: i64, t: i64) -> (f64, f64) {
     let data = Dataset {
         train: Tensor::randn([batch * (steps + 1), 1, 243, t], (Kind::Float, Device::Cpu)) * 0.05,
         // no test clips: the timed run does training steps only
@@ -64,7 +66,10 @@ fn rust_train(batch: i64, steps: i64, t: i64) -> f64 {
         &TrainOptions::quiet(Device::Cpu, Start::Resume),
     )
     .expect("train");
-    s.clips_per_s
+    (
+        s.clips_per_s,
+        (s.steps_this_run * batch as u64) as f64 / s.seconds,
+    )
 }
 
 fn torch_train(batch: i64, steps: i64, t: i64, threads: i64) -> Option<f64> {
@@ -89,25 +94,32 @@ fn main() {
         (arg(1, 2), arg(2, 3), arg(3, 120), arg(4, 2), arg(5, 4));
     tch::set_num_threads(threads as i32);
     let mut r = Vec::new();
+    let mut whole = Vec::new();
     let mut p = Vec::new();
     // alternate which side runs first, so that a drift of the machine's load favours neither
     for i in 0..reps {
         if i % 2 == 0 {
-            r.push(rust_train(batch, steps, t));
+            let (x, w) = rust_train(batch, steps, t);
+            r.push(x);
+            whole.push(w);
         }
         if let Some(x) = torch_train(batch, steps, t, threads) {
             p.push(x);
         }
         if i % 2 == 1 {
-            r.push(rust_train(batch, steps, t));
+            let (x, w) = rust_train(batch, steps, t);
+            r.push(x);
+            whole.push(w);
         }
     }
     // best of the repetitions (the machine is shared: the fastest run is the least disturbed one)
     let best = |v: &[f64]| v.iter().copied().fold(f64::NAN, f64::max);
     let (rm, pm) = (best(&r), best(&p));
     println!(
-        "training (smooth prior, batch {batch}, {steps} timed steps, T = {t}, {threads} threads, best of {reps}): rust {rm:.3} clips/s {r:?}; pytorch {pm:.3} clips/s {p:?}; ratio {:.3}",
-        rm / pm
+        "training (smooth prior, batch {batch}, {steps} timed steps, T = {t}, {threads} threads, best of {reps}): rust {rm:.3} clips/s {r:?}; pytorch {pm:.3} clips/s {p:?}; ratio {:.3}; rust whole train() call with its checkpoint write {:.3} clips/s {whole:?}, ratio {:.3}",
+        rm / pm,
+        best(&whole),
+        best(&whole) / pm
     );
 
     // encoder forward + backward on a 100-frame window: velocity image [1,1,245,115]

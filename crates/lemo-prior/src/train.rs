@@ -894,7 +894,11 @@ impl RunDir {
 pub struct TrainSummary {
     pub steps: u64,
     pub steps_this_run: u64,
+    /// Training-step throughput of this run: clips over the wall time of the steps themselves
+    /// (batch, forward, backward, update), without test evaluations and checkpoint writes.
     pub clips_per_s: f64,
+    /// Wall time of this run, everything included.
+    pub seconds: f64,
     pub last_train: Vec<(&'static str, f64)>,
     pub last_test: Vec<(&'static str, f64)>,
 }
@@ -1099,7 +1103,9 @@ pub fn train(
     let clock = std::time::Instant::now();
     let (mut last_train, mut last_test) = (Vec::new(), Vec::new());
     let mut order: Option<(u64, Vec<i64>)> = None;
+    let mut step_secs = 0.0;
     while adam.step < total {
+        let step_clock = std::time::Instant::now();
         let step = adam.step;
         let epoch = step / per_epoch;
         if order.as_ref().is_none_or(|(e, _)| *e != epoch) {
@@ -1131,6 +1137,7 @@ pub fn train(
         Adam::zero_grad(&params);
         loss.total.backward();
         adam.update(&params);
+        step_secs += step_clock.elapsed().as_secs_f64();
         last_train = values;
         let done = adam.step;
         bar.set_position(done);
@@ -1163,7 +1170,8 @@ pub fn train(
     Ok(TrainSummary {
         steps: adam.step,
         steps_this_run,
-        clips_per_s: (steps_this_run * cfg.batch_size as u64) as f64 / secs.max(1e-9),
+        clips_per_s: (steps_this_run * cfg.batch_size as u64) as f64 / step_secs.max(1e-9),
+        seconds: secs,
         last_train,
         last_test,
     })

@@ -355,6 +355,7 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
         "{}",
         serde_json::json!({
             "steps": s.steps, "steps_this_run": s.steps_this_run, "clips_per_s": s.clips_per_s,
+            "seconds": s.seconds,
             "train": obj(&s.last_train), "test": obj(&s.last_test),
             "weights": run.weights(), "checkpoint": run.checkpoint(),
         })
