@@ -42,12 +42,13 @@ pub struct EvaluateArgs {
     /// Weight files (.safetensors / .npz).
     #[arg(long, required = true)]
     pub weights: Vec<PathBuf>,
-    /// Dataset (.npz from `lemo prior dataset`); its `test` split is evaluated.
+    /// Dataset (.npz or shard folder from `lemo prior dataset`); its test split is evaluated.
     #[arg(long)]
     pub data: PathBuf,
-    /// The dataset's statistics (`<data>_stats.npz`), for metres.
+    /// The dataset's statistics, for metres (default: `<data>_stats.npz` beside an .npz, the
+    /// folder's `stats.npz` for a shard folder).
     #[arg(long)]
-    pub stats: PathBuf,
+    pub stats: Option<PathBuf>,
     /// Infill: folder of PROX `mask_markers.npy` files.
     #[arg(long)]
     pub masks: Option<PathBuf>,
@@ -425,20 +426,44 @@ fn dataset(a: DatasetArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The test split of a dataset (.npz or shard folder) and its statistics file (`--stats`, or
+/// the one the dataset builder wrote beside it).
+fn test_split(a: &EvaluateArgs) -> anyhow::Result<(Tensor, PathBuf)> {
+    if ShardSet::is_shard_dir(&a.data) {
+        let set = ShardSet::open(&a.data, a.kind)?;
+        let stats = match (&a.stats, &set.manifest.stats) {
+            (Some(p), _) => p.clone(),
+            (None, Some(f)) => a.data.join(f),
+            (None, None) => bail!(
+                "{}: the manifest names no statistics file; give --stats",
+                a.data.display()
+            ),
+        };
+        let test = lemo_prior::shards::read_split(&set, lemo_prior::shards::ShardSplit::Test)?;
+        return Ok((test, stats));
+    }
+    let ds = Dataset::load(&a.data, a.kind)?;
+    let stats = a
+        .stats
+        .clone()
+        .unwrap_or_else(|| lemo_prior::dataset::stats_path(&a.data));
+    Ok((ds.test, stats))
+}
+
 fn evaluate(a: &EvaluateArgs) -> anyhow::Result<()> {
-    use lemo_prior::train::{Dataset, MaskPool, PriorKind};
+    use lemo_prior::train::{MaskPool, PriorKind};
     let mut vs = tch::nn::VarStore::new(tch::Device::Cpu);
     let out = match a.kind {
         PriorKind::Infill => {
-            let ds = Dataset::load(&a.data, PriorKind::Infill)?;
+            let (test, stats_file) = test_split(a)?;
             let net = lemo_prior::nets::InfillAe::new(&vs.root());
             lemo_prior::checkpoint::load_var_store(&mut vs, &a.weights, "infilling prior")?;
-            let stats = lemo_motion::repr::LocalMarkerStats::load(&a.stats)?;
+            let stats = lemo_motion::repr::LocalMarkerStats::load(&stats_file)?;
             let masks =
                 MaskPool::load(a.masks.as_ref().context("--masks is required for infill")?)?;
             let r = lemo_prior::eval::infill_vs_linear(
                 &net,
-                &ds.test,
+                &test,
                 &masks,
                 a.draws,
                 a.seed,
@@ -447,14 +472,14 @@ fn evaluate(a: &EvaluateArgs) -> anyhow::Result<()> {
             serde_json::to_value(r)?
         }
         PriorKind::Smooth => {
-            let ds = Dataset::load(&a.data, PriorKind::Smooth)?;
+            let (test, stats_file) = test_split(a)?;
             let prior = lemo_prior::nets::SmoothPrior::new(&vs.root(), 64)?;
             lemo_prior::checkpoint::load_var_store(&mut vs, &a.weights, "smoothness prior")?;
-            let stats = lemo_motion::repr::GlobalMarkerStats::load(&a.stats)?;
+            let stats = lemo_motion::repr::GlobalMarkerStats::load(&stats_file)?;
             let xstd = stats.xstd.iter().sum::<f64>() / stats.xstd.len() as f64;
             let r = lemo_prior::eval::smooth_real_vs_jittered(
                 &prior,
-                &ds.test,
+                &test,
                 a.jitter_m / xstd,
                 a.seed as i64,
             )?;

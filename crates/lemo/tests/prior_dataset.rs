@@ -327,6 +327,22 @@ fn amass_root_builds_shards_that_train_reads() {
         r["test"]["loss"].as_f64().is_some_and(f64::is_finite),
         "{r}"
     );
+    // the trained weights scored on the folder's test split, with the folder's statistics
+    let ev: Vec<String> = [
+        "prior",
+        "evaluate",
+        "smooth",
+        "--weights",
+        &s(&run.join("weights.safetensors")),
+        "--data",
+        &s(&out),
+    ]
+    .map(String::from)
+    .to_vec();
+    let o = lemo(&ev);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(v.is_object(), "{v}");
     // a shard folder of smooth samples is not infill data
     let mut t2 = t.clone();
     t2[2] = "infill".into();
