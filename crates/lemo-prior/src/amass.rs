@@ -20,7 +20,9 @@ use lemo_motion::clips::{CLIP_FRAMES, TEST_DATASETS, TRAIN_DATASETS};
 use lemo_motion::{Gender, SmplxMotion, UpAxis};
 use serde::Serialize;
 
-use crate::dataset::{Augment, ClipStats, Mirror, StatsBuilder, augmented, invalid, load_posing};
+use crate::dataset::{
+    Augment, ClipStats, Mirror, StatsBuilder, augmented, check_stride, invalid, load_posing,
+};
 use crate::shards::{Manifest, ShardSplit, ShardWriter};
 use crate::train::PriorKind;
 use crate::{PriorError, Result};
@@ -421,15 +423,7 @@ fn write_poses(
 /// Builds the shard folder of `spec` (see the module documentation).
 pub fn build(spec: &AmassSpec) -> Result<AmassSummary> {
     spec.augment.validate()?;
-    if spec.stride == 0 || !CLIP_FRAMES.is_multiple_of(spec.stride) {
-        return Err(invalid(
-            "dataset stride",
-            format!(
-                "{}: must be a divisor of {CLIP_FRAMES} (frames at 30 fps)",
-                spec.stride
-            ),
-        ));
-    }
+    check_stride(spec.stride)?;
     let found = discover(&spec.root, &spec.split)?;
     let mut w = ShardWriter::create(&spec.out, spec.shard_samples)?;
     let (files, stats) = match spec.kind {

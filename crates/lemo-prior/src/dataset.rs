@@ -289,21 +289,24 @@ fn sourced_clips(spec: &DatasetSpec, model: &BodyModel) -> Result<Vec<SourcedCli
     Ok(clips)
 }
 
+/// Checks that training clips `stride` frames apart fit LEMO's clips (a divisor of 120).
+pub(crate) fn check_stride(stride: usize) -> Result<()> {
+    if stride == 0 || !CLIP_FRAMES.is_multiple_of(stride) {
+        return Err(invalid(
+            "dataset stride",
+            format!("{stride}: must be a divisor of {CLIP_FRAMES} (frames at 30 fps)"),
+        ));
+    }
+    Ok(())
+}
+
 /// Every clip of the motions (`stride` apart) and of their augmented copies, split into (train,
 /// test).
 fn split_clips(
     spec: &DatasetSpec,
     model: &BodyModel,
 ) -> Result<(Vec<SmplxMotion>, Vec<SmplxMotion>)> {
-    if spec.stride == 0 || !CLIP_FRAMES.is_multiple_of(spec.stride) {
-        return Err(invalid(
-            "dataset stride",
-            format!(
-                "{}: must be a divisor of {CLIP_FRAMES} (frames at 30 fps)",
-                spec.stride
-            ),
-        ));
-    }
+    check_stride(spec.stride)?;
     let clips = sourced_clips(spec, model)?;
     let last = spec.motions.len().saturating_sub(1);
     let mut test_starts: Vec<usize> = clips

@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use tch::{Device, Kind, Tensor};
 
-use crate::train::{Net, PriorKind, TrainConfig, TrainData, test_losses};
+use crate::train::{Net, PriorKind, TrainConfig, TrainData, add_weighted, divided, test_losses};
 use crate::{PriorError, Result};
 
 /// The manifest's `format`.
@@ -420,18 +420,14 @@ impl TrainData for ShardSet {
             .filter(|e| e.split == ShardSplit::Test)
         {
             let x = self.read(e)?;
-            for (j, (name, v)) in test_losses(net, cfg, &x, device)?.into_iter().enumerate() {
-                if sums.len() <= j {
-                    sums.push((name, 0.0));
-                }
-                sums[j].1 += v * e.samples as f64;
-            }
+            add_weighted(
+                &mut sums,
+                test_losses(net, cfg, &x, device)?,
+                e.samples as f64,
+            );
             n += e.samples;
         }
-        Ok(sums
-            .into_iter()
-            .map(|(k, v)| (k, v / n.max(1) as f64))
-            .collect())
+        Ok(divided(sums, n as f64))
     }
 }
 

@@ -826,18 +826,30 @@ pub fn test_losses(
         let len = bs.min(n - i);
         let batch = test.narrow(0, i, len).to_device(device);
         let l = tch::no_grad(|| batch_loss(net, cfg, &batch, 0, &mut rng, None, false))?;
-        for (j, (name, v)) in l.values().into_iter().enumerate() {
-            if sums.len() <= j {
-                sums.push((name, 0.0));
-            }
-            sums[j].1 += v * len as f64;
-        }
+        add_weighted(&mut sums, l.values(), len as f64);
         i += len;
     }
-    Ok(sums
-        .into_iter()
-        .map(|(k, v)| (k, v / n.max(1) as f64))
-        .collect())
+    Ok(divided(sums, n as f64))
+}
+
+/// Adds `values` (named losses of one part of a split) with weight `w` (its sample count) to
+/// `sums`, named in the order of the first part.
+pub(crate) fn add_weighted(
+    sums: &mut Vec<(&'static str, f64)>,
+    values: Vec<(&'static str, f64)>,
+    w: f64,
+) {
+    for (j, (name, v)) in values.into_iter().enumerate() {
+        if sums.len() <= j {
+            sums.push((name, 0.0));
+        }
+        sums[j].1 += v * w;
+    }
+}
+
+/// The per-sample means of weighted sums over `n` samples.
+pub(crate) fn divided(sums: Vec<(&'static str, f64)>, n: f64) -> Vec<(&'static str, f64)> {
+    sums.into_iter().map(|(k, v)| (k, v / n.max(1.0))).collect()
 }
 
 /// Where a run keeps its files.
