@@ -42,6 +42,8 @@ fn small_config(dir: &Path) -> std::path::PathBuf {
             iterations: 6,
             lr_steps: vec![],
             cosine: None,
+            lr_scale: Default::default(),
+            beta2: lemo_fit::config::ADAM_BETA2,
         };
     }
     cfg.stage3.infill.finetune_steps = 2;

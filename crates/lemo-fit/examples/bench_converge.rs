@@ -26,7 +26,7 @@ mod reference;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use lemo_fit::config::{CosineSchedule, OptimizerConfig};
+use lemo_fit::config::{CosineSchedule, LrScale, OptimizerConfig};
 use lemo_fit::objective::InfillTargets;
 use lemo_fit::optim::{Adam, Lbfgs, LbfgsConfig};
 use lemo_fit::temporal::{TemporalStage, WindowObjective, with_mean_betas};
@@ -71,11 +71,13 @@ impl Schedule {
 /// How a strategy moves the parameters.
 #[derive(Clone, Debug)]
 enum Plan {
-    /// Adam for `iterations` steps with the learning rate `schedule` and Adam's `beta2`.
+    /// Adam for `iterations` steps with the learning rate `schedule`, Adam's `beta2` and the
+    /// per-group multipliers `lr_scale`.
     Adam {
         iterations: usize,
         schedule: Schedule,
         beta2: f64,
+        lr_scale: LrScale,
     },
     /// L-BFGS with a strong-Wolfe line search, at most `evaluations` objective evaluations.
     Lbfgs { evaluations: usize, history: usize },
@@ -102,6 +104,7 @@ fn adam(iterations: usize, schedule: Schedule) -> Plan {
         iterations,
         schedule,
         beta2: BETA2,
+        lr_scale: LrScale::default(),
     }
 }
 
@@ -144,6 +147,7 @@ fn strategies(iterations: usize) -> Vec<Strategy> {
                 iterations: third,
                 schedule: cosine(0.05),
                 beta2: 0.99,
+                lr_scale: LrScale::default(),
             },
         },
         Strategy {
@@ -158,7 +162,7 @@ fn strategies(iterations: usize) -> Vec<Strategy> {
         },
         Strategy {
             name: "lemo-fast",
-            what: "the lemo-fast preset: Adam, 10 warm-up steps to lr 0.05, cosine decay to 0.0005, 300 steps",
+            what: "the lemo-fast preset: Adam, 10 warm-up steps to lr 0.05, cosine decay to 0.0005, 250 (Stage 2) / 280 (Stage 3) steps, learning rate x0.1 for the translation, x0.3 for the global rotation, x8 for the hands, beta2 0.99",
             plan: Plan::Preset(Preset::LemoFast),
         },
         Strategy {
@@ -207,17 +211,15 @@ fn total(obj: &WindowObjective<'_>) -> Result<f64, Error> {
     Ok(tch::no_grad(|| obj.energy())?.total.double_value(&[]))
 }
 
-/// Adam for `iterations` steps with `beta2` and the learning rate `lr_at(it)`, logging every
-/// evaluation into `curve`; stops early once `reached` says so. Returns the evaluations made.
+/// `iterations` steps of `adam` with the learning rate `lr_at(it)`, logging every evaluation into
+/// `curve`; stops early once `reached` says so. Returns the evaluations made.
 fn run_adam(
     obj: &WindowObjective<'_>,
-    (iterations, beta2): (usize, f64),
+    (mut adam, iterations): (Adam, usize),
     lr_at: &dyn Fn(usize) -> f64,
     reached: &dyn Fn(f64) -> bool,
     (t0, curve): (Instant, &mut Curve),
 ) -> Result<usize, Error> {
-    let mut adam = Adam::new(lr_at(0));
-    adam.beta2 = beta2;
     let mut evaluations = 0;
     for it in 0..iterations {
         let v = obj.evaluate()?.total.double_value(&[]);
@@ -254,24 +256,28 @@ fn run_strategy(
             iterations,
             schedule,
             beta2,
+            lr_scale,
         } => {
             let lr_at = |it| schedule.lr(it, *iterations);
+            let mut adam = Adam::new(lr_at(0));
+            adam.beta2 = *beta2;
+            adam.lr_scale = lr_scale.by_param();
             evaluations = run_adam(
                 &obj,
-                (*iterations, *beta2),
+                (adam, *iterations),
                 &lr_at,
                 &reached,
                 (t0, &mut curve),
             )?;
         }
         Plan::Configured(opt) => {
-            let OptimizerConfig::Adam { iterations, .. } = opt else {
+            let (OptimizerConfig::Adam { iterations, .. }, Some(adam)) = (opt, opt.adam()) else {
                 return Err("a preset's temporal stage does not run Adam".into());
             };
             let lr_at = |it| opt.lr_at(it);
             evaluations = run_adam(
                 &obj,
-                (*iterations, BETA2),
+                (adam, *iterations),
                 &lr_at,
                 &reached,
                 (t0, &mut curve),

@@ -90,11 +90,12 @@ impl Vars {
     /// The leaves by name, for the optimiser.
     fn named(&self) -> std::collections::BTreeMap<String, Tensor> {
         [
+            // the names of `crate::params::PARAM_NAMES`, which `LrScale` maps
             ("transl", &self.transl),
-            ("orient", &self.orient),
+            ("global_orient", &self.orient),
             ("pose", &self.pose),
-            ("lhand", &self.lhand),
-            ("rhand", &self.rhand),
+            ("left_hand_pose", &self.lhand),
+            ("right_hand_pose", &self.rhand),
         ]
         .into_iter()
         .map(|(k, t)| (k.to_string(), t.shallow_clone()))
@@ -249,7 +250,8 @@ impl<'a> MarkerFit<'a> {
         } else {
             &cfg.later_frames
         };
-        let OptimizerConfig::Adam { iterations, .. } = opt_cfg else {
+        let (OptimizerConfig::Adam { iterations, .. }, Some(mut adam)) = (opt_cfg, opt_cfg.adam())
+        else {
             return Err(FitError::Config {
                 field: "amass_perframe.first_frame.kind".into(),
                 message: "AMASS fitting runs Adam".into(),
@@ -257,7 +259,6 @@ impl<'a> MarkerFit<'a> {
         };
         let v = start.leaves();
         let named = v.named();
-        let mut adam = Adam::new(opt_cfg.lr_at(0));
         let mut last = f64::NAN;
         for it in 0..*iterations {
             Adam::zero_grad(&named);
@@ -319,7 +320,9 @@ impl<'a> MarkerFit<'a> {
         betas1: &Tensor,
         cfg: &AmassTemporalConfig,
     ) -> Result<(Vars, Vec<f64>)> {
-        let OptimizerConfig::Adam { iterations, .. } = &cfg.optimizer else {
+        let (OptimizerConfig::Adam { iterations, .. }, Some(mut adam)) =
+            (&cfg.optimizer, cfg.optimizer.adam())
+        else {
             return Err(FitError::Config {
                 field: "amass_temporal.optimizer.kind".into(),
                 message: "AMASS fitting runs Adam".into(),
@@ -335,7 +338,6 @@ impl<'a> MarkerFit<'a> {
         let tgt = &targets.markers;
         // contacts of frames 0..n−1 (the foot term needs n − 1 velocity rows)
         let labels = targets.contacts.narrow(0, 0, tgt.size()[0] - 1);
-        let mut adam = Adam::new(cfg.optimizer.lr_at(0));
         let mut losses = Vec::with_capacity(*iterations);
         for it in 0..*iterations {
             Adam::zero_grad(&named);

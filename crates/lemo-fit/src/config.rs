@@ -39,6 +39,12 @@ pub enum OptimizerConfig {
         /// A warm-up and cosine decay instead of `lr_steps` (the `lemo-fast` preset).
         #[serde(default, skip_serializing_if = "Option::is_none")]
         cosine: Option<CosineSchedule>,
+        /// Learning-rate multipliers per parameter group (1 everywhere: LEMO's single group).
+        #[serde(default, skip_serializing_if = "LrScale::is_uniform")]
+        lr_scale: LrScale,
+        /// Adam's second-moment decay ([`ADAM_BETA2`], torch's default, when left out).
+        #[serde(default = "adam_beta2", skip_serializing_if = "is_adam_beta2")]
+        beta2: f64,
     },
     /// L-BFGS with strong-Wolfe line search; `steps` calls of up to `max_iter` iterations each.
     Lbfgs {
@@ -53,6 +59,94 @@ pub enum OptimizerConfig {
         #[serde(default = "lbfgs_history")]
         history_size: usize,
     },
+}
+
+/// torch's default second-moment decay of Adam (LEMO's).
+pub const ADAM_BETA2: f64 = 0.999;
+
+fn adam_beta2() -> f64 {
+    ADAM_BETA2
+}
+
+// serde's skip_serializing_if passes a reference
+#[allow(clippy::trivially_copy_pass_by_ref)]
+fn is_adam_beta2(b: &f64) -> bool {
+    *b == ADAM_BETA2
+}
+
+/// Multipliers of Adam's learning rate per parameter group, as torch's parameter groups with
+/// their own `lr`. Adam moves every coordinate by about `lr` a step whatever its unit, so a single
+/// rate gives metres of translation, radians of the global rotation and the hands' angles the same
+/// step; these give each group its own. A group left out keeps 1.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LrScale {
+    #[serde(default = "unit")]
+    pub transl: f64,
+    #[serde(default = "unit")]
+    pub global_orient: f64,
+    /// The body pose (the pose prior's latent, or axis-angle without one).
+    #[serde(default = "unit")]
+    pub body_pose: f64,
+    /// Both hands' poses.
+    #[serde(default = "unit")]
+    pub hand_pose: f64,
+    /// Jaw, eyes and expression.
+    #[serde(default = "unit")]
+    pub face: f64,
+}
+
+fn unit() -> f64 {
+    1.0
+}
+
+impl Default for LrScale {
+    fn default() -> Self {
+        LrScale {
+            transl: 1.0,
+            global_orient: 1.0,
+            body_pose: 1.0,
+            hand_pose: 1.0,
+            face: 1.0,
+        }
+    }
+}
+
+impl LrScale {
+    /// Whether every group keeps the base learning rate.
+    pub fn is_uniform(&self) -> bool {
+        *self == LrScale::default()
+    }
+
+    /// The multiplier of each fitted parameter, by its name in [`crate::params::PARAM_NAMES`].
+    pub fn by_param(&self) -> std::collections::BTreeMap<String, f64> {
+        crate::params::PARAM_NAMES
+            .iter()
+            .map(|&n| {
+                let s = match n {
+                    "transl" => self.transl,
+                    "global_orient" => self.global_orient,
+                    "pose" => self.body_pose,
+                    "left_hand_pose" | "right_hand_pose" => self.hand_pose,
+                    _ => self.face,
+                };
+                (n.to_string(), s)
+            })
+            .collect()
+    }
+
+    fn validate(&self, field: &str) -> Result<()> {
+        for (name, v) in [
+            ("transl", self.transl),
+            ("global_orient", self.global_orient),
+            ("body_pose", self.body_pose),
+            ("hand_pose", self.hand_pose),
+            ("face", self.face),
+        ] {
+            positive(&format!("{field}.{name}"), v)?;
+        }
+        Ok(())
+    }
 }
 
 /// Adam's learning rate over `iterations` steps: `lr · (it + 1) / warmup` for the first `warmup`
@@ -99,6 +193,23 @@ fn lbfgs_history() -> usize {
 }
 
 impl OptimizerConfig {
+    /// A fresh Adam for this configuration (its first learning rate and its per-group
+    /// multipliers); `None` for L-BFGS.
+    pub fn adam(&self) -> Option<crate::optim::Adam> {
+        let OptimizerConfig::Adam {
+            lr_scale, beta2, ..
+        } = self
+        else {
+            return None;
+        };
+        let mut adam = crate::optim::Adam::new(self.lr_at(0));
+        adam.beta2 = *beta2;
+        if !lr_scale.is_uniform() {
+            adam.lr_scale = lr_scale.by_param();
+        }
+        Some(adam)
+    }
+
     /// The Adam learning rate at iteration `it` (0-based).
     pub fn lr_at(&self, it: usize) -> f64 {
         match self {
@@ -125,8 +236,17 @@ impl OptimizerConfig {
                 iterations,
                 lr_steps,
                 cosine,
+                lr_scale,
+                beta2,
             } => {
                 positive(&format!("{field}.lr"), *lr)?;
+                lr_scale.validate(&format!("{field}.lr_scale"))?;
+                if !(*beta2 > 0.0 && *beta2 < 1.0) {
+                    return Err(config_err(
+                        &format!("{field}.beta2"),
+                        &format!("{beta2}: must lie strictly between 0 and 1"),
+                    ));
+                }
                 count_in(
                     &format!("{field}.iterations"),
                     *iterations,

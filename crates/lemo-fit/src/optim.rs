@@ -26,13 +26,15 @@ pub struct AdamOutcome {
     pub lr_scale: f64,
 }
 
-/// Runs `iterations` Adam steps on `params`: `eval(it)` computes the loss at the current
-/// parameters, runs `backward` and returns the loss; the step then uses `lr_at(it)`. When a loss
+/// Runs `iterations` steps of `adam` (a fresh optimiser with its settings, e.g. from
+/// [`crate::config::OptimizerConfig::adam`]) on `params`: `eval(it)` computes the loss at the
+/// current parameters, runs `backward` and returns the loss; the step then uses `lr_at(it)`. When a loss
 /// is not finite, the parameters and Adam's state are rolled back to before the last update, the
 /// learning rate is halved for the rest of the run, and the step is retried — at most
 /// [`MAX_NAN_RETRIES`] times, after which the error names `what(it)`. `done(it)` is called after
 /// every update.
 pub fn adam_with_rollback(
+    mut adam: Adam,
     params: &std::collections::BTreeMap<String, Tensor>,
     iterations: usize,
     lr_at: &dyn Fn(usize) -> f64,
@@ -40,7 +42,6 @@ pub fn adam_with_rollback(
     done: &mut dyn FnMut(usize),
     what: &dyn Fn(usize) -> String,
 ) -> Result<AdamOutcome> {
-    let mut adam = Adam::new(lr_at(0));
     let mut out = AdamOutcome {
         retries: 0,
         lr_scale: 1.0,

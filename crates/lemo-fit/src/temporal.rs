@@ -388,7 +388,9 @@ fn fit_window(
     like: &MotionParams,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<(MotionParams, WindowLog)> {
-    let OptimizerConfig::Adam { iterations, .. } = &stage.optimizer else {
+    let (OptimizerConfig::Adam { iterations, .. }, Some(adam)) =
+        (&stage.optimizer, stage.optimizer.adam())
+    else {
         return Err(FitError::Config {
             field: format!("{}.optimizer.kind", stage.name),
             message: "the temporal stages run Adam (`adam`)".into(),
@@ -426,6 +428,7 @@ fn fit_window(
     };
     let lr_at = |it: usize| stage.optimizer.lr_at(it);
     crate::optim::adam_with_rollback(
+        adam,
         &obj.named,
         *iterations,
         &lr_at,

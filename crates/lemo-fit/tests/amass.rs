@@ -39,6 +39,8 @@ fn amass_mode_fits_the_visible_markers_and_smooths() {
         iterations: 40,
         lr_steps: vec![],
         cosine: None,
+        lr_scale: Default::default(),
+        beta2: lemo_fit::config::ADAM_BETA2,
     };
     let fit = MarkerFit {
         body: &body,

@@ -85,7 +85,9 @@ fn presets_parse_and_lemo_matches_the_reference_yaml() {
                 lr: num(y, "lr"),
                 iterations: num(y, "maxiters") as usize,
                 lr_steps: vec![],
-                cosine: None
+                cosine: None,
+                lr_scale: Default::default(),
+                beta2: lemo_fit::config::ADAM_BETA2,
             }
         );
         assert_eq!(kp.hand_weight, num(y, "hand_joints_weights"));
@@ -271,25 +273,35 @@ fn lemo_fast_extends_lemo_and_changes_only_the_temporal_optimisers() {
     let lemo = Preset::Lemo.config().unwrap();
     let fast = Preset::LemoFast.config().unwrap();
     assert_eq!(Preset::from_name("lemo-fast"), Some(Preset::LemoFast));
-    for opt in [&fast.stage2.optimizer, &fast.stage3.optimizer] {
+    for (opt, steps) in [(&fast.stage2.optimizer, 250), (&fast.stage3.optimizer, 280)] {
         let OptimizerConfig::Adam {
             lr,
             iterations,
             lr_steps,
             cosine,
+            ..
         } = opt
         else {
             panic!("adam");
         };
-        assert_eq!((*lr, *iterations), (0.05, 300));
+        assert_eq!((*lr, *iterations), (0.05, steps));
         assert!(lr_steps.is_empty());
         let c = cosine.as_ref().unwrap();
         assert_eq!((c.warmup, c.final_lr), (10, 0.0005));
         // warm-up, peak, decay to the floor
         assert!((opt.lr_at(0) - 0.005).abs() < 1e-12);
         assert!((opt.lr_at(9) - 0.05).abs() < 1e-12);
-        assert!((opt.lr_at(299) - 0.0005).abs() < 1e-3 * 0.05);
-        assert!(opt.lr_at(150) < 0.05 && opt.lr_at(150) > 0.0005);
+        assert!((opt.lr_at(steps - 1) - 0.0005).abs() < 1e-3 * 0.05);
+        assert!(opt.lr_at(steps / 2) < 0.05 && opt.lr_at(steps / 2) > 0.0005);
+        // the groups' own rates and beta2
+        let adam = opt.adam().unwrap();
+        let by = adam.lr_scale;
+        assert_eq!(
+            (by["transl"], by["global_orient"], by["pose"]),
+            (0.1, 0.3, 1.0)
+        );
+        assert_eq!((by["left_hand_pose"], by["right_hand_pose"]), (8.0, 8.0));
+        assert_eq!(adam.beta2, 0.99);
     }
     // everything else is lemo's
     let mut same = fast.clone();
@@ -328,7 +340,9 @@ fn extends_merges_tables_and_bad_schedules_name_the_field() {
             lr: 0.01,
             iterations: 50,
             lr_steps: vec![],
-            cosine: None
+            cosine: None,
+            lr_scale: Default::default(),
+            beta2: lemo_fit::config::ADAM_BETA2,
         }
     );
     // an unknown preset, an unknown key, a schedule that is not one
@@ -371,4 +385,78 @@ fn extends_merges_tables_and_bad_schedules_name_the_field() {
             .to_string();
         assert!(e.contains(name) && e.contains(field), "{e}");
     }
+}
+
+/// `lr_scale` gives parameter groups their own Adam step: read from a file, mapped onto the
+/// fitted parameters' names, left out when uniform, and bad values name their field.
+#[test]
+fn lr_scale_maps_groups_onto_parameters_and_bad_values_name_the_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    };
+    let p = write(
+        "groups.toml",
+        "extends = \"lemo\"\n[stage2.optimizer]\nkind = \"adam\"\nlr = 0.05\niterations = 30\n\
+         lr_scale = { transl = 0.1, hand_pose = 8 }\n",
+    );
+    let c = FitConfig::load(&p).unwrap();
+    let OptimizerConfig::Adam { lr_scale, .. } = &c.stage2.optimizer else {
+        panic!("adam");
+    };
+    assert_eq!(
+        (lr_scale.transl, lr_scale.global_orient, lr_scale.hand_pose),
+        (0.1, 1.0, 8.0)
+    );
+    let by = c.stage2.optimizer.adam().unwrap().lr_scale;
+    assert_eq!(by.len(), lemo_fit::params::PARAM_NAMES.len());
+    assert_eq!((by["transl"], by["pose"]), (0.1, 1.0));
+    assert_eq!((by["left_hand_pose"], by["right_hand_pose"]), (8.0, 8.0));
+    // a uniform scale is plain Adam: no multipliers, and not written back out
+    let lemo = Preset::Lemo.config().unwrap();
+    assert!(lemo.stage2.optimizer.adam().unwrap().lr_scale.is_empty());
+    assert!(!lemo.to_toml().contains("lr_scale"));
+    let text = c.to_toml();
+    assert!(text.contains("lr_scale"), "{text}");
+    assert_eq!(FitConfig::load(&write("back.toml", &text)).unwrap(), c);
+    // an unknown group and a non-positive multiplier
+    let p = write(
+        "typo.toml",
+        "extends = \"lemo\"\n[stage2.optimizer]\nkind = \"adam\"\nlr = 0.05\niterations = 30\n\
+         lr_scale = { hands = 8 }\n",
+    );
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("typo.toml") && e.contains("hands"), "{e}");
+    let p = write(
+        "zero.toml",
+        "extends = \"lemo\"\n[stage3.optimizer]\nkind = \"adam\"\nlr = 0.05\niterations = 30\n\
+         lr_scale = { transl = 0 }\n",
+    );
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("stage3.optimizer.lr_scale.transl"), "{e}");
+    // Adam's beta2: torch's unless given, and within (0, 1)
+    assert_eq!(lemo.stage2.optimizer.adam().unwrap().beta2, 0.999);
+    let p = write(
+        "b2.toml",
+        "extends = \"lemo\"\n[stage2.optimizer]\nkind = \"adam\"\nlr = 0.05\niterations = 30\n\
+         beta2 = 0.99\n",
+    );
+    assert_eq!(
+        FitConfig::load(&p)
+            .unwrap()
+            .stage2
+            .optimizer
+            .adam()
+            .unwrap()
+            .beta2,
+        0.99
+    );
+    let p = write(
+        "b2_bad.toml",
+        &std::fs::read_to_string(&p).unwrap().replace("0.99", "1.0"),
+    );
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("stage2.optimizer.beta2"), "{e}");
 }

@@ -25,16 +25,24 @@ fn reference() -> (tempfile::TempDir, Npz) {
 #[test]
 fn python_adam_follows_torch_step_for_step() {
     let (_dir, r) = reference();
-    let a = t(&r, "adam_a0").set_requires_grad(true);
-    let b = t(&r, "adam_b0").set_requires_grad(true);
-    let target = t(&r, "adam_target");
-    let traj = t(&r, "adam_traj");
+    adam_follows(&r, Adam::new(0.05), "adam_traj");
+    // per-parameter multipliers are torch's parameter groups with their own lr
+    let mut groups = Adam::new(0.05);
+    groups.lr_scale = [("b".to_string(), 3.0)].into();
+    adam_follows(&r, groups, "adam_groups_traj");
+}
+
+/// 30 steps of `opt` on the reference's quartic stay within 1e-12 of torch's trajectory `key`.
+fn adam_follows(r: &Npz, mut opt: Adam, key: &str) {
+    let a = t(r, "adam_a0").set_requires_grad(true);
+    let b = t(r, "adam_b0").set_requires_grad(true);
+    let target = t(r, "adam_target");
+    let traj = t(r, key);
     let params: std::collections::BTreeMap<String, Tensor> = [
         ("a".to_string(), a.shallow_clone()),
         ("b".to_string(), b.shallow_clone()),
     ]
     .into();
-    let mut opt = Adam::new(0.05);
     for i in 0..30 {
         Adam::zero_grad(&params);
         let loss = (&a - &target).pow_tensor_scalar(4).sum(Kind::Double)
@@ -43,7 +51,7 @@ fn python_adam_follows_torch_step_for_step() {
         opt.update(&params);
         let now = Tensor::cat(&[a.detach().reshape([-1]), b.detach().reshape([-1])], 0);
         let err = (now - traj.get(i)).abs().max().double_value(&[]);
-        assert!(err < 1e-12, "step {i}: {err:e}");
+        assert!(err < 1e-12, "{key}, step {i}: {err:e}");
     }
 }
 
@@ -130,9 +138,15 @@ fn adam_rolls_back_and_halves_the_step_after_a_non_finite_loss() {
         e.backward();
         Ok(e.double_value(&[]))
     };
-    let out = adam_with_rollback(&named, 40, &|_| 8.0, &mut eval, &mut |_| {}, &|it| {
-        format!("it {it}")
-    })
+    let out = adam_with_rollback(
+        lemo_fit::optim::Adam::new(8.0),
+        &named,
+        40,
+        &|_| 8.0,
+        &mut eval,
+        &mut |_| {},
+        &|it| format!("it {it}"),
+    )
     .unwrap();
     assert_eq!((out.retries, out.lr_scale), (1, 0.5), "{out:?}");
     let v = x.double_value(&[0]);
@@ -150,9 +164,15 @@ fn adam_rolls_back_and_halves_the_step_after_a_non_finite_loss() {
         }
         Ok(f64::INFINITY)
     };
-    let e = adam_with_rollback(&named, 5, &|_| 0.1, &mut bad, &mut |_| {}, &|it| {
-        format!("window 7, iteration {it}")
-    })
+    let e = adam_with_rollback(
+        lemo_fit::optim::Adam::new(0.1),
+        &named,
+        5,
+        &|_| 0.1,
+        &mut bad,
+        &mut |_| {},
+        &|it| format!("window 7, iteration {it}"),
+    )
     .unwrap_err()
     .to_string();
     assert!(e.contains("window 7, iteration 1"), "{e}");

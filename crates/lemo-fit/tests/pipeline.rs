@@ -52,12 +52,16 @@ fn each_stage_does_its_job() {
         iterations: 40,
         lr_steps: vec![],
         cosine: None,
+        lr_scale: Default::default(),
+        beta2: lemo_fit::config::ADAM_BETA2,
     };
     cfg.stage3.optimizer = OptimizerConfig::Adam {
         lr: 0.005,
         iterations: 40,
         lr_steps: vec![],
         cosine: None,
+        lr_scale: Default::default(),
+        beta2: lemo_fit::config::ADAM_BETA2,
     };
     cfg.stage3.infill.finetune_steps = 5;
     // Stage 1 with a third of the demo's L-BFGS calls: this test is about the temporal stages
@@ -243,6 +247,8 @@ fn stages_run_in_the_given_order(problem: &Problem, cfg: &FitConfig, fitted: &Pa
             iterations: 5,
             lr_steps: vec![],
             cosine: None,
+            lr_scale: Default::default(),
+            beta2: lemo_fit::config::ADAM_BETA2,
         };
     }
     std::fs::create_dir_all(swap.join("stage1")).unwrap();
@@ -381,6 +387,7 @@ fn lemo_fast_beats_lemo_adam_in_the_same_steps() {
         .unwrap();
         let lr_at = |it: usize| stage.optimizer.lr_at(it);
         lemo_fit::optim::adam_with_rollback(
+            stage.optimizer.adam().unwrap(),
             &obj.named,
             steps,
             &lr_at,

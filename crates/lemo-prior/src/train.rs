@@ -74,6 +74,9 @@ pub fn infill_loss(ae: &InfillAe, x: &Tensor, y: &Tensor, contact_weight: f64) -
 
 /// Adam exactly as `torch.optim.Adam` (single-tensor path, no weight decay, no amsgrad), with its
 /// state exposed so that checkpoints resume bit-for-bit.
+///
+/// `lr_scale` multiplies the learning rate of the named parameters (absent names: 1), as torch's
+/// parameter groups with their own `lr` do; empty, the update is torch's single group.
 #[derive(Debug)]
 pub struct Adam {
     pub lr: f64,
@@ -82,6 +85,8 @@ pub struct Adam {
     pub eps: f64,
     /// Number of steps taken.
     pub step: u64,
+    /// Per-parameter learning-rate multipliers, by parameter name.
+    pub lr_scale: BTreeMap<String, f64>,
     m: BTreeMap<String, Tensor>,
     v: BTreeMap<String, Tensor>,
 }
@@ -102,6 +107,7 @@ impl Adam {
             beta2: 0.999,
             eps: 1e-8,
             step: 0,
+            lr_scale: BTreeMap::new(),
             m: BTreeMap::new(),
             v: BTreeMap::new(),
         }
@@ -123,13 +129,13 @@ impl Adam {
         let t = self.step as f64;
         let bc1 = 1.0 - self.beta1.powf(t);
         let bc2_sqrt = (1.0 - self.beta2.powf(t)).sqrt();
-        let step_size = self.lr / bc1;
         tch::no_grad(|| {
             for (name, p) in params {
                 let g = p.grad();
                 if !g.defined() {
                     continue;
                 }
+                let step_size = self.lr * self.lr_scale.get(name).copied().unwrap_or(1.0) / bc1;
                 let m = self.m.entry(name.clone()).or_insert_with(|| p.zeros_like());
                 let _ = m.lerp_(&g, 1.0 - self.beta1);
                 let v = self.v.entry(name.clone()).or_insert_with(|| p.zeros_like());
@@ -152,6 +158,7 @@ impl Adam {
             beta2: self.beta2,
             eps: self.eps,
             step: self.step,
+            lr_scale: self.lr_scale.clone(),
             m: copy(&self.m),
             v: copy(&self.v),
         }

@@ -27,6 +27,19 @@ for _ in range(30):
     traj.append(np.concatenate([a.detach().numpy().ravel(), b.detach().numpy().ravel()]))
 out.update(adam_a0=a0, adam_b0=b0, adam_target=target, adam_traj=np.stack(traj))
 
+# the same with two parameter groups, b's learning rate 3x a's (the fitter's `lr_scale`)
+a = torch.tensor(a0, requires_grad=True)
+b = torch.tensor(b0, requires_grad=True)
+opt = torch.optim.Adam([{"params": [a]}, {"params": [b], "lr": 0.15}], lr=0.05)
+traj = []
+for _ in range(30):
+    opt.zero_grad()
+    loss = ((a - torch.tensor(target)) ** 4).sum() + (b ** 2).sum() * (a.sum() ** 2)
+    loss.backward()
+    opt.step()
+    traj.append(np.concatenate([a.detach().numpy().ravel(), b.detach().numpy().ravel()]))
+out.update(adam_groups_traj=np.stack(traj))
+
 
 def rosen(x):
     return (1 - x[0]) ** 2 + 100 * (x[1] - x[0] ** 2) ** 2
