@@ -15,30 +15,28 @@ out = {}
 rng = np.random.default_rng(5)
 a0, b0 = rng.normal(size=(4, 3)), rng.normal(size=(5,))
 target = rng.normal(size=(4, 3))
-a = torch.tensor(a0, requires_grad=True)
-b = torch.tensor(b0, requires_grad=True)
-opt = torch.optim.Adam([a, b], lr=0.05)
-traj = []
-for _ in range(30):
-    opt.zero_grad()
-    loss = ((a - torch.tensor(target)) ** 4).sum() + (b ** 2).sum() * (a.sum() ** 2)
-    loss.backward()
-    opt.step()
-    traj.append(np.concatenate([a.detach().numpy().ravel(), b.detach().numpy().ravel()]))
-out.update(adam_a0=a0, adam_b0=b0, adam_target=target, adam_traj=np.stack(traj))
 
-# the same with two parameter groups, b's learning rate 3x a's (the fitter's `lr_scale`)
-a = torch.tensor(a0, requires_grad=True)
-b = torch.tensor(b0, requires_grad=True)
-opt = torch.optim.Adam([{"params": [a]}, {"params": [b], "lr": 0.15}], lr=0.05)
-traj = []
-for _ in range(30):
-    opt.zero_grad()
-    loss = ((a - torch.tensor(target)) ** 4).sum() + (b ** 2).sum() * (a.sum() ** 2)
-    loss.backward()
-    opt.step()
-    traj.append(np.concatenate([a.detach().numpy().ravel(), b.detach().numpy().ravel()]))
-out.update(adam_groups_traj=np.stack(traj))
+
+def adam_trajectory(groups):
+    """30 Adam steps on the quartic from (a0, b0); `groups(a, b)` gives torch's parameter groups."""
+    a = torch.tensor(a0, requires_grad=True)
+    b = torch.tensor(b0, requires_grad=True)
+    opt = torch.optim.Adam(groups(a, b), lr=0.05)
+    traj = []
+    for _ in range(30):
+        opt.zero_grad()
+        loss = ((a - torch.tensor(target)) ** 4).sum() + (b ** 2).sum() * (a.sum() ** 2)
+        loss.backward()
+        opt.step()
+        traj.append(np.concatenate([a.detach().numpy().ravel(), b.detach().numpy().ravel()]))
+    return np.stack(traj)
+
+
+out.update(adam_a0=a0, adam_b0=b0, adam_target=target,
+           adam_traj=adam_trajectory(lambda a, b: [a, b]))
+# two parameter groups, b's learning rate 3x a's (the fitter's `lr_scale`)
+out.update(adam_groups_traj=adam_trajectory(
+    lambda a, b: [{"params": [a]}, {"params": [b], "lr": 0.15}]))
 
 
 def rosen(x):
