@@ -157,15 +157,7 @@ fn evaluate(
     let s = last.as_ref().ok_or("no smoothness gradient")?;
     let linear = (&markers * &s.markers).sum(Kind::Float) + (joints * &s.joints).sum(Kind::Float);
     (&e.total + linear).backward();
-    let frozen = obj.window.frozen as i64;
-    tch::no_grad(|| {
-        for t in obj.named.values() {
-            let g = t.grad();
-            if g.defined() && frozen > 0 {
-                let _ = g.narrow(0, 0, frozen).zero_();
-            }
-        }
-    });
+    lemo_fit::temporal::freeze_gradients(&obj.named, obj.window.frozen);
     Ok(e.total.double_value(&[]) + s.value)
 }
 

@@ -283,7 +283,7 @@ fn window_targets(
 
 /// Zeroes the gradients of a window's first `frozen` frames (they keep the previous window's
 /// result and act as boundary conditions of the temporal terms).
-fn freeze_gradients(named: &std::collections::BTreeMap<String, tch::Tensor>, frozen: usize) {
+pub fn freeze_gradients(named: &std::collections::BTreeMap<String, tch::Tensor>, frozen: usize) {
     if frozen == 0 {
         return;
     }
