@@ -29,9 +29,8 @@ use std::time::Instant;
 use lemo_fit::config::{CosineSchedule, LrScale, OptimizerConfig};
 use lemo_fit::objective::InfillTargets;
 use lemo_fit::optim::{Adam, Lbfgs, LbfgsConfig};
-use lemo_fit::temporal::{TemporalStage, WindowObjective, with_mean_betas};
+use lemo_fit::temporal::{TemporalStage, WindowObjective};
 use lemo_fit::{AssetPaths, MotionParams, Preset, Problem, Stage};
-use tch::Device;
 
 type Error = Box<dyn std::error::Error>;
 
@@ -435,37 +434,20 @@ fn main() -> Result<(), Error> {
     tch::set_num_threads(2);
     std::fs::create_dir_all(&args.out)?;
     let lemo = repo.join("fixtures/lemo");
-    let work = tempfile::tempdir()?;
-    let synth = bench_recording::synthesize_recording(work.path(), 100)?;
-    let assets = bench_recording::assets(bench_recording::Infill::Shipped);
-    let rec_dir = synth.layout.recording_dir();
-    let problem = Problem::load(&rec_dir, &assets, Device::Cpu)?;
+    let setup = bench_recording::converge_setup(None)?;
+    let (problem, assets, work) = (&setup.problem, &setup.assets, &setup.work);
     let gt = lemo_eval::GroundTruth::for_recording(&problem.rec, &assets.model)?
         .ok_or("the synthetic recording has no ground truth")?;
-    // the same Stage 1 start for both windows: the demo preset's Stage 1
-    let t1 = Instant::now();
-    let demo = Preset::Demo.config()?;
-    let init = lemo_fit::stage1::initial_params(&problem)?;
-    let stage1 = lemo_fit::stage1::run(&problem, &init, &demo.stage1, &mut |_| {})?;
-    let stage1_seconds = t1.elapsed().as_secs_f64();
-    // the recording has no marker masks: Stage 3's, as `lemo fit` makes them, from Stage 1
-    let mask = lemo_fit::masks::marker_masks(
-        &problem.rec,
-        &problem.body,
-        problem.pose_prior.as_ref(),
-        &stage1.params,
-    )?;
-    let occluded_frames = mask.occluded_frames().iter().filter(|o| **o).count();
-    problem.set_computed_mask(mask);
-    let start = with_mean_betas(&stage1.params);
+    let (start, stage1_seconds, occluded_frames) =
+        (&setup.start, setup.stage1_seconds, setup.occluded_frames);
     let cfg = Preset::Lemo.config()?;
     let mut stage_reports = Vec::new();
     for stage_id in &args.stages {
         let stage = lemo_fit::pipeline::temporal_stage(&cfg, *stage_id);
-        let weights = stage.objective_weights(&problem);
+        let weights = stage.objective_weights(problem);
         let win = lemo_fit::windows::plan_windows(problem.frames, &stage.window)?[0];
         let like = start.narrow(win.start, win.len);
-        let start_mpjpe_mm = window_mpjpe_mm(&problem, &gt, win, &like)?;
+        let start_mpjpe_mm = window_mpjpe_mm(problem, &gt, win, &like)?;
         let mut rows = Vec::new();
         let mut series = Vec::new();
         let mut target: Option<(f64, f64)> = None; // (objective, seconds) of the reference
@@ -487,7 +469,7 @@ fn main() -> Result<(), Error> {
                 other => other.clone(),
             };
             let out = run_strategy(
-                &problem,
+                problem,
                 &stage,
                 &weights,
                 (win, &like),
@@ -505,10 +487,10 @@ fn main() -> Result<(), Error> {
             out.params.add_to(&mut w)?;
             w.write(&npz)?;
             let reference_objective = reference_objective(
-                &problem,
+                problem,
                 &out.params,
                 (&weights, out.targets.as_ref()),
-                &assets,
+                assets,
                 &lemo.join("smooth_prior"),
                 work.path(),
                 &format!("{}_{}", stage.name, s.name),
@@ -521,7 +503,7 @@ fn main() -> Result<(), Error> {
                 "final_objective_pytorch": reference_objective,
                 "seconds": out.seconds,
                 "evaluations": out.evaluations,
-                "mpjpe_mm": window_mpjpe_mm(&problem, &gt, win, &out.params)?,
+                "mpjpe_mm": window_mpjpe_mm(problem, &gt, win, &out.params)?,
                 "params": npz.file_name().map(|n| n.to_string_lossy().to_string()),
                 "curve": {"seconds": &out.curve.seconds, "objective": &out.curve.objective},
             });

@@ -8,7 +8,7 @@
 # usage (from anywhere; needs $LIBTORCH): cargo build --release -p lemo && crates/lemo-fit/examples/lemo_vs_lemo_fast.sh
 set -euo pipefail
 cd "$(dirname "$0")/../../.."
-export LD_LIBRARY_PATH="${LIBTORCH:?set LIBTORCH to the venv's torch folder}/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
+export LD_LIBRARY_PATH="${LIBTORCH:?set LIBTORCH to the torch folder of the venv}/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 B=target/release/lemo
 W=out/whole
 mkdir -p "$W"

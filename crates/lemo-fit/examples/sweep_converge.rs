@@ -23,9 +23,9 @@ use std::time::Instant;
 use lemo_fit::config::{CosineSchedule, LrScale};
 use lemo_fit::objective::{Targets, Weights};
 use lemo_fit::optim::Adam;
-use lemo_fit::temporal::{WindowObjective, with_mean_betas};
-use lemo_fit::{MotionParams, Preset, Problem, Stage};
-use tch::{Device, Kind, Tensor};
+use lemo_fit::temporal::WindowObjective;
+use lemo_fit::{Preset, Stage};
+use tch::{Kind, Tensor};
 
 type Error = Box<dyn std::error::Error>;
 
@@ -193,42 +193,16 @@ fn parse_args(repo: &Path) -> Result<Args, Error> {
     Ok(a)
 }
 
-/// The benchmark's Stage 1 result, computed once and kept in `dir/stage1.npz`.
-fn stage1_start(problem: &Problem, dir: &Path) -> Result<MotionParams, Error> {
-    let cache = dir.join("stage1.npz");
-    if cache.exists() {
-        return Ok(MotionParams::load(&cache, Device::Cpu)?);
-    }
-    let demo = Preset::Demo.config()?;
-    let init = lemo_fit::stage1::initial_params(problem)?;
-    let r = lemo_fit::stage1::run(problem, &init, &demo.stage1, &mut |_| {})?;
-    let mut w = lemo_io::NpzWriter::new();
-    r.params.add_to(&mut w)?;
-    w.write(&cache)?;
-    Ok(r.params)
-}
-
 fn main() -> Result<(), Error> {
     let repo = bench_recording::repo();
     let args = parse_args(&repo)?;
     tch::set_num_threads(2);
     std::fs::create_dir_all(&args.out)?;
-    let work = tempfile::tempdir()?;
-    let synth = bench_recording::synthesize_recording(work.path(), 100)?;
-    let assets = bench_recording::assets(bench_recording::Infill::Shipped);
-    let problem = Problem::load(&synth.layout.recording_dir(), &assets, Device::Cpu)?;
-    let s1 = stage1_start(&problem, &args.out)?;
-    let mask = lemo_fit::masks::marker_masks(
-        &problem.rec,
-        &problem.body,
-        problem.pose_prior.as_ref(),
-        &s1,
-    )?;
-    problem.set_computed_mask(mask);
-    let start = with_mean_betas(&s1);
+    let setup = bench_recording::converge_setup(Some(&args.out.join("stage1.npz")))?;
+    let (problem, start) = (&setup.problem, &setup.start);
     let cfg = Preset::Lemo.config()?;
     let stage = lemo_fit::pipeline::temporal_stage(&cfg, args.stage);
-    let weights = stage.objective_weights(&problem);
+    let weights = stage.objective_weights(problem);
     let mut without_smooth = weights.clone();
     without_smooth.smooth = 0.0;
     let win = lemo_fit::windows::plan_windows(problem.frames, &stage.window)?[0];
@@ -237,7 +211,7 @@ fn main() -> Result<(), Error> {
         .keypoints
         .narrow(0, win.start as i64, win.len as i64);
     for spec in &args.specs {
-        let obj = WindowObjective::new(&problem, &stage, &weights, win, &like)?;
+        let obj = WindowObjective::new(problem, &stage, &weights, win, &like)?;
         let mut adam = Adam::new(spec.lr(0));
         adam.beta2 = spec.beta2;
         adam.lr_scale = spec.lr_scale.by_param();
