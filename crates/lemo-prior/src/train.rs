@@ -597,6 +597,12 @@ pub enum Recipe {
     /// (until stopped), the test loss every 500 steps and a checkpoint every 1,000; for infill,
     /// random-marker masks up to epoch 20 and PROX masks after.
     Lemo,
+    /// The recipe of the weights shipped in `fixtures/priors/` (docs/priors.md, "Shipped
+    /// weights"), for the few shipped clips, each within 10 minutes on 2 cores: pose batch 128,
+    /// lr 1e-3, 300 epochs; infill batch 5, lr 1e-3, 45 epochs, random-marker masks up to epoch
+    /// 10, contact weight 10 (chosen on a validation clip of the training motions); smooth batch
+    /// 10, lr 1e-3, 12 epochs. The rest is LEMO's.
+    Ship,
 }
 
 /// Training options (one struct per run; validated by [`TrainConfig::validate`]).
@@ -661,6 +667,29 @@ impl TrainConfig {
                 epochs: LEMO_EPOCHS,
                 ..TrainConfig::lemo(kind)
             },
+            Recipe::Ship => {
+                let lemo = TrainConfig::lemo(kind);
+                match kind {
+                    PriorKind::Pose => TrainConfig {
+                        epochs: 300,
+                        ..lemo
+                    },
+                    PriorKind::Infill => TrainConfig {
+                        epochs: 45,
+                        batch_size: 5,
+                        lr: 1e-3,
+                        random_mask_epochs: 10,
+                        contact_weight: 10.0,
+                        ..lemo
+                    },
+                    PriorKind::Smooth => TrainConfig {
+                        epochs: 12,
+                        batch_size: 10,
+                        lr: 1e-3,
+                        ..lemo
+                    },
+                }
+            }
         }
     }
 

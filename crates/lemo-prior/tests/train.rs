@@ -433,3 +433,23 @@ fn lemo_recipe_is_lemos_released_configuration() {
     assert_eq!((i.batch_size, i.lr, i.random_mask_epochs), (120, 1e-4, 20));
     assert_eq!(i.contact_weight, 1.0);
 }
+
+#[test]
+fn ship_recipe_is_the_shipped_weights_configuration() {
+    use lemo_prior::train::Recipe;
+    // docs/priors.md, "Shipped weights": the values the weights in fixtures/priors/ were made with
+    let p = TrainConfig::recipe(PriorKind::Pose, Recipe::Ship);
+    assert_eq!((p.batch_size, p.lr, p.epochs), (128, 1e-3, 300));
+    let i = TrainConfig::recipe(PriorKind::Infill, Recipe::Ship);
+    assert_eq!((i.batch_size, i.lr, i.epochs), (5, 1e-3, 45));
+    assert_eq!((i.random_mask_epochs, i.contact_weight), (10, 10.0));
+    let s = TrainConfig::recipe(PriorKind::Smooth, Recipe::Ship);
+    assert_eq!(
+        (s.batch_size, s.lr, s.epochs, s.z_channels),
+        (10, 1e-3, 12, 64)
+    );
+    for c in [p, i, s] {
+        assert_eq!((c.seed, c.checkpoint_every, c.test_every), (0, 1000, 500));
+        c.validate().expect("valid");
+    }
+}

@@ -165,7 +165,8 @@ pub struct TrainArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// A named configuration (`lemo`: LEMO's released runs, 100,000 epochs, i.e. until stopped
-    /// and resumed); the flags below override its values.
+    /// and resumed; `ship`: the recipe of the weights in fixtures/priors/, docs/priors.md); the
+    /// flags below override its values.
     #[arg(long, value_enum)]
     pub recipe: Option<Recipe>,
     /// Default: 1, or the recipe's.
@@ -174,10 +175,10 @@ pub struct TrainArgs {
     /// Stop after this many optimiser steps in total.
     #[arg(long)]
     pub max_steps: Option<u64>,
-    /// Default: LEMO's (60 smooth, 120 infill), 128 pose.
+    /// Default: the recipe's, else LEMO's (60 smooth, 120 infill), 128 pose.
     #[arg(long)]
     pub batch_size: Option<usize>,
-    /// Default: 1e-4 (LEMO), 1e-3 pose.
+    /// Default: the recipe's, else 1e-4 (LEMO), 1e-3 pose.
     #[arg(long)]
     pub lr: Option<f64>,
     #[arg(long, default_value_t = 0)]
@@ -189,15 +190,16 @@ pub struct TrainArgs {
     /// Infill: folder of PROX `mask_markers/<seq>/mask_markers.npy` used after the random-mask epochs.
     #[arg(long)]
     pub masks: Option<PathBuf>,
-    /// Infill: epochs <= this use random markers (LEMO: 20).
-    #[arg(long, default_value_t = 20)]
-    pub random_mask_epochs: u64,
+    /// Infill: epochs <= this use random markers. Default: the recipe's, else LEMO's 20.
+    #[arg(long)]
+    pub random_mask_epochs: Option<u64>,
     /// Smoothness prior latent channels (64 or 256).
     #[arg(long, default_value_t = 64)]
     pub z_channels: i64,
-    /// Infill: weight of the contact BCE against the body terms' 10 + 10 (LEMO: 1).
-    #[arg(long, default_value_t = lemo_prior::train::INFILL_WEIGHTS[2])]
-    pub contact_weight: f64,
+    /// Infill: weight of the contact BCE against the body terms' 10 + 10. Default: the
+    /// recipe's, else LEMO's 1.
+    #[arg(long)]
+    pub contact_weight: Option<f64>,
     /// Train on this many of the dataset's training samples (a seeded subset, for learning
     /// curves); pass the same value with --resume.
     #[arg(long)]
@@ -307,9 +309,13 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
     cfg.seed = a.seed;
     cfg.checkpoint_every = a.checkpoint_every;
     cfg.test_every = a.test_every;
-    cfg.random_mask_epochs = a.random_mask_epochs;
+    if let Some(e) = a.random_mask_epochs {
+        cfg.random_mask_epochs = e;
+    }
     cfg.z_channels = a.z_channels;
-    cfg.contact_weight = a.contact_weight;
+    if let Some(w) = a.contact_weight {
+        cfg.contact_weight = w;
+    }
     cfg.validate()?;
     let device = a.device.device()?;
     let data: Box<dyn TrainData> = if ShardSet::is_shard_dir(&a.data) {

@@ -1,13 +1,15 @@
 //! `cargo xtask train smooth|infill|pose`: a prior trained with its default recipe on the shipped
-//! clips (or on `--data`); `cargo xtask train holden|kim|wang`: a regression denoiser of Table S2
+//! clips (or on `--data`); with `--recipe ship`, the same run also replaces the prior's shipped
+//! files in fixtures/priors/; `cargo xtask train holden|kim|wang`: a regression denoiser of Table S2
 //! on the training motions of `fixtures/motion/split.txt` (`lemo denoise train`).
 
 use std::fs;
+use std::path::PathBuf;
 
 use crate::venv::Venv;
 use crate::{lemo_fixtures, repo_root, run_lemo};
 
-const USAGE: &str = "usage: cargo xtask train smooth|infill|pose [--data D.npz] [--out runs/NAME] [ARGS of `lemo prior train`]\n       cargo xtask train holden|kim|wang [--out runs/NAME.safetensors] [ARGS of `lemo denoise train`]";
+const USAGE: &str = "usage: cargo xtask train smooth|infill|pose [--data D.npz] [--out runs/NAME] [--recipe ship] [ARGS of `lemo prior train`]\n       cargo xtask train holden|kim|wang [--out runs/NAME.safetensors] [ARGS of `lemo denoise train`]";
 
 /// The regression denoisers (`lemo denoise train`).
 const DENOISERS: [&str; 3] = ["holden", "kim", "wang"];
@@ -86,31 +88,48 @@ fn build_dataset(venv: &Venv, kind: &str, data: &str) -> Result<(), String> {
     run_lemo(venv, &ds.iter().collect::<Vec<_>>())
 }
 
-/// The default recipes for the few shipped clips (47 overlapping training clips), each <= 10 min
-/// on 2 cores; the weights in fixtures/priors were made by them (docs/priors.md).
+/// The default recipe for the shipped clips: `lemo prior train --recipe ship` (the values are
+/// `lemo_prior::train::TrainConfig::recipe`'s), with LEMO's PROX masks for the infilling prior.
+/// The weights in fixtures/priors were made by it (docs/priors.md).
 fn default_recipe(kind: &str) -> Vec<(&'static str, String)> {
-    let masks = lemo_fixtures()
-        .join("mask_markers.npz")
-        .display()
-        .to_string();
-    match kind {
-        "pose" => vec![("--batch-size", "128".into()), ("--epochs", "300".into())],
-        "infill" => vec![
-            ("--batch-size", "5".into()),
-            ("--epochs", "45".into()),
-            ("--lr", "1e-3".into()),
-            ("--random-mask-epochs", "10".into()),
-            // chosen on a validation clip of the training motions (docs/priors.md): LEMO's 1
-            // leaves the contact head at the base rate
-            ("--contact-weight", "10".into()),
-            ("--masks", masks),
-        ],
-        _ => vec![
-            ("--batch-size", "10".into()),
-            ("--epochs", "12".into()),
-            ("--lr", "1e-3".into()),
-        ],
+    let mut flags = vec![("--recipe", "ship".to_string())];
+    if kind == "infill" {
+        let masks = lemo_fixtures().join("mask_markers.npz");
+        flags.push(("--masks", masks.display().to_string()));
     }
+    flags
+}
+
+/// The shipped files of prior `kind` in fixtures/priors/: the weights, and the statistics for the
+/// priors that have them (the pose prior reads axis-angle poses, unnormalised).
+fn shipped_files(kind: &str) -> (PathBuf, Option<PathBuf>) {
+    let dir = repo_root().join("fixtures/priors");
+    let stats = (kind != "pose").then(|| dir.join(format!("{kind}_prior_stats.npz")));
+    (dir.join(format!("{kind}_prior.safetensors")), stats)
+}
+
+/// `--recipe ship`: the run's weights as float16 and its dataset's statistics become the
+/// shipped files of fixtures/priors/.
+fn install_shipped(venv: &Venv, kind: &str, out: &str, data: &str) -> Result<(), String> {
+    let (weights, stats) = shipped_files(kind);
+    let export: Vec<String> = vec![
+        "prior".into(),
+        "export".into(),
+        "--weights".into(),
+        format!("{out}/weights.safetensors"),
+        "--out".into(),
+        weights.display().to_string(),
+        "--half".into(),
+    ];
+    run_lemo(venv, &export.iter().collect::<Vec<_>>())?;
+    println!("wrote {}", weights.display());
+    if let Some(stats) = stats {
+        let from = format!("{}_stats.npz", data.trim_end_matches(".npz"));
+        fs::copy(&from, &stats)
+            .map_err(|e| format!("copying {from} to {}: {e}", stats.display()))?;
+        println!("wrote {}", stats.display());
+    }
+    Ok(())
 }
 
 /// `lemo denoise train KIND` on the training motions of the split (the test motion left out),
@@ -146,21 +165,31 @@ pub fn train(venv: &Venv, rest: &[String]) -> Result<(), String> {
         return Err(USAGE.into());
     };
     let mut args: Vec<String> = rest.to_vec();
+    let ship = args
+        .windows(2)
+        .any(|w| w[0] == "--recipe" && w[1] == "ship");
+    if ship && args.iter().any(|a| a == "--data") {
+        return Err("train --recipe ship: the shipped weights are trained on the shipped clips; drop --data".into());
+    }
     let out = match args.iter().position(|a| a == "--out") {
         Some(i) => args
             .get(i + 1)
             .cloned()
             .ok_or("train: --out needs a folder")?,
         None => {
-            let o = format!("runs/{kind}");
+            let o = if ship {
+                format!("runs/ship-{kind}")
+            } else {
+                format!("runs/{kind}")
+            };
             args.extend(["--out".to_string(), o.clone()]);
             o
         }
     };
+    let data = format!("{out}/data.npz");
     if !args.iter().any(|a| a == "--data") {
-        let data = format!("{out}/data.npz");
         build_dataset(venv, kind, &data)?;
-        args.extend(["--data".to_string(), data]);
+        args.extend(["--data".to_string(), data.clone()]);
         for (flag, value) in default_recipe(kind) {
             if !args.iter().any(|a| a == flag) {
                 args.extend([flag.to_string(), value]);
@@ -169,5 +198,9 @@ pub fn train(venv: &Venv, rest: &[String]) -> Result<(), String> {
     }
     let mut full: Vec<String> = vec!["prior".into(), "train".into()];
     full.extend(args);
-    run_lemo(venv, &full.iter().collect::<Vec<_>>())
+    run_lemo(venv, &full.iter().collect::<Vec<_>>())?;
+    if ship {
+        install_shipped(venv, kind, &out, &data)?;
+    }
+    Ok(())
 }
