@@ -59,6 +59,8 @@ pub struct Metrics {
     /// Against the recording's (or the ground truth file's) 2D keypoints.
     pub joint_error_2d: Option<m::JointError2d>,
     pub non_collision: Option<m::NonCollision>,
+    /// The body joints' error along the recording camera's optical axis and across it.
+    pub camera_axes: Option<m::CameraAxisError>,
 }
 
 /// Settings of [`evaluate`].
@@ -253,6 +255,7 @@ pub fn evaluate(pred: &EvalMotion, gt: &EvalMotion, opts: &EvalOptions) -> Resul
         contact: contact(pred, gt)?,
         joint_error_2d: joint_error_2d(pred, gt, opts)?,
         non_collision: non_collision(pred)?,
+        camera_axes: None,
     };
     metrics.check_finite()?;
     Ok(metrics)

@@ -1,6 +1,7 @@
 //! Metrics of a motion against a recording in the PROX layout: 2DJE of its projected BODY_25
 //! joints against the recording's OpenPose keypoints, and non-collision of its vertices in the
-//! recording's scene SDF (docs/method.md §8.1, §8.3).
+//! recording's scene SDF (docs/method.md §8.1, §8.3), and the 3D error split along the
+//! recording camera's optical axis.
 
 use lemo_metrics as m;
 use lemo_scene::prox::joint_map::JointMapper;
@@ -72,6 +73,44 @@ pub fn joint_error_2d(
         &conf,
         &cfg,
     )?)
+}
+
+/// The error of world-frame `joints` against `gt` (both `[T, J, 3]`, the evaluated joints) split
+/// along the recording camera's optical axis (depth) and across it (the image plane).
+pub fn camera_axis_error(
+    rec: &ProxRecording,
+    joints: &PointArray,
+    gt: &PointArray,
+) -> Result<m::CameraAxisError> {
+    let world_to_cam = rec.cam2world.inverse();
+    Ok(m::camera_axis_error(
+        &joints.track("prediction joints")?,
+        &gt.track("ground-truth joints")?,
+        &world_to_cam.r,
+    )?)
+}
+
+/// The metrics of `pred` that need its recording, added to `metrics`: 2DJE, the camera-axis split
+/// of the body joints against `gt` (`opts.body_joints` of them), and non-collision when `pred`
+/// has vertices.
+pub fn add_recording_metrics(
+    metrics: &mut crate::Metrics,
+    rec: &ProxRecording,
+    pred: &crate::EvalMotion,
+    gt: &crate::EvalMotion,
+    opts: &crate::EvalOptions,
+) -> Result<()> {
+    metrics.joint_error_2d = Some(joint_error_2d(rec, &pred.joints, opts.conf_threshold)?);
+    let joints = opts.body_joints;
+    metrics.camera_axes = Some(camera_axis_error(
+        rec,
+        &pred.joints.leading(joints),
+        &gt.joints.leading(joints),
+    )?);
+    if let Some(v) = &pred.vertices {
+        metrics.non_collision = Some(non_collision(rec, v)?);
+    }
+    Ok(())
 }
 
 /// Non-collision of world-frame `vertices` `[T, V, 3]` in the recording's scene SDF.

@@ -109,14 +109,13 @@ impl GroundTruth {
     /// [`GroundTruth::evaluate_file`] for a loaded motion.
     pub fn evaluate(&self, pred: &EvalMotion) -> Result<Metrics> {
         let mut m = evaluate(pred, &self.motion, &self.options)?;
-        m.joint_error_2d = Some(recording::joint_error_2d(
+        recording::add_recording_metrics(
+            &mut m,
             &self.recording,
-            &pred.joints,
-            self.options.conf_threshold,
-        )?);
-        if let Some(v) = &pred.vertices {
-            m.non_collision = Some(recording::non_collision(&self.recording, v)?);
-        }
+            pred,
+            &self.motion,
+            &self.options,
+        )?;
         Ok(m)
     }
 }

@@ -15,9 +15,17 @@ use crate::{EvalError, Result};
 pub type Column = (&'static str, fn(&Metrics) -> Option<f64>);
 
 /// The columns a fit prints after every stage.
-pub const SUMMARY_COLUMNS: [Column; 9] = [
+pub const SUMMARY_COLUMNS: [Column; 11] = [
     ("MPJPE mm", |x| Some(x.joints.mpjpe_mm)),
     ("MPJPE occl. mm", |x| x.joints.mpjpe_occluded_frames_mm),
+    ("depth err mm", |x| {
+        x.camera_axes.as_ref().map(|c| c.depth_m * 1e3)
+    }),
+    ("MPJPE depth-aligned mm", |x| {
+        x.camera_axes
+            .as_ref()
+            .map(|c| c.mpjpe_depth_aligned_m * 1e3)
+    }),
     ("accel err m/s²", |x| x.joints.accel_error_mps2),
     ("PSKL fit‖GT", |x| x.joints.pskl_pred_gt),
     ("PSKL GT‖fit", |x| x.joints.pskl_gt_pred),

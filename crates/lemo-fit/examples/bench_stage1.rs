@@ -102,6 +102,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let targets = Targets {
                 infill: None,
                 scan: Some((scan, &vis)),
+                stage1_depth: None,
             };
             for _ in 0..steps {
                 Adam::zero_grad(&named);

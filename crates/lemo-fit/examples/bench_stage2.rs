@@ -47,6 +47,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         friction: s.friction.clone(),
         keypoints: s.keypoints.clone(),
         infill: None,
+        depth_anchor: None,
     };
     let weights = stage.objective_weights(&problem);
     let init = lemo_fit::stage1::initial_params(&problem)?;

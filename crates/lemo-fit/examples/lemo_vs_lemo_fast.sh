@@ -21,16 +21,11 @@ rm -rf "$W/rec"
     --scene counter --markers fixtures/anny/SSM2.json --max-frames 150 --keypoint-noise 4 \
     --color-images --out "$W/rec"
 REC=$(ls -d "$W"/rec/recordings/*/ | head -1)
-L=fixtures/lemo
+. crates/lemo-fit/examples/common/fit_recording.sh
 for c in lemo-fast lemo; do
     rm -rf "$W/fit-$c"
-    "$B" fit --recording "$REC" --model fixtures/anny/anny_smplx55_tpose.npz --config "$W/$c.toml" \
-        --smooth-weights $L/smooth_prior/Enc_last_model.safetensors \
-        --smooth-stats $L/preprocess_stats/preprocess_stats_smooth_withHand_global_markers.npz \
-        --pose-prior fixtures/priors/pose_prior.safetensors \
-        --infill-weights fixtures/priors/infill_prior.safetensors \
-        --infill-stats fixtures/priors/infill_prior_stats.npz \
-        --out "$W/fit-$c" > "$W/$c.log" 2>&1
+    fit_recording "$REC" "$W/$c.toml" "$W/fit-$c"
+    mv "$W/fit-$c.log" "$W/$c.log"
     echo "finished $(date -u +%FT%T.%NZ)" >> "$W/$c.log"
 done
 grep -h "running stage\|finished" "$W"/lemo-fast.log "$W"/lemo.log

@@ -124,6 +124,7 @@ fn evaluate(
     let targets = Targets {
         infill: obj.targets.as_ref(),
         scan: None,
+        stage1_depth: None,
     };
     let posed = lemo_fit::objective::pose(problem, &obj.params)?;
     let e = lemo_fit::objective::energy_posed(

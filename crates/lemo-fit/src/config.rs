@@ -493,6 +493,27 @@ pub struct FrictionConfig {
     pub min_tangent_speed_m_per_frame: f64,
 }
 
+/// An extension, not LEMO's: a temporal stage's pull of every frame's pelvis depth (its camera z)
+/// towards Stage 1's, which the depth image fixed. LEMO's temporal stages use no depth term, so
+/// there the depth along each camera ray is free (docs/fitting.md, "Depth in the temporal
+/// stages").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DepthAnchorConfig {
+    /// λ of `λ · mean_t ρ²d²/(d² + ρ²)`, with `d` the pelvis' camera z minus Stage 1's (metres).
+    pub weight: f64,
+    /// ρ, metres: a frame whose depth is much farther than ρ from Stage 1's (a failed Stage 1
+    /// frame) pulls with at most `λ·ρ²`.
+    pub rho_m: f64,
+}
+
+impl DepthAnchorConfig {
+    fn validate(&self, stage: &str) -> Result<()> {
+        non_negative(&format!("{stage}.depth_anchor.weight"), self.weight)?;
+        positive(&format!("{stage}.depth_anchor.rho_m"), self.rho_m)
+    }
+}
+
 /// Stage 2: temporal fitting with the smoothness prior and friction.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -502,6 +523,9 @@ pub struct Stage2Config {
     pub weights: TemporalWeights,
     pub friction: FrictionConfig,
     pub keypoints: KeypointConfig,
+    /// Off (absent) in LEMO's presets.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_anchor: Option<DepthAnchorConfig>,
 }
 
 /// Where Stage 3 starts.
@@ -540,6 +564,9 @@ pub struct Stage3Config {
     pub friction: FrictionConfig,
     pub keypoints: KeypointConfig,
     pub infill: InfillConfig,
+    /// Off (absent) in LEMO's presets.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth_anchor: Option<DepthAnchorConfig>,
 }
 
 /// LEMO's AMASS per-frame fitting to (infilled) markers.
@@ -746,6 +773,9 @@ impl FitConfig {
             &s2.friction,
             &s2.keypoints,
         )?;
+        if let Some(d) = &s2.depth_anchor {
+            d.validate("stage2")?;
+        }
         self.stage3.validate()?;
         self.amass_perframe.validate()?;
         self.amass_temporal.validate()
@@ -850,6 +880,9 @@ impl Stage3Config {
             &self.friction,
             &self.keypoints,
         )?;
+        if let Some(d) = &self.depth_anchor {
+            d.validate("stage3")?;
+        }
         let i = &self.infill;
         non_negative("stage3.infill.rec_weight", i.rec_weight)?;
         non_negative("stage3.infill.contact_weight", i.contact_weight)?;

@@ -10,6 +10,7 @@ use lemo_scene::losses::{self, ContactConfig, FootContactConfig, FrictionConfig}
 use lemo_scene::prox::openpose::NUM_KEYPOINTS;
 use tch::{Kind, Tensor};
 
+use crate::config::DepthAnchorConfig;
 use crate::error::{FitError, Result};
 use crate::params::MotionParams;
 use crate::problem::Problem;
@@ -54,6 +55,8 @@ pub struct Weights {
     /// Stage 3: L1 pull of occluded markers and the contact-aware foot term.
     pub infill_rec: f64,
     pub infill_contact: Option<FootContactConfig>,
+    /// The temporal stages' pull of the pelvis depth to Stage 1's (an extension; off in LEMO).
+    pub depth_anchor: Option<DepthAnchorConfig>,
 }
 
 pub use lemo_scene::prox::joint_map::keypoint_weights;
@@ -76,6 +79,8 @@ pub struct Targets<'a> {
     pub infill: Option<&'a InfillTargets>,
     /// Stage 1: the frame's depth points and the body's visible vertices.
     pub scan: Option<(&'a FrameScan, &'a Visibility)>,
+    /// The temporal stages' depth anchor: Stage 1's pelvis depth of each frame `[T]`, metres.
+    pub stage1_depth: Option<&'a Tensor>,
 }
 
 impl Targets<'_> {
@@ -83,6 +88,7 @@ impl Targets<'_> {
     pub const NONE: Targets<'static> = Targets {
         infill: None,
         scan: None,
+        stage1_depth: None,
     };
 }
 
@@ -374,8 +380,24 @@ fn depth_terms(
     Ok(())
 }
 
+/// The depth anchor: `λ · mean_t ρ²d²/(d² + ρ²)` with `d` the pelvis' camera z minus the
+/// target's (Stage 1's) in frame t.
+fn depth_anchor_term(posed: &Posed, w: &Weights, target: Option<&Tensor>, terms: &mut Terms) {
+    let (Some(cfg), Some(z0)) = (&w.depth_anchor, target) else {
+        return;
+    };
+    if cfg.weight <= 0.0 {
+        return;
+    }
+    let z = posed.joints.select(1, 0).select(1, 2);
+    let d2 = (z - z0).square();
+    let rho2 = cfg.rho_m * cfg.rho_m;
+    let e = (&d2 * rho2 / (&d2 + rho2)).mean(Kind::Float) * cfg.weight;
+    terms.push(("depth_anchor", e));
+}
+
 /// [`energy`] for an already posed batch: the 2D term, the priors, the depth terms, the scene
-/// terms, `E_smooth` and Stage 3's infilling terms, summed in that order.
+/// terms, `E_smooth`, the depth anchor and Stage 3's infilling terms, summed in that order.
 pub fn energy_posed(
     problem: &Problem,
     p: &MotionParams,
@@ -403,6 +425,7 @@ pub fn energy_posed(
         ));
     }
     l2_smooth_terms(problem, posed, w, t_n, &mut terms);
+    depth_anchor_term(posed, w, targets.stage1_depth, &mut terms);
     if let Some(inf) = targets.infill {
         infill_terms(problem, posed, w, inf, t_n, &mut terms)?;
     }

@@ -132,6 +132,7 @@ pub fn temporal_stage(cfg: &FitConfig, stage: Stage) -> TemporalStage {
             friction: s.friction.clone(),
             keypoints: s.keypoints.clone(),
             infill: None,
+            depth_anchor: s.depth_anchor.clone(),
         }
     } else {
         let s = &cfg.stage3;
@@ -143,16 +144,19 @@ pub fn temporal_stage(cfg: &FitConfig, stage: Stage) -> TemporalStage {
             friction: s.friction.clone(),
             keypoints: s.keypoints.clone(),
             infill: Some(s.infill.clone()),
+            depth_anchor: s.depth_anchor.clone(),
         }
     }
 }
 
-/// What a stage's result depends on (Stage 3 also on the marker masks).
+/// What a stage's result depends on (Stage 3 also on the marker masks; a temporal stage with the
+/// depth anchor also on Stage 1's depths, `anchor`).
 fn signature(
     problem: &Problem,
     stage: Stage,
     stage_cfg: &str,
     start: &MotionParams,
+    anchor: Option<&tch::Tensor>,
 ) -> Result<String> {
     let mask = match (stage, problem.marker_mask()) {
         (Stage::Three, (Some(m), source)) => {
@@ -161,7 +165,7 @@ fn signature(
         }
         _ => serde_json::Value::Null,
     };
-    Ok(serde_json::json!({
+    let mut sig = serde_json::json!({
         "stage": stage.number(),
         "recording": crate::outdir::path_key(&problem.recording_dir),
         "frames": problem.frames,
@@ -169,8 +173,29 @@ fn signature(
         "config": stage_cfg,
         "start": params_checksum(start)?,
         "mask": mask,
-    })
-    .to_string())
+    });
+    // only with the anchor, so that the signatures of fits without it stay as they were
+    if let Some(z) = anchor {
+        let bytes: Vec<u8> = crate::params::flat_f64(z)?
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        sig["stage1_depth"] = serde_json::json!(crate::output::fnv1a64(&bytes));
+    }
+    Ok(sig.to_string())
+}
+
+/// Before a temporal stage with the depth anchor: Stage 1's pelvis depth (camera z) per frame,
+/// the anchor's target, posed from Stage 1's result (once per fit).
+fn ensure_stage1_depth(run: &Run<'_>) -> Result<()> {
+    let problem = run.problem;
+    if problem.stage1_depth().is_some() {
+        return Ok(());
+    }
+    let s1 = run.previous(Stage::One)?;
+    let posed = tch::no_grad(|| crate::objective::pose(problem, &s1))?;
+    let z = crate::params::flat_f64(&posed.joints.select(1, 0).select(1, 2))?;
+    problem.set_stage1_depth(&z)
 }
 
 /// Before Stage 3 on a recording without marker masks: computes them from Stage 1 by LEMO's
@@ -404,7 +429,18 @@ pub fn run(
         if stage == Stage::Three {
             ensure_masks(&run)?;
         }
-        let sig = signature(problem, stage, &stage_config_text(cfg, stage), &start)?;
+        let anchored = stage != Stage::One && temporal_stage(cfg, stage).uses_depth_anchor();
+        if anchored {
+            ensure_stage1_depth(&run)?;
+        }
+        let anchor = problem.stage1_depth().filter(|_| anchored);
+        let sig = signature(
+            problem,
+            stage,
+            &stage_config_text(cfg, stage),
+            &start,
+            anchor,
+        )?;
         if opts.resume
             && let Some(r) = reuse(problem, stage, &dir, &sig, &start)?
         {

@@ -234,6 +234,9 @@ pub struct Problem {
     contact_scene: std::sync::OnceLock<ContactScene>,
     /// Marker masks computed from Stage 1 when the recording has none (set once).
     computed_mask: std::sync::OnceLock<MarkerMask>,
+    /// Stage 1's pelvis depth per frame `[T]` (camera z, metres), the target of the temporal
+    /// stages' depth anchor (set once).
+    stage1_depth: std::sync::OnceLock<Tensor>,
 }
 
 fn ids(v: &[i64], device: Device) -> Tensor {
@@ -347,6 +350,7 @@ impl Problem {
             device,
             contact_scene: std::sync::OnceLock::new(),
             computed_mask: std::sync::OnceLock::new(),
+            stage1_depth: std::sync::OnceLock::new(),
             rec,
         })
     }
@@ -386,6 +390,31 @@ impl Problem {
         if self.rec.marker_mask.is_none() {
             let _ = self.computed_mask.set(mask);
         }
+    }
+
+    /// Stage 1's pelvis depth per frame `[T]` (camera z, metres), once set.
+    pub fn stage1_depth(&self) -> Option<&Tensor> {
+        self.stage1_depth.get()
+    }
+
+    /// Sets the temporal stages' depth-anchor target (`[T]` values, metres) from Stage 1's
+    /// result; ignored when one was set already.
+    pub fn set_stage1_depth(&self, depth_m: &[f64]) -> Result<()> {
+        if depth_m.len() != self.frames {
+            return Err(input_err(
+                &self.recording_dir,
+                format!(
+                    "{} Stage 1 depths for {} frames",
+                    depth_m.len(),
+                    self.frames
+                ),
+            ));
+        }
+        let t = Tensor::from_slice(depth_m)
+            .to_kind(Kind::Float)
+            .to_device(self.device);
+        let _ = self.stage1_depth.set(t);
+        Ok(())
     }
 
     /// Marker visibility of frames `start..start + len` as `[len, 67]` (true = visible); all

@@ -229,6 +229,7 @@ pub fn phase_weights(problem: &Problem, cfg: &Stage1Config, ph: &Stage1Phase) ->
         smooth_acceleration: 0.0,
         infill_rec: 0.0,
         infill_contact: None,
+        depth_anchor: None,
     }
 }
 
@@ -589,6 +590,7 @@ impl Fitter<'_> {
             let targets = Targets {
                 infill: None,
                 scan: scan.zip(vis.as_ref()),
+                stage1_depth: None,
             };
             let mut closure = || -> Result<f64> {
                 zero_grads(&params);

@@ -18,7 +18,8 @@ use lemo_scene::losses::{FootContactConfig, FrictionConfig as SceneFriction};
 use tch::Kind;
 
 use crate::config::{
-    FrictionConfig, InfillConfig, KeypointConfig, OptimizerConfig, TemporalWeights, WindowConfig,
+    DepthAnchorConfig, FrictionConfig, InfillConfig, KeypointConfig, OptimizerConfig,
+    TemporalWeights, WindowConfig,
 };
 use crate::error::{FitError, Result};
 use crate::infill;
@@ -37,6 +38,8 @@ pub struct TemporalStage {
     pub friction: FrictionConfig,
     pub keypoints: KeypointConfig,
     pub infill: Option<InfillConfig>,
+    /// The pull of the pelvis depth to Stage 1's ([`Problem::stage1_depth`]); off in LEMO.
+    pub depth_anchor: Option<DepthAnchorConfig>,
 }
 
 impl TemporalStage {
@@ -76,7 +79,13 @@ impl TemporalStage {
                 speed_threshold_mps: i.foot_speed_threshold_m_per_s,
                 fps: problem.fps,
             }),
+            depth_anchor: self.depth_anchor.clone(),
         }
+    }
+
+    /// Whether the depth anchor is on (it needs [`Problem::stage1_depth`]).
+    pub fn uses_depth_anchor(&self) -> bool {
+        self.depth_anchor.as_ref().is_some_and(|d| d.weight > 0.0)
     }
 }
 
@@ -311,6 +320,8 @@ pub struct WindowObjective<'a> {
     pub named: std::collections::BTreeMap<String, tch::Tensor>,
     keypoints: tch::Tensor,
     pub targets: Option<InfillTargets>,
+    /// Stage 1's pelvis depth of the window's frames, when the depth anchor is on.
+    stage1_depth: Option<tch::Tensor>,
     /// The infilling prior's fine-tuning losses (Stage 3, windows with occlusion).
     pub finetune: Vec<f64>,
 }
@@ -333,6 +344,15 @@ impl<'a> WindowObjective<'a> {
         let keypoints = problem
             .keypoints
             .narrow(0, win.start as i64, win.len as i64);
+        let stage1_depth = if stage.uses_depth_anchor() {
+            let z = problem.stage1_depth().ok_or_else(|| FitError::Config {
+                field: format!("{}.depth_anchor", stage.name),
+                message: "the depth anchor needs Stage 1's result (run Stage 1 first)".into(),
+            })?;
+            Some(z.narrow(0, win.start as i64, win.len as i64))
+        } else {
+            None
+        };
         Ok(WindowObjective {
             problem,
             weights,
@@ -341,6 +361,7 @@ impl<'a> WindowObjective<'a> {
             named,
             keypoints,
             targets,
+            stage1_depth,
             finetune,
         })
     }
@@ -350,6 +371,7 @@ impl<'a> WindowObjective<'a> {
         let t = objective::Targets {
             infill: self.targets.as_ref(),
             scan: None,
+            stage1_depth: self.stage1_depth.as_ref(),
         };
         objective::energy(self.problem, &self.params, &self.keypoints, self.weights, t)
     }

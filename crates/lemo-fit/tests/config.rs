@@ -161,6 +161,34 @@ fn bad_configurations_name_the_file_and_field() {
         e.contains("neg.toml") && e.contains("stage2.weights.penetration"),
         "{e}"
     );
+    // the depth anchor: a zero ρ and a negative weight, by stage; a valid one round-trips
+    let p = write(
+        "anchor.toml",
+        "extends = \"demo\"\n[stage3.depth_anchor]\nweight = 3000\nrho_m = 0\n".into(),
+    );
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(
+        e.contains("anchor.toml") && e.contains("stage3.depth_anchor.rho_m"),
+        "{e}"
+    );
+    let p = write(
+        "anchor2.toml",
+        "extends = \"lemo\"\n[stage2.depth_anchor]\nweight = -1\nrho_m = 0.05\n".into(),
+    );
+    let e = FitConfig::load(&p).unwrap_err().to_string();
+    assert!(e.contains("stage2.depth_anchor.weight"), "{e}");
+    let p = write(
+        "anchor3.toml",
+        "extends = \"lemo\"\n[stage2.depth_anchor]\nweight = 3000\nrho_m = 0.05\n".into(),
+    );
+    let cfg = FitConfig::load(&p).unwrap();
+    assert_eq!(
+        cfg.stage2.depth_anchor.as_ref().map(|d| d.weight),
+        Some(3000.0)
+    );
+    assert!(cfg.stage3.depth_anchor.is_none());
+    let back = FitConfig::from_toml(&cfg.to_toml(), &p).unwrap();
+    assert_eq!(back, cfg);
     // frozen frames outside the previous window
     let p = write("win.toml", base.replacen("frozen = 15", "frozen = 40", 1));
     let e = FitConfig::load(&p).unwrap_err().to_string();

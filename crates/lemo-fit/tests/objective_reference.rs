@@ -148,6 +148,7 @@ fn python_objective_and_gradient_equal_pytorch() {
         smooth_acceleration: 0.0,
         infill_rec: 0.0,
         infill_contact: None,
+        depth_anchor: None,
     };
     let s2 = temporal(FrictionConfig {
         contact_threshold_m: 0.05,
@@ -195,6 +196,7 @@ fn python_objective_and_gradient_equal_pytorch() {
         let targets = lemo_fit::objective::Targets {
             infill: *inf,
             scan: None,
+            stage1_depth: None,
         };
         let e = energy(&problem, &p, &kp, w, targets).unwrap();
         e.total.backward();
@@ -313,6 +315,7 @@ fn python_depth_terms_and_camera_init_equal_pytorch() {
     let targets = lemo_fit::objective::Targets {
         infill: None,
         scan: Some((&scan, &vis)),
+        stage1_depth: None,
     };
     let e = energy(&problem, &p, &kp, &w, targets).unwrap();
     e.total.backward();

@@ -235,6 +235,75 @@ fn each_stage_does_its_job() {
     assert!(diff < 1e-5, "resumed stage 3 differs by {diff} m");
 
     stages_run_in_the_given_order(&problem, &cfg, &out, &dir.path().join("swap"));
+    depth_anchor_holds_stage1_depth(&problem, &cfg, &results, &dir.path().join("anchor"));
+}
+
+/// Mean over frames of |pelvis camera z of `p` − that of `q`| (metres).
+fn pelvis_depth_gap(
+    problem: &Problem,
+    p: &lemo_fit::MotionParams,
+    q: &lemo_fit::MotionParams,
+) -> f64 {
+    let z = |x: &lemo_fit::MotionParams| -> Vec<f64> {
+        let posed = tch::no_grad(|| lemo_fit::objective::pose(problem, x)).unwrap();
+        Vec::<f64>::try_from(&posed.joints.select(1, 0).select(1, 2).to_kind(Kind::Double)).unwrap()
+    };
+    let (a, b) = (z(p), z(q));
+    a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum::<f64>() / a.len() as f64
+}
+
+/// Stage 2 with the depth anchor (an extension, off in the presets) on the same Stage 1 keeps
+/// the pelvis depth closer to Stage 1's than Stage 2 without it; its signature records the
+/// anchor's target.
+fn depth_anchor_holds_stage1_depth(
+    problem: &Problem,
+    cfg: &FitConfig,
+    results: &[pipeline::StageResult],
+    out: &Path,
+) {
+    let mut anchored = cfg.clone();
+    anchored.stage2.depth_anchor = Some(lemo_fit::config::DepthAnchorConfig {
+        weight: 3000.0,
+        rho_m: 0.05,
+    });
+    std::fs::create_dir_all(out.join("stage1")).unwrap();
+    for f in std::fs::read_dir(results[0].dir.clone()).unwrap().flatten() {
+        if f.path().is_file() {
+            std::fs::copy(f.path(), out.join("stage1").join(f.file_name())).unwrap();
+        }
+    }
+    let r = pipeline::run(
+        problem,
+        &anchored,
+        &PipelineOptions {
+            out: out.to_path_buf(),
+            stages: vec![Stage::Two],
+            resume: false,
+        },
+        &mut |_| {},
+    )
+    .unwrap();
+    assert!(
+        r[0].windows
+            .iter()
+            .all(|w| w.terms.iter().any(|t| t == "depth_anchor")),
+        "every window must have the depth anchor term"
+    );
+    let (s1, free, held) = (&results[0].params, &results[1].params, &r[0].params);
+    let (gap_free, gap_held) = (
+        pelvis_depth_gap(problem, free, s1),
+        pelvis_depth_gap(problem, held, s1),
+    );
+    eprintln!(
+        "pelvis depth from Stage 1's: {gap_free:.4} m without the anchor, {gap_held:.4} m with it"
+    );
+    // measured (2026-12-25): 0.0074 m without, 0.0037 m with the anchor (weight 3000, ρ 5 cm)
+    assert!(
+        gap_held < 0.7 * gap_free,
+        "the anchor must hold the depth: {gap_held} m from Stage 1's with it, {gap_free} m without"
+    );
+    let sig = std::fs::read_to_string(out.join("stage2/signature.json")).unwrap();
+    assert!(sig.contains("stage1_depth"), "{sig}");
 }
 
 /// `--stages 1,3,2` (Table S1's swap) runs Stage 3 on Stage 1's result, then Stage 2 on Stage

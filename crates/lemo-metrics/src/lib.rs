@@ -39,7 +39,8 @@ pub use keypoints2d::{
     SMPLX_TO_OPENPOSE_BODY25, joint_error_2d, select_points,
 };
 pub use position::{
-    PositionError, Similarity, SplitError, mpjpe, pa_mpjpe, procrustes, split_position_error,
+    CameraAxisError, PositionError, Similarity, SplitError, camera_axis_error, mpjpe, pa_mpjpe,
+    procrustes, split_position_error,
 };
 pub use pskl::{
     DEFAULT_PSKL_EPS, PowerSpectrum, PsklConfig, PsklResult, kl_divergence, mean_power_spectrum,

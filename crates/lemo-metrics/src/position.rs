@@ -320,3 +320,84 @@ pub fn split_position_error(
         occluded_count: no,
     })
 }
+
+/// A position error split along a camera's optical axis: what a monocular fit cannot see (the
+/// depth, camera z) apart from what it can (the image plane, camera x and y).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CameraAxisError {
+    /// Mean over all (frame, point) pairs of `|Δz_cam|` (m).
+    pub depth_m: f64,
+    /// Mean of `Δz_cam` (m): positive when the prediction is farther from the camera.
+    pub depth_signed_m: f64,
+    /// Mean of `‖(Δx_cam, Δy_cam)‖` (m).
+    pub image_plane_m: f64,
+    /// MPJPE after each predicted frame is shifted along the optical axis by its mean `Δz_cam`
+    /// (m): the error left if the whole body's depth per frame were right.
+    pub mpjpe_depth_aligned_m: f64,
+    /// Per frame, the mean `Δz_cam` over the points (m).
+    pub per_frame_depth_signed_m: Vec<f64>,
+}
+
+/// `pred − gt` of one (frame, point) pair in camera axes, given the world-to-camera rotation
+/// (rows are the camera's x, y, z axes in world coordinates).
+fn camera_delta(a: &[f64], b: &[f64], cam_from_world: &[[f64; 3]; 3]) -> [f64; 3] {
+    let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
+    cam_from_world.map(|r| r[0] * d[0] + r[1] * d[1] + r[2] * d[2])
+}
+
+/// Refuses a matrix that is not a rotation (to 1e-6), which would scale the error.
+fn check_rotation(r: &[[f64; 3]; 3]) -> Result<()> {
+    for a in 0..3 {
+        for b in 0..3 {
+            let dot: f64 = (0..3).map(|k| r[a][k] * r[b][k]).sum();
+            let want = if a == b { 1.0 } else { 0.0 };
+            if !dot.is_finite() || (dot - want).abs() > 1e-6 {
+                return Err(MetricsError::InvalidParameter {
+                    name: "cam_from_world".into(),
+                    message: format!("not a rotation: rows {a} and {b} have dot product {dot}"),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// [`CameraAxisError`] of world-frame `pred` against `gt`, for a camera whose world-to-camera
+/// rotation is `cam_from_world` (only the rotation matters: errors are differences).
+pub fn camera_axis_error(
+    pred: &Track<'_>,
+    gt: &Track<'_>,
+    cam_from_world: &[[f64; 3]; 3],
+) -> Result<CameraAxisError> {
+    check_pair(pred, gt)?;
+    let (t, j) = (pred.frames(), pred.points());
+    if t == 0 || j == 0 {
+        return Err(MetricsError::Empty {
+            input: pred.name().to_string(),
+            what: "no frames or no points".into(),
+        });
+    }
+    check_rotation(cam_from_world)?;
+    let (mut depth, mut plane, mut aligned) = (0.0, 0.0, 0.0);
+    let mut per_frame = Vec::with_capacity(t);
+    for f in 0..t {
+        let d: Vec<[f64; 3]> = (0..j)
+            .map(|k| camera_delta(pred.at(f, k), gt.at(f, k), cam_from_world))
+            .collect();
+        let mean_z = d.iter().map(|v| v[2]).sum::<f64>() / j as f64;
+        for v in &d {
+            depth += v[2].abs();
+            plane += v[0].hypot(v[1]);
+            aligned += (v[0] * v[0] + v[1] * v[1] + (v[2] - mean_z).powi(2)).sqrt();
+        }
+        per_frame.push(mean_z);
+    }
+    let n = (t * j) as f64;
+    Ok(CameraAxisError {
+        depth_m: depth / n,
+        depth_signed_m: per_frame.iter().sum::<f64>() / t as f64,
+        image_plane_m: plane / n,
+        mpjpe_depth_aligned_m: aligned / n,
+        per_frame_depth_signed_m: per_frame,
+    })
+}

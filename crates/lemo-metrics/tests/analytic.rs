@@ -442,3 +442,43 @@ fn skating_definitions_differ_as_documented() {
         1.0
     );
 }
+
+#[test]
+fn camera_axis_error_splits_depth_from_the_image_plane() {
+    // A camera looking along world +y (z-up world): camera x = world x, camera y = world -z,
+    // camera z = world y.
+    let r = [[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]];
+    // two frames, two points; frame 0: both 5 cm farther (world +y); frame 1: point 0 3 cm to
+    // the camera's right (world +x) and point 1 4 cm nearer (world -y).
+    let gt = [0.0, 1.0, 1.0, 0.2, 1.0, 1.5, 0.0, 1.1, 1.0, 0.2, 1.1, 1.5];
+    let mut pred = gt;
+    pred[1] += 0.05;
+    pred[4] += 0.05;
+    pred[6] += 0.03;
+    pred[10] -= 0.04;
+    let shape = [2, 2, 3];
+    let e = camera_axis_error(
+        &Track::new("pred", &pred, &shape, 3).unwrap(),
+        &Track::new("gt", &gt, &shape, 3).unwrap(),
+        &r,
+    )
+    .unwrap();
+    assert!((e.depth_m - (0.05 + 0.05 + 0.0 + 0.04) / 4.0).abs() < 1e-12);
+    assert!((e.image_plane_m - 0.03 / 4.0).abs() < 1e-12);
+    assert!((e.per_frame_depth_signed_m[0] - 0.05).abs() < 1e-12);
+    assert!((e.per_frame_depth_signed_m[1] + 0.02).abs() < 1e-12);
+    assert!((e.depth_signed_m - 0.015).abs() < 1e-12);
+    // frame 0 is a pure depth shift (no error left); frame 1: the mean Δz is −2 cm, leaving
+    // (3, 0, 2) cm and (0, 0, −2) cm
+    let want = ((0.03f64.powi(2) + 0.02f64.powi(2)).sqrt() + 0.02) / 4.0;
+    assert!((e.mpjpe_depth_aligned_m - want).abs() < 1e-12);
+    // a scaled matrix is refused by name
+    let scaled = [[2.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]];
+    let err = camera_axis_error(
+        &Track::new("pred", &pred, &shape, 3).unwrap(),
+        &Track::new("gt", &gt, &shape, 3).unwrap(),
+        &scaled,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("cam_from_world"), "{err}");
+}

@@ -108,8 +108,9 @@ pub struct EvalArgs {
     #[arg(long)]
     report: Option<PathBuf>,
     /// A recording in the PROX layout (`<BASE>/recordings/<rec>`): 2DJE of the prediction's
-    /// projected BODY_25 joints against the recording's OpenPose keypoints, and non-collision of
-    /// its vertices in the recording's scene SDF. The prediction must be in the recording's world
+    /// projected BODY_25 joints against the recording's OpenPose keypoints, non-collision of its
+    /// vertices in the recording's scene SDF, and the joints' error split along the recording
+    /// camera's optical axis (`camera_axes`). The prediction must be in the recording's world
     /// frame and have one frame per recording frame.
     #[arg(long)]
     recording: Option<PathBuf>,
@@ -192,25 +193,24 @@ fn read_joint_mask(path: &Path, frames: usize, points: usize) -> anyhow::Result<
     Ok(v.into_iter().map(|x| x != 0.0).collect())
 }
 
-/// 2DJE and non-collision of `pred` against the recording `dir` (`--recording`).
+/// 2DJE, non-collision and the camera-axis split of `pred` against the recording `dir`
+/// (`--recording`).
 fn recording_metrics(
     metrics: &mut lemo_eval::Metrics,
     a: &EvalArgs,
-    pred: &EvalMotion,
+    (pred, gt): (&EvalMotion, &EvalMotion),
+    opts: &EvalOptions,
     dir: &Path,
 ) -> anyhow::Result<()> {
-    let rec = lemo_scene::prox::ProxRecording::open(dir)?;
-    let ctx = || format!("{} in the recording {}", a.pred.display(), dir.display());
-    metrics.joint_error_2d =
-        Some(recording::joint_error_2d(&rec, &pred.joints, a.conf_threshold).with_context(ctx)?);
-    let v = pred.vertices.as_ref().with_context(|| {
-        format!(
+    if pred.vertices.is_none() {
+        bail!(
             "{}: --recording needs vertices (a `vertices` key, or parameters with --model)",
             a.pred.display()
-        )
-    })?;
-    metrics.non_collision = Some(recording::non_collision(&rec, v).with_context(ctx)?);
-    Ok(())
+        );
+    }
+    let rec = lemo_scene::prox::ProxRecording::open(dir)?;
+    recording::add_recording_metrics(metrics, &rec, pred, gt, opts)
+        .with_context(|| format!("{} in the recording {}", a.pred.display(), dir.display()))
 }
 
 fn run_eval(a: &EvalArgs) -> anyhow::Result<()> {
@@ -273,7 +273,7 @@ fn run_eval(a: &EvalArgs) -> anyhow::Result<()> {
     let mut metrics = lemo_eval::evaluate(&pred, &gt, &opts)
         .with_context(|| format!("{} against {}", a.pred.display(), a.gt.display()))?;
     if let Some(dir) = &a.recording {
-        recording_metrics(&mut metrics, a, &pred, dir)?;
+        recording_metrics(&mut metrics, a, (&pred, &gt), &opts, dir)?;
     }
     metrics
         .check_finite()
