@@ -105,6 +105,13 @@ pub struct Posed {
     pub body_pose: Tensor,
 }
 
+impl Posed {
+    /// The pelvis' camera z per frame `[T]` (metres): what the depth anchor compares.
+    pub fn pelvis_depth(&self) -> Tensor {
+        self.joints.select(1, 0).select(1, 2)
+    }
+}
+
 /// Poses the body for `p` (betas as given per frame).
 pub fn pose(problem: &Problem, p: &MotionParams) -> Result<Posed> {
     let body_pose = p.body_pose(problem.pose_prior.as_ref())?;
@@ -389,8 +396,7 @@ fn depth_anchor_term(posed: &Posed, w: &Weights, target: Option<&Tensor>, terms:
     if cfg.weight <= 0.0 {
         return;
     }
-    let z = posed.joints.select(1, 0).select(1, 2);
-    let d2 = (z - z0).square();
+    let d2 = (posed.pelvis_depth() - z0).square();
     let rho2 = cfg.rho_m * cfg.rho_m;
     let e = (&d2 * rho2 / (&d2 + rho2)).mean(Kind::Float) * cfg.weight;
     terms.push(("depth_anchor", e));

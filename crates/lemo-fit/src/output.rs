@@ -127,17 +127,27 @@ pub fn file_checksum(path: &Path) -> Result<String> {
     Ok(fnv1a64(&b))
 }
 
+/// A tensor's values as float32, little-endian bytes (what the checksums hash).
+fn f32_bytes(t: &tch::Tensor) -> Result<Vec<u8>> {
+    let v: Vec<f32> = Vec::try_from(
+        &t.detach()
+            .to_kind(Kind::Float)
+            .to_device(Device::Cpu)
+            .reshape([-1]),
+    )?;
+    Ok(v.iter().flat_map(|x| x.to_le_bytes()).collect())
+}
+
 /// [`fnv1a64`] of parameters (their float32 values).
 pub fn params_checksum(p: &MotionParams) -> Result<String> {
     let mut bytes = Vec::new();
     for t in p.tensors() {
-        let v: Vec<f32> = Vec::try_from(
-            &t.detach()
-                .to_kind(Kind::Float)
-                .to_device(Device::Cpu)
-                .reshape([-1]),
-        )?;
-        bytes.extend(v.iter().flat_map(|x| x.to_le_bytes()));
+        bytes.extend(f32_bytes(t)?);
     }
     Ok(fnv1a64(&bytes))
+}
+
+/// [`fnv1a64`] of one tensor (its float32 values).
+pub fn tensor_checksum(t: &tch::Tensor) -> Result<String> {
+    Ok(fnv1a64(&f32_bytes(t)?))
 }

@@ -176,11 +176,7 @@ fn signature(
     });
     // only with the anchor, so that the signatures of fits without it stay as they were
     if let Some(z) = anchor {
-        let bytes: Vec<u8> = crate::params::flat_f64(z)?
-            .iter()
-            .flat_map(|v| v.to_le_bytes())
-            .collect();
-        sig["stage1_depth"] = serde_json::json!(crate::output::fnv1a64(&bytes));
+        sig["stage1_depth"] = serde_json::json!(crate::output::tensor_checksum(z)?);
     }
     Ok(sig.to_string())
 }
@@ -194,8 +190,7 @@ fn ensure_stage1_depth(run: &Run<'_>) -> Result<()> {
     }
     let s1 = run.previous(Stage::One)?;
     let posed = tch::no_grad(|| crate::objective::pose(problem, &s1))?;
-    let z = crate::params::flat_f64(&posed.joints.select(1, 0).select(1, 2))?;
-    problem.set_stage1_depth(&z)
+    problem.set_stage1_depth(&crate::params::flat_f64(&posed.pelvis_depth())?)
 }
 
 /// Before Stage 3 on a recording without marker masks: computes them from Stage 1 by LEMO's

@@ -246,7 +246,7 @@ fn pelvis_depth_gap(
 ) -> f64 {
     let z = |x: &lemo_fit::MotionParams| -> Vec<f64> {
         let posed = tch::no_grad(|| lemo_fit::objective::pose(problem, x)).unwrap();
-        Vec::<f64>::try_from(&posed.joints.select(1, 0).select(1, 2).to_kind(Kind::Double)).unwrap()
+        Vec::<f64>::try_from(&posed.pelvis_depth().to_kind(Kind::Double)).unwrap()
     };
     let (a, b) = (z(p), z(q));
     a.iter().zip(&b).map(|(x, y)| (x - y).abs()).sum::<f64>() / a.len() as f64
